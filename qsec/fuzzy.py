@@ -1,0 +1,268 @@
+"""T-S fuzzy model of the quadrotor, eqs. (23)-(24).
+
+Premise variables (Section V): z = [z2, phi1, phi2, theta1, theta2] = state indices
+(5, 6, 7, 8, 9), each with two operating points, so M = 2^5 = 32 rules. Rule i is the
+binary number (q_z2 q_phi q_phidot q_theta q_thetadot), z2 most significant, where
+q = 0 picks the lower and q = 1 the upper operating point.
+
+Membership functions are not printed; we use linear interpolation between the two
+operating points, saturating outside (``FuzzyParams.membership = 'linear'``).
+
+Two linearizations are offered (``FuzzyParams.linearization``):
+
+* ``'trim'`` (default): A_i = d(f + g U0)/dX and B_i = g(X_i) at each operating
+  point, with the hover thrust U0 = [m g, 0, 0, 0]. The model input is u = U - U0.
+  This gives 32 distinct models in which phi and theta drive x'' and y''.
+* ``'paper'``: A_i = df/dX and B_i = g(X_i), the reading of (24) where f is
+  interpolated by A_i X. Only 16 models differ, the tilt-to-translation coupling
+  enters through B_i only, x/y modes are uncontrollable near hover.
+
+Yaw is frozen at ``local_model_yaw`` (its Jacobian column is dropped; a linear model in
+absolute coordinates cannot carry the offset psi = pi/2).
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import control
+import numpy as np
+
+from . import quadrotor
+from .params import Setup
+
+__all__ = ["PREMISE_NAMES", "PREMISE_INDICES", "N_RULES", "rule_table", "premise_variables",
+           "memberships", "operating_points", "linearize", "local_linearizations",
+           "hover_linearization", "local_models", "ApproximationErrors",
+           "approximation_errors", "PAPER_EPSILON"]
+
+PREMISE_NAMES = ("z_dot", "phi", "phi_dot", "theta", "theta_dot")
+PREMISE_INDICES = (5, 6, 7, 8, 9)
+N_RULES = 2 ** len(PREMISE_INDICES)
+PAPER_EPSILON = (0.05, 0.08, 0.05, 0.0, 0.0, 0.0)
+"""epsilon_1..epsilon_6 assumed in Section V."""
+
+
+def rule_table() -> np.ndarray:
+    """(32, 5) array of 0/1: which operating point each premise takes in rule i."""
+    return np.array(list(itertools.product((0, 1), repeat=len(PREMISE_INDICES))), dtype=int)
+
+
+def premise_variables(x) -> np.ndarray:
+    """z(kh) = [z2, phi1, phi2, theta1, theta2] from a (batch of) state(s), shape (..., 5)."""
+    return np.asarray(x, dtype=float)[..., PREMISE_INDICES]
+
+
+def _grades(z, setup: Setup) -> np.ndarray:
+    """Upper-point grade G^2_q(z_q) in [0, 1] for each premise, shape (..., 5)."""
+    pts = np.asarray(setup.fuzzy.premise_points)        # (5, 2)
+    lo, hi = pts[:, 0], pts[:, 1]
+    return np.clip((np.asarray(z, dtype=float) - lo) / (hi - lo), 0.0, 1.0)
+
+
+def memberships(z, setup: Setup) -> np.ndarray:
+    """Normalized fuzzy bases h_i(z) of (24): products of the premise grades.
+
+    Parameters
+    ----------
+    z : array_like, shape (..., 5)
+        Premise variables (see :func:`premise_variables`).
+    setup : Setup
+
+    Returns
+    -------
+    ndarray, shape (..., 32)
+        h_i >= 0 with sum_i h_i = 1 (the linear grades of the two points sum to 1, so
+        the products already sum to 1).
+
+    Examples
+    --------
+    >>> from qsec.params import paper_setup
+    >>> s = paper_setup()
+    >>> w = memberships(np.zeros(5), s)
+    >>> round(float(w.sum()), 12), w.shape
+    (1.0, (32,))
+    """
+    g2 = _grades(z, setup)
+    g1 = 1.0 - g2
+    out = None
+    for q in range(len(PREMISE_INDICES)):
+        pair = np.stack([g1[..., q], g2[..., q]], axis=-1)      # (..., 2)
+        out = pair if out is None else (out[..., :, None] * pair[..., None, :]).reshape(
+            out.shape[:-1] + (-1,))
+    return out
+
+
+def operating_points(setup: Setup) -> np.ndarray:
+    """The 32 operating states X_i (premises at their points, psi = local_model_yaw).
+
+    Returns
+    -------
+    ndarray, shape (32, 12)
+    """
+    pts = setup.fuzzy.premise_points
+    X = np.zeros((N_RULES, 12))
+    for i, row in enumerate(rule_table()):
+        for q, idx in enumerate(PREMISE_INDICES):
+            X[i, idx] = pts[q][row[q]]
+    X[:, 10] = setup.fuzzy.local_model_yaw
+    return X
+
+
+def _drift_jacobian(x, quad):
+    m = quad.mass
+    jp, jt, js = quad.inertia
+    dx, dy, dz = quad.translational_damping
+    dp, dt, ds = quad.rotational_damping
+    A = np.zeros((12, 12))
+    A[0, 1] = A[2, 3] = A[4, 5] = A[6, 7] = A[8, 9] = A[10, 11] = 1.0
+    A[1, 1], A[3, 3], A[5, 5] = -dx / m, -dy / m, -dz / m
+    A[7, 7] = -dp / jp
+    A[7, 9] = (jt - js) / jp * x[11]
+    A[7, 11] = (jt - js) / jp * x[9]
+    A[9, 9] = -dt / jt
+    A[9, 11] = (js - jp) / jt * x[7]
+    A[9, 7] = (js - jp) / jt * x[11]
+    A[11, 11] = -ds / js
+    A[11, 7] = (jp - jt) / js * x[9]
+    A[11, 9] = (jp - jt) / js * x[7]
+    return A
+
+
+def _thrust_jacobian(x, thrust, quad):
+    """d(g(X) [thrust, 0, 0, 0])/d(phi, theta); the yaw column is frozen (not returned)."""
+    phi, th, psi = x[6], x[8], x[10]
+    cf, sf, ct, st, cp, sp = np.cos(phi), np.sin(phi), np.cos(th), np.sin(th), np.cos(psi), np.sin(psi)
+    k = thrust / quad.mass
+    J = np.zeros((12, 12))
+    J[1, 6] = k * (-sf * st * cp + cf * sp)
+    J[1, 8] = k * cf * ct * cp
+    J[3, 6] = k * (-sf * st * sp - cf * cp)
+    J[3, 8] = k * cf * ct * sp
+    J[5, 6] = -k * sf * ct
+    J[5, 8] = -k * cf * st
+    return J
+
+
+def linearize(x_op, setup: Setup):
+    """Continuous-time local model (A, B) at one operating state.
+
+    Parameters
+    ----------
+    x_op : array_like, shape (12,)
+    setup : Setup
+
+    Returns
+    -------
+    A : ndarray (12, 12)
+        d(f + g U0)/dX ('trim') or df/dX ('paper'), yaw column frozen at zero.
+    B : ndarray (12, 4)
+        g(X_op).
+    """
+    x_op = np.asarray(x_op, dtype=float)
+    quad = setup.quadrotor
+    A = _drift_jacobian(x_op, quad)
+    if setup.fuzzy.linearization == "trim":
+        A = A + _thrust_jacobian(x_op, quadrotor.hover_input(quad)[0], quad)
+    B = quadrotor.input_matrix(x_op, quad)
+    return A, B
+
+
+def local_linearizations(setup: Setup):
+    """(A_i, B_i) of (23) for all 32 rules, continuous time: arrays (32, 12, 12), (32, 12, 4)."""
+    X = operating_points(setup)
+    pairs = [linearize(x, setup) for x in X]
+    return np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
+
+
+def hover_linearization(setup: Setup):
+    """(A_0, B_0) at hover: all premises zero, psi = local_model_yaw (not one of the 32 rules)."""
+    x = np.zeros(12)
+    x[10] = setup.fuzzy.local_model_yaw
+    return linearize(x, setup)
+
+
+def local_models(setup: Setup) -> list:
+    """The 32 discrete local models of (23) as ``control.StateSpace(dt=h)``.
+
+    Each is X(k+1) = (I + h A_i) X(k) + h B_i u(k), Y = C X (noise, attacks and the
+    Wiener term E_i X dW enter the augmented models, see :mod:`qsec.augmented`).
+
+    Returns
+    -------
+    list of control.StateSpace, length 32
+    """
+    h = setup.h
+    A, B = local_linearizations(setup)
+    C = quadrotor.output_matrix()
+    return [control.ss(np.eye(12) + h * A[i], h * B[i], C, np.zeros((6, 4)), dt=h,
+                       states=list(quadrotor.STATE_NAMES), inputs=list(quadrotor.INPUT_NAMES),
+                       outputs=list(quadrotor.OUTPUT_NAMES), name=f"rule{i}")
+            for i in range(N_RULES)]
+
+
+@dataclass(frozen=True)
+class ApproximationErrors:
+    """Measured fuzzy approximation errors of Assumption 5 beside the paper's values.
+
+    ``measured[q]`` is epsilon_{q+1}: the largest ratio found over ``samples`` random states
+    of the operating region (see :func:`approximation_errors`).
+    """
+
+    measured: tuple
+    paper: tuple
+    samples: int
+    region: dict
+
+    def table(self):
+        """A pandas DataFrame: epsilon, measured, paper."""
+        import pandas as pd
+        return pd.DataFrame({"epsilon": [f"eps{q + 1}" for q in range(6)],
+                             "measured": self.measured, "paper": self.paper})
+
+
+def approximation_errors(setup: Setup, samples: int = 20000, seed: int = 0) -> ApproximationErrors:
+    """Measure epsilon_1..epsilon_6 of Assumption 5 over the operating region.
+
+    Definitions (24)-(25), with h as printed:
+    Delta f = (f~(X) - sum h_i A_i X) h, where f~ = f + g U0 for 'trim' and f for 'paper';
+    Delta g = (g(X) - sum h_i B_i) h; Delta g2 = Delta g C_fa (same norm);
+    Delta C = C(X) - sum h_i C_i X = 0 and Delta D = 0 (C, D are constant);
+    Delta j = (sigma(X) - sum h_i E_i X) h = 0 (sigma is linear in X).
+
+    Region: premise variables uniform between their operating points; x2, y2 uniform in
+    +-error_region_velocity; psi within +-error_region_yaw_halfwidth of local_model_yaw;
+    psi2 within +-0.05 error_region_velocity; positions zero (f does not depend on them,
+    and nonzero positions only lower the ratios).
+
+    Returns
+    -------
+    ApproximationErrors
+    """
+    rng = np.random.default_rng(seed)
+    fz = setup.fuzzy
+    quad, h = setup.quadrotor, setup.h
+    X = np.zeros((samples, 12))
+    for q, idx in enumerate(PREMISE_INDICES):
+        lo, hi = fz.premise_points[q]
+        X[:, idx] = rng.uniform(lo, hi, samples)
+    vmax = fz.error_region_velocity
+    X[:, 1] = rng.uniform(-vmax, vmax, samples)
+    X[:, 3] = rng.uniform(-vmax, vmax, samples)
+    X[:, 10] = fz.local_model_yaw + rng.uniform(-1, 1, samples) * fz.error_region_yaw_halfwidth
+    X[:, 11] = rng.uniform(-1, 1, samples) * 0.05 * vmax
+    A, B = local_linearizations(setup)
+    w = memberships(premise_variables(X), setup)
+    f_true = quadrotor.drift(X, quad)
+    if fz.linearization == "trim":
+        f_true = f_true + quadrotor.input_effect(X, quadrotor.hover_input(quad), quad)
+    f_model = np.einsum("si,ijk,sk->sj", w, A, X)
+    df = np.linalg.norm((f_true - f_model) * h, axis=1) / np.linalg.norm(X, axis=1)
+    g_true = quadrotor.input_matrix(X, quad)
+    g_model = np.einsum("si,ijk->sjk", w, B)
+    dg = np.linalg.norm((g_true - g_model) * h, ord=2, axis=(1, 2))
+    eps = (float(df.max()), float(dg.max()), float(dg.max()), 0.0, 0.0, 0.0)
+    region = {"velocity": vmax, "yaw_halfwidth": fz.error_region_yaw_halfwidth,
+              "premise_points": [list(p) for p in fz.premise_points]}
+    return ApproximationErrors(measured=eps, paper=PAPER_EPSILON, samples=samples, region=region)

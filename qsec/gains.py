@@ -1,0 +1,185 @@
+"""The design result type, eqs. (31)-(34), and its storage as .npz plus a JSON manifest.
+
+A design is a set of fuzzy (M = 32) or common (M = 1) gains for the observer-based
+controller (33)-(34) and observer (32):
+
+    U(k) = U0 + sum_j h_j (K1_j X-hat + K2_j (X-hat - X-bar_r))
+    X-hat(k+1) = sum_i h_i (A-bar_i X-hat + B-bar_i (U - U0) + L_i (Y_p - C-bar_i X-hat))
+
+for an augmented model with attack states (n = 12 + 5(d+1)) or without (n = 12).
+U0 = [m g, 0, 0, 0] is the hover feed-forward of the 'trim' linearization.
+
+Files: ``<name>.npz`` (arrays only, loaded with ``allow_pickle=False``) and
+``<name>.json`` (manifest: setup hash, sha256 of the npz, versions, status, rho,
+margins, timings). :func:`load_design` refuses a file whose manifest does not match
+the setup or whose hash does not match its content.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import platform
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["ObserverBasedDesign", "save_design", "load_design", "STATUS_VALUES"]
+
+STATUS_VALUES = ("certified", "uncertified", "failed")
+
+
+def _stack(arr, name, rows, cols):
+    a = np.asarray(arr, dtype=float)
+    if a.ndim == 2:
+        a = a[None]
+    if a.ndim != 3 or a.shape[1:] != (rows, cols):
+        raise ValueError(f"ObserverBasedDesign.{name}: must have shape (M, {rows}, {cols}) or "
+                         f"({rows}, {cols}), got {np.shape(arr)}")
+    if a.shape[0] not in (1, 32) and a.shape[0] < 1:
+        raise ValueError(f"ObserverBasedDesign.{name}: need at least one rule")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"ObserverBasedDesign.{name}: gains must be finite")
+    a = a.copy()
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True, eq=False)
+class ObserverBasedDesign:
+    """Gains of the observer-based tracking controller (33)-(34) and observer (32).
+
+    Parameters
+    ----------
+    name : str
+        Short identifier ('standin_security', 'ours_security', 'conventional', ...).
+    K1, K2 : array_like, shape (M, 4, n) or (4, n)
+        Controller gains (per rule j, or common when M = 1).
+    L : array_like, shape (M, n, 6) or (n, 6)
+        Observer gains (per rule i, or common).
+    attack_states : bool
+        Whether X-bar contains the smoothed attack states (n = 12 + 5(d+1)) or not (n = 12).
+    lag : int
+        Lag order d of the attack models the gains were designed for.
+    status : {'certified', 'uncertified', 'failed'}
+        'certified' only if an eigenvalue-checked certificate came with the gains.
+    label : str
+        Human-readable provenance, e.g. 'stand-in (ours): dlqr/dlqe at hover'.
+    info : dict
+        JSON-able metadata (rho, margins, weights, timings ...).
+    """
+
+    name: str
+    K1: np.ndarray
+    K2: np.ndarray
+    L: np.ndarray
+    attack_states: bool
+    lag: int
+    status: str = "uncertified"
+    label: str = ""
+    info: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        n = 12 + 5 * (self.lag + 1) if self.attack_states else 12
+        if int(self.lag) != self.lag or self.lag < 0:
+            raise ValueError(f"ObserverBasedDesign.lag: must be an integer >= 0, got {self.lag}")
+        object.__setattr__(self, "K1", _stack(self.K1, "K1", 4, n))
+        object.__setattr__(self, "K2", _stack(self.K2, "K2", 4, n))
+        object.__setattr__(self, "L", _stack(self.L, "L", n, 6))
+        if self.K1.shape[0] != self.K2.shape[0]:
+            raise ValueError("ObserverBasedDesign.K2: must have as many rules as K1")
+        if self.status not in STATUS_VALUES:
+            raise ValueError(f"ObserverBasedDesign.status: must be one of {STATUS_VALUES}, "
+                             f"got {self.status!r}")
+        if self.status == "failed":
+            raise ValueError("ObserverBasedDesign.status: a failed design carries no gains; "
+                             "return the failure result instead")
+
+    @property
+    def n_states(self) -> int:
+        """Dimension n of the observer state X-hat."""
+        return self.L.shape[1]
+
+    @property
+    def K_total(self) -> np.ndarray:
+        """K-bar_j = K1_j + K2_j (the gain on X-hat, notation after (35))."""
+        return self.K1 + self.K2
+
+
+def _versions() -> dict:
+    import control
+    import scipy
+    out = {"python": platform.python_version(), "numpy": np.__version__,
+           "scipy": scipy.__version__, "control": control.__version__}
+    for mod in ("cvxpy", "scs", "clarabel"):
+        try:
+            out[mod] = __import__(mod).__version__
+        except Exception:  # pragma: no cover - optional at load time
+            pass
+    return out
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def save_design(design: ObserverBasedDesign, path, setup, manifest_extra: dict | None = None) -> Path:
+    """Write ``path.npz`` and ``path.json`` (manifest). Returns the manifest path.
+
+    Parameters
+    ----------
+    design : ObserverBasedDesign
+    path : str or Path
+        Without suffix, e.g. ``data/gains/ours_security``.
+    setup : Setup
+        The setup the design belongs to (its hash goes into the manifest).
+    manifest_extra : dict, optional
+        Solver, timings ... (JSON-able).
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    npz = path.with_suffix(".npz")
+    np.savez(npz, K1=design.K1, K2=design.K2, L=design.L)
+    manifest = {
+        "name": design.name, "label": design.label, "status": design.status,
+        "attack_states": bool(design.attack_states), "lag": int(design.lag),
+        "rules": {"K": int(design.K1.shape[0]), "L": int(design.L.shape[0])},
+        "setup_hash": setup.hash(), "npz_sha256": _sha256(npz), "versions": _versions(),
+        "info": design.info,
+    }
+    if manifest_extra:
+        manifest.update(manifest_extra)
+    js = path.with_suffix(".json")
+    js.write_text(json.dumps(manifest, indent=2, sort_keys=True, default=float) + "\n")
+    return js
+
+
+def load_design(path, setup, check_setup: bool = True) -> ObserverBasedDesign:
+    """Load a design stored by :func:`save_design`, checking its manifest.
+
+    Raises
+    ------
+    ValueError
+        If the manifest is missing, the npz hash does not match its content, or the
+        manifest's setup hash differs from ``setup.hash()`` (with ``check_setup``).
+    """
+    path = Path(path)
+    npz, js = path.with_suffix(".npz"), path.with_suffix(".json")
+    if not js.exists() or not npz.exists():
+        raise ValueError(f"{path}: need both {npz.name} and {js.name}")
+    manifest = json.loads(js.read_text())
+    digest = _sha256(npz)
+    if digest != manifest.get("npz_sha256"):
+        raise ValueError(f"{npz}: sha256 {digest[:12]}... does not match the manifest's "
+                         f"{str(manifest.get('npz_sha256'))[:12]}...; the file was changed")
+    if check_setup and manifest.get("setup_hash") != setup.hash():
+        raise ValueError(f"{js}: stored for setup {str(manifest.get('setup_hash'))[:12]}..., "
+                         f"current setup is {setup.hash()[:12]}...; recompute the design "
+                         "(qsec design) or load with the setup it was made for")
+    with np.load(npz, allow_pickle=False) as data:
+        arrays = {k: data[k] for k in ("K1", "K2", "L")}
+    return ObserverBasedDesign(name=manifest["name"], attack_states=manifest["attack_states"],
+                               lag=manifest["lag"], status=manifest["status"],
+                               label=manifest.get("label", ""), info=manifest.get("info", {}),
+                               **arrays)

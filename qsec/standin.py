@@ -1,0 +1,123 @@
+"""Stand-in designs (ours, not the paper's): discrete LQR and Kalman gains at hover.
+
+These exercise the simulator before any LMI design exists, and stay as a named
+baseline. Both use common gains (M = 1) computed on the hover model (premises zero,
+psi = local_model_yaw) with python-control's ``dlqr`` and ``dlqe``.
+
+* :func:`standin_security_design`: the paper's architecture. Observer (32) on the
+  augmented model with attack states; controller in the form (33) that cancels the
+  estimated actuator attack: U = U0 - f-hat_a(k) - K_lqr (X-hat - X_r), i.e.
+  K1 = [0, -C_fa, 0] and K2 = [-K_lqr, 0, 0].
+* :func:`standin_conventional_design`: same LQR, observer without attack states
+  (attacks act as unmodelled disturbances), no cancellation: K1 = 0, K2 = -K_lqr.
+
+The weights are named arguments; their defaults are our choice, printed nowhere in
+the paper.
+"""
+
+from __future__ import annotations
+
+import control
+import numpy as np
+
+from .augmented import augmented_models
+from .gains import ObserverBasedDesign
+from .params import Setup
+
+__all__ = ["lqr_tracking_gain", "standin_security_design", "standin_conventional_design",
+           "DEFAULT_STATE_WEIGHTS", "DEFAULT_INPUT_WEIGHTS"]
+
+DEFAULT_STATE_WEIGHTS = (1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 10.0, 1.0, 10.0, 1.0, 100.0, 1.0)
+"""LQR state weights: positions, velocities, rates 1; roll, pitch 10; yaw 100 so that the
+1.57 rad initial yaw error is removed before the position loop acts (our choice)."""
+DEFAULT_INPUT_WEIGHTS = (0.1, 1.0, 1.0, 1.0)
+"""LQR input weights on (F, tau_phi, tau_theta, tau_psi) (our choice)."""
+
+
+def lqr_tracking_gain(setup: Setup, state_weights=DEFAULT_STATE_WEIGHTS,
+                      input_weights=DEFAULT_INPUT_WEIGHTS) -> np.ndarray:
+    """Discrete LQR gain K (4 x 12) of the hover model (I + h A_0, h B_0), via ``control.dlqr``."""
+    m = augmented_models(setup, attack_states=False, rules="hover")
+    K, _, _ = control.dlqr(m.A[0], m.B[0], np.diag(state_weights), np.diag(input_weights))
+    return np.asarray(K)
+
+
+def _observer_gain(A, G, C, QN, RN):
+    L, _, _ = control.dlqe(A, G, C, QN, RN)
+    return np.asarray(L)
+
+
+def standin_security_design(setup: Setup, state_weights=DEFAULT_STATE_WEIGHTS,
+                            input_weights=DEFAULT_INPUT_WEIGHTS, disturbance_std: float = 0.05,
+                            actuator_increment_std=(0.5, 1e-3, 1e-3, 1e-3),
+                            sensor_increment_std: float = 0.05,
+                            measurement_std: float | None = None) -> ObserverBasedDesign:
+    """Stand-in security design: dlqr + dlqe on the hover augmented model, attack cancelled.
+
+    Parameters
+    ----------
+    setup : Setup
+    state_weights, input_weights : sequences
+        LQR weights (diagonal).
+    disturbance_std : float
+        Kalman process-noise std of v (per entry).
+    actuator_increment_std : sequence of 4 floats
+        Kalman std of the extrapolation error delta_a (how fast f_a may change per sample).
+    sensor_increment_std : float
+        Kalman std of delta_s.
+    measurement_std : float, optional
+        Kalman measurement-noise std; default the setup's ``measurement_noise_std``
+        (floored at 1e-3 so the Riccati equation stays well posed).
+
+    Returns
+    -------
+    ObserverBasedDesign
+        Common gains (M = 1), status 'uncertified'.
+    """
+    m = augmented_models(setup, attack_states=True, rules="hover")
+    n = m.n_states
+    K = lqr_tracking_gain(setup, state_weights, input_weights)
+    na = m.actuator_attack.stop - m.actuator_attack.start
+    K1 = np.zeros((4, n))
+    K1[:, 12:16] = -np.eye(4)          # cancel f-hat_a(k) = C_fa F-hat_a(k)
+    del na
+    K2 = np.zeros((4, n))
+    K2[:, :12] = -K
+    mstd = setup.noise.measurement_noise_std if measurement_std is None else measurement_std
+    mstd = max(mstd, 1e-3)
+    QN = np.diag([disturbance_std**2] * 12 + list(np.square(actuator_increment_std))
+                 + [sensor_increment_std**2])
+    G = np.hstack([m.G[:, :12], m.G[:, 18:23]])
+    L = _observer_gain(m.A[0], G, m.C[0], QN, mstd**2 * np.eye(6))
+    return ObserverBasedDesign(
+        name="standin_security", K1=K1, K2=K2, L=L, attack_states=True, lag=setup.lag,
+        status="uncertified", label="stand-in (ours): dlqr/dlqe at hover, attack states, "
+        "estimated actuator attack cancelled",
+        info={"state_weights": list(state_weights), "input_weights": list(input_weights),
+              "disturbance_std": disturbance_std,
+              "actuator_increment_std": list(actuator_increment_std),
+              "sensor_increment_std": sensor_increment_std, "measurement_std": mstd})
+
+
+def standin_conventional_design(setup: Setup, state_weights=DEFAULT_STATE_WEIGHTS,
+                                input_weights=DEFAULT_INPUT_WEIGHTS, disturbance_std: float = 0.05,
+                                measurement_std: float | None = None) -> ObserverBasedDesign:
+    """Stand-in conventional design: dlqr + dlqe on the hover plant model, no attack states.
+
+    Returns
+    -------
+    ObserverBasedDesign
+        Common gains (M = 1) on the 12-state plant, status 'uncertified'.
+    """
+    m = augmented_models(setup, attack_states=False, rules="hover")
+    K = lqr_tracking_gain(setup, state_weights, input_weights)
+    mstd = setup.noise.measurement_noise_std if measurement_std is None else measurement_std
+    mstd = max(mstd, 1e-3)
+    L = _observer_gain(m.A[0], m.G[:, :12], m.C[0], disturbance_std**2 * np.eye(12),
+                       mstd**2 * np.eye(6))
+    return ObserverBasedDesign(
+        name="standin_conventional", K1=np.zeros((4, 12)), K2=-K, L=L, attack_states=False,
+        lag=setup.lag, status="uncertified",
+        label="stand-in conventional (ours): dlqr/dlqe at hover, no attack states",
+        info={"state_weights": list(state_weights), "input_weights": list(input_weights),
+              "disturbance_std": disturbance_std, "measurement_std": mstd})
