@@ -12,10 +12,13 @@ Two linearizations are offered (``FuzzyParams.linearization``):
 
 * ``'trim'`` (default): A_i = d(f + g U0)/dX and B_i = g(X_i) at each operating
   point, with the hover thrust U0 = [m g, 0, 0, 0]. The model input is u = U - U0.
-  This gives 32 distinct models in which phi and theta drive x'' and y''.
+  In these models phi and theta drive x'' and y'' through A_i.
 * ``'paper'``: A_i = df/dX and B_i = g(X_i), the reading of (24) where f is
-  interpolated by A_i X. Only 16 models differ, the tilt-to-translation coupling
-  enters through B_i only, x/y modes are uncontrollable near hover.
+  interpolated by A_i X. The tilt-to-translation coupling enters through B_i only
+  (the lateral thrust component at +-0.05 rad), x/y modes are nearly uncontrollable.
+
+Either way z2 enters f only through the linear drag, so rules that differ only in z2
+coincide: 16 distinct local models (measured).
 
 Yaw is frozen at ``local_model_yaw`` (its Jacobian column is dropped; a linear model in
 absolute coordinates cannot carry the offset psi = pi/2).

@@ -296,10 +296,10 @@ class FuzzyParams:
     interpolation between the two operating points, saturating outside)."""
     linearization: str = "trim"
     """Deviation (choice): 'trim' (default) linearizes f(X) + g(X) U0 about each operating
-    point with the hover thrust U0 = [m g, 0, 0, 0] (A_i = d(f + g U0)/dX, B_i = g(X_i)),
-    giving 32 distinct models; 'paper' takes A_i = df/dX, B_i = g(X_i) as (24) suggests,
-    which gives 16 distinct models, leaves x/y modes uncontrollable near hover and a
-    constant f_s unobservable. The controller then sends U = U0 + u."""
+    point with the hover thrust U0 = [m g, 0, 0, 0] (A_i = d(f + g U0)/dX, B_i = g(X_i));
+    'paper' takes A_i = df/dX, B_i = g(X_i) as (24) suggests, in which tilt reaches x'', y''
+    only through B_i (nearly uncontrollable x/y modes). Both give 16 distinct models (z2
+    enters only through the linear drag). The controller sends U = U0 + u."""
     local_model_yaw: float = math.pi / 2
     """Deviation (choice): the yaw at which the local models are built. The paper does not
     say; psi_d = pi/2 swaps the roles of phi and theta in x'' and y'' against psi = 0.

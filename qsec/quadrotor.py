@@ -183,3 +183,50 @@ def euler_maruyama_step(x, u, v, dw, quad: QuadrotorParams, h: float) -> np.ndar
     dw = np.asarray(dw, dtype=float)
     return (x + h * (drift(x, quad) + input_effect(x, u, quad) + v)
             + diffusion(x, quad) * dw[..., None])
+
+
+class FastEulerMaruyama:
+    """The step of :func:`euler_maruyama_step` with fewer numpy calls, for the simulator.
+
+    f(X) is split into its linear part (kinematics, damping), gravity and the three
+    gyroscopic products; g(X) U into the thrust direction and the constant torque
+    columns. Agrees with :func:`euler_maruyama_step` to rounding (tested).
+    """
+
+    def __init__(self, quad: QuadrotorParams, h: float):
+        self.quad, self.h = quad, h
+        m = quad.mass
+        jp, jt, js = quad.inertia
+        A = np.zeros((12, 12))
+        A[0, 1] = A[2, 3] = A[4, 5] = A[6, 7] = A[8, 9] = A[10, 11] = 1.0
+        A[1, 1], A[3, 3], A[5, 5] = [-c / m for c in quad.translational_damping]
+        A[7, 7] = -quad.rotational_damping[0] / jp
+        A[9, 9] = -quad.rotational_damping[1] / jt
+        A[11, 11] = -quad.rotational_damping[2] / js
+        self.I_hA_T = np.ascontiguousarray((np.eye(12) + h * A).T)
+        Bt = np.zeros((4, 12))
+        Bt[1, 7], Bt[2, 9], Bt[3, 11] = h / jp, h / jt, h / js
+        self.hBtorque_T = Bt
+        self.h_gravity = np.zeros(12)
+        self.h_gravity[5] = -h * quad.gravity
+        self.gyro = h * np.array([(jt - js) / jp, (js - jp) / jt, (jp - jt) / js])
+        self.wiener = np.zeros(12)
+        self.wiener[[1, 3, 5]] = quad.wiener_gain
+        self.h_over_m = h / m
+
+    def __call__(self, x, u, v, dw):
+        """X + h (f + g u + v) + sigma(X) dW for a batch x (R, 12), u (R, 4), v (12,), dw (R,)."""
+        ang = x[:, 6:11:2]
+        c, s = np.cos(ang), np.sin(ang)
+        cf, ct, cp = c[:, 0], c[:, 1], c[:, 2]
+        sf, st, sp = s[:, 0], s[:, 1], s[:, 2]
+        thrust = u[:, 0] * self.h_over_m
+        out = x @ self.I_hA_T + u @ self.hBtorque_T + self.h * v + self.h_gravity
+        cfst = cf * st
+        out[:, 1] += thrust * (cfst * cp + sf * sp)
+        out[:, 3] += thrust * (cfst * sp - sf * cp)
+        out[:, 5] += thrust * (cf * ct)
+        rates = x[:, 7:12:2]
+        out[:, 7:12:2] += self.gyro * rates[:, [1, 2, 0]] * rates[:, [2, 0, 1]]
+        out += x * self.wiener * dw[:, None]
+        return out

@@ -338,7 +338,7 @@ def _weights(setup: Setup, n: int, attack_states: bool):
 
 def simulate(setup: Setup, design: ObserverBasedDesign, runs: int = 1, seed: int = 0,
              realization: Realization | None = None, steps: int | None = None,
-             trajectories: bool | None = None, chunk: int = 250,
+             trajectories: bool | None = None, chunk: int = 100,
              divergence_bound=None) -> SimulationResult:
     """Simulate the networked closed loop (6), (32), (34) for ``runs`` Monte Carlo runs.
 
@@ -421,160 +421,151 @@ def _concat_realizations(parts):
 
 
 class _Engine:
-    """Precomputed operators of one (setup, design) pair; ``run`` simulates a chunk."""
+    """Precomputed operators of one (setup, design) pair; ``run`` simulates a chunk.
+
+    Per step the engine does about 40 small numpy calls: the observer update is one
+    blended operator on [X-hat, U - U0, Y_p - C-bar X-hat] and the controller one on
+    [X-hat, X_r]; errors and energies are computed after the loop, vectorized.
+    """
 
     def __init__(self, setup, design, models, signals, bound):
         self.setup, self.design, self.models = setup, design, models
         self.signals, self.bound = signals, bound
         n = models.n_states
         self.n = n
-        self.A = BlendedOperator(models.A)
-        self.B = BlendedOperator(models.B)
         C = models.C
         if np.any(C != C[0]):
             raise ValueError("augmented models: C-bar_i must not vary with i")
         self.C_T = np.ascontiguousarray(C[0].T)
-        self.L = BlendedOperator(design.L)
-        self.Ktot = BlendedOperator(design.K_total)
-        self.K2r = BlendedOperator(design.K2[:, :, :12])
+        M = max(models.A.shape[0], design.L.shape[0])
+        A = np.broadcast_to(models.A, (M,) + models.A.shape[1:])
+        B = np.broadcast_to(models.B, (M,) + models.B.shape[1:])
+        Lg = np.broadcast_to(design.L, (M,) + design.L.shape[1:])
+        self.observer = BlendedOperator(np.concatenate([A, B, Lg], axis=2))
+        Mk = design.K1.shape[0]
+        self.controller = BlendedOperator(np.concatenate(
+            [design.K_total, -design.K2[:, :, :12]], axis=2))
+        if M not in (1, fuzzy.N_RULES) or Mk not in (1, fuzzy.N_RULES):
+            raise ValueError(f"design: gains must be common (1) or per rule ({fuzzy.N_RULES})")
         self.u0 = quadrotor.hover_input(setup.quadrotor)
-        self.Ar_T = np.array(setup.reference.reference_model_matrix).T
-        self.Br_r = signals["r"] @ (np.eye(12) - np.array(setup.reference.reference_model_matrix)).T
         self.q1, self.q2 = _weights(setup, n, design.attack_states)
         self.lag = setup.lag
+        self.step = quadrotor.FastEulerMaruyama(setup.quadrotor, setup.h)
 
     def run(self, rz: Realization, trajectories: bool) -> dict:
         setup, n, h = self.setup, self.n, self.setup.h
-        quad = setup.quadrotor
         R, T = rz.runs, rz.steps
         sig = self.signals
-        dM1 = setup.network.downlink_delay_bounds[1]
-        dM2 = setup.network.uplink_delay_bounds[1]
-        L1, L2 = dM1 + 1, dM2 + 1
-        # time-major copies of the draws for contiguous per-step slices
-        noise = np.ascontiguousarray(rz.measurement_noise.transpose(1, 0, 2))
+        L1 = setup.network.downlink_delay_bounds[1] + 1
+        L2 = setup.network.uplink_delay_bounds[1] + 1
+        d = self.lag
+        # time-major draws for contiguous per-step slices
+        kk = np.arange(T)[:, None]
+        meas_offset = (rz.measurement_noise.transpose(1, 0, 2)
+                       + (sig["fs"] @ quadrotor.sensor_attack_matrix(setup.attacks).T)[:, None, :])
         dw = np.ascontiguousarray(rz.wiener.T)
         fa = attack_signals.actuator_attack(T, h, setup.attacks, rz.torque_attack_noise)  # (R,T,4)
         fa_t = np.ascontiguousarray(fa.transpose(1, 0, 2))
-        dl_on = rz.downlink.delayed.T
-        dl_src = rz.downlink.effective_delay().T
-        ul_on = rz.uplink.delayed.T
-        ul_src = rz.uplink.effective_delay().T
-        Dfs = sig["fs"] @ quadrotor.sensor_attack_matrix(setup.attacks).T     # (T, 6)
         v = sig["v"]
         xr = sig["xr"]
-        d = self.lag
-        att_true = None
-        if self.design.attack_states:
-            Fa = attack_signals.stack_lags(fa, d)                           # (R, T, 4(d+1))
-            Fs = attack_signals.stack_lags(sig["fs"], d)                    # (T, d+1)
-        else:
-            Fa = attack_signals.stack_lags(fa, d)
-            Fs = attack_signals.stack_lags(sig["fs"], d)
-        att_true = (Fa, Fs)
+        dl_on = rz.downlink.delayed.T[:, :, None]
+        ul_on = rz.uplink.delayed.T[:, :, None]
+        dl_slot = (kk - rz.downlink.effective_delay().T) % L1
+        ul_slot = (kk - rz.uplink.effective_delay().T) % L2
 
         x0, xhat0 = initial_states(setup, n)
-        x = np.repeat(x0[None], R, axis=0)
-        xhat = np.repeat(xhat0[None], R, axis=0)
+        X = np.empty((T + 1, R, 12))
+        XH = np.empty((T + 1, R, n))
+        U_s = np.empty((T, R, 4))
+        UP_s = np.empty((T, R, 4))
+        Y_s = np.empty((T, R, 6))
+        YP_s = np.empty((T, R, 6))
+        X[0] = x0
+        XH[0] = xhat0
         bufU = np.zeros((L1, R, 4))
         bufY = np.zeros((L2, R, 6))
         ar = np.arange(R)
         alive = np.ones(R, dtype=bool)
         div_step = np.full(R, -1, dtype=np.int64)
-        out_sq = {k: np.zeros((T + 1, R)) for k in ("tracking", "estimation", "attack", "werr")}
-        dist_e = np.zeros((T + 1, R))
-        ref_e = np.zeros((T + 1, R))
-        if trajectories:
-            X = np.empty((T + 1, R, 12))
-            XH = np.empty((T + 1, R, n))
-            U_s = np.empty((T, R, 4))
-            UP_s = np.empty((T, R, 4))
-            Y_s = np.empty((T, R, 6))
-            YP_s = np.empty((T, R, 6))
         prem = np.array(fuzzy.PREMISE_INDICES)
         pts = np.asarray(setup.fuzzy.premise_points)
-        lo, span = pts[:, 0], pts[:, 1] - pts[:, 0]
-        q1, q2 = self.q1, self.q2
+        lo, inv_span = pts[:, 0], 1.0 / (pts[:, 1] - pts[:, 0])
+        # column of [G^1 (5), G^2 (5)] used by premise q in rule i
+        table = fuzzy.rule_table()
+        pick = table * 5 + np.arange(5)[None, :]                    # (32, 5)
         out_idx = np.array(quadrotor.OUTPUT_INDICES)
         bound = self.bound
-        # extrapolation errors delta_a, delta_s for the disturbance energy (zero at the end)
-        cA = np.asarray(setup.attacks.actuator_coefficients)
-        cS = np.asarray(setup.attacks.sensor_coefficients)
-        fa_next = np.concatenate([fa[:, 1:], fa[:, -1:]], axis=1)
-        delta_a = fa_next - sum(cA[i] * Fa[:, :, 4 * i:4 * (i + 1)] for i in range(d + 1))
-        delta_a[:, -1] = 0.0
-        fs_next = np.concatenate([sig["fs"][1:], sig["fs"][-1:]])
-        delta_s = fs_next - sum(cS[i] * Fs[:, i:i + 1] for i in range(d + 1))
-        delta_s[-1] = 0.0
-        dist_energy = ((np.sum(v**2, axis=1) + np.sum(delta_s**2, axis=1))[:, None]
-                       + np.sum(noise**2, axis=2) + np.sum(delta_a**2, axis=2).T)      # (T, R)
-        ref_energy = np.sum(sig["r"]**2, axis=1)
-
-        def record_errors(k, x, xhat):
-            e_t = x - xr[k]
-            out_sq["tracking"][k] = np.einsum("ri,ri->r", e_t, e_t)
-            e_o = x - xhat[:, :12]
-            out_sq["estimation"][k] = np.einsum("ri,ri->r", e_o, e_o)
-            werr = np.einsum("ri,ri,i->r", e_o, e_o, q1[:12]) + np.einsum("ri,ri,i->r", e_t, e_t, q2)
-            if n > 12:
-                kk = min(k, T - 1)
-                true_att = np.concatenate([Fa[:, kk], np.broadcast_to(Fs[kk], (R, d + 1))], axis=1)
-                if k == T:
-                    true_att = np.concatenate([Fa_next_last, np.broadcast_to(Fs_next_last, (R, d + 1))],
-                                              axis=1)
-                e_a = true_att - xhat[:, 12:]
-                out_sq["attack"][k] = np.einsum("ri,ri->r", e_a, e_a)
-                werr = werr + np.einsum("ri,ri,i->r", e_a, e_a, q1[12:])
-            out_sq["werr"][k] = werr
-
-        # F(T) (one step past the last f) from the smoothed-model shift with f(T) = f(T-1)
-        Fa_next_last = np.concatenate([fa[:, -1], Fa[:, -1, :4 * d]], axis=1)
-        Fs_next_last = np.concatenate([sig["fs"][-1], Fs[-1, :d]])
-
+        u0 = self.u0
+        C_T = self.C_T
+        obs, ctrl, step = self.observer, self.controller, self.step
+        blended = obs.varying or ctrl.varying
+        w = None
         for k in range(T):
-            if trajectories:
-                X[k], XH[k] = x, xhat
-            record_errors(k, x, xhat)
-            g2 = np.clip((xhat[:, prem] - lo) / span, 0.0, 1.0)
-            g1 = 1.0 - g2
-            w = np.stack([g1[:, 0], g2[:, 0]], axis=1)
-            for q in range(1, 5):
-                w = (w[:, :, None] * np.stack([g1[:, q], g2[:, q]], axis=1)[:, None, :]).reshape(R, -1)
-            u_dev = self.Ktot.apply(w, xhat) - self.K2r.apply(w, xr[k])
-            U = self.u0 + u_dev
-            slot = k % L1
-            bufU[slot] = U
-            Up = np.where(dl_on[k][:, None], bufU[(k - dl_src[k]) % L1, ar], U)
-            Y = x[:, out_idx] + noise[k] + Dfs[k]
+            x, xhat = X[k], XH[k]
+            if blended:
+                g2 = np.clip((xhat[:, prem] - lo) * inv_span, 0.0, 1.0)
+                w = np.concatenate([1.0 - g2, g2], axis=1)[:, pick].prod(axis=2)
+            u_dev = ctrl.apply(w, np.concatenate([xhat, np.broadcast_to(xr[k], (R, 12))], axis=1))
+            U = u0 + u_dev
+            bufU[k % L1] = U
+            Up = np.where(dl_on[k], bufU[dl_slot[k], ar], U)
+            Y = x[:, out_idx] + meas_offset[k]
             bufY[k % L2] = Y
-            Yp = np.where(ul_on[k][:, None], bufY[(k - ul_src[k]) % L2, ar], Y)
-            if trajectories:
-                U_s[k], UP_s[k], Y_s[k], YP_s[k] = U, Up, Y, Yp
-            x_new = (x + h * (quadrotor.drift(x, quad) + quadrotor.input_effect(x, Up + fa_t[k], quad)
-                              + v[k]) + quadrotor.diffusion(x, quad) * dw[k][:, None])
-            innov = Yp - xhat @ self.C_T
-            xhat_new = self.A.apply(w, xhat) + self.B.apply(w, u_dev) + self.L.apply(w, innov)
-            bad = ~np.all(np.abs(x_new) <= bound, axis=1) | ~np.all(np.isfinite(xhat_new), axis=1)
+            Yp = np.where(ul_on[k], bufY[ul_slot[k], ar], Y)
+            U_s[k], UP_s[k], Y_s[k], YP_s[k] = U, Up, Y, Yp
+            x_new = step(x, Up + fa_t[k], v[k], dw[k])
+            xhat_new = obs.apply(w, np.concatenate([xhat, u_dev, Yp - xhat @ C_T], axis=1))
+            bad = ~(np.abs(x_new) <= bound).all(axis=1) | ~np.isfinite(xhat_new).all(axis=1)
             if bad.any():
                 newly = bad & alive
                 div_step[newly] = k + 1
                 alive &= ~bad
                 x_new[bad] = x[bad]
                 xhat_new[bad] = xhat[bad]
-            x, xhat = x_new, xhat_new
-        if trajectories:
-            X[T], XH[T] = x, xhat
-        record_errors(T, x, xhat)
+            X[k + 1], XH[k + 1] = x_new, xhat_new
+        return self._finish(X, XH, U_s, UP_s, Y_s, YP_s, fa, rz, alive, div_step, trajectories)
+
+    def _finish(self, X, XH, U_s, UP_s, Y_s, YP_s, fa, rz, alive, div_step, trajectories):
+        setup, n, d = self.setup, self.n, self.lag
+        sig = self.signals
+        T, R = U_s.shape[0], U_s.shape[1]
+        xr = sig["xr"]
+        e_t = X - xr[:, None, :]
+        e_o = X - XH[:, :, :12]
+        tracking = np.einsum("kri,kri->kr", e_t, e_t)
+        estimation = np.einsum("kri,kri->kr", e_o, e_o)
+        werr = (np.einsum("kri,kri,i->kr", e_o, e_o, self.q1[:12])
+                + np.einsum("kri,kri,i->kr", e_t, e_t, self.q2))
+        # true lagged attacks F_a(k), F_s(k), k = 0..T (f(T) := f(T-1) for the last sample)
+        fa_ext = np.concatenate([fa, fa[:, -1:]], axis=1)               # (R, T+1, 4)
+        fs_ext = np.concatenate([sig["fs"], sig["fs"][-1:]])             # (T+1, 1)
+        Fa = attack_signals.stack_lags(fa_ext, d)                        # (R, T+1, 4(d+1))
+        Fs = attack_signals.stack_lags(fs_ext, d)                        # (T+1, d+1)
+        if n > 12:
+            true_att = np.concatenate([Fa.transpose(1, 0, 2),
+                                       np.broadcast_to(Fs[:, None, :], (T + 1, R, d + 1))], axis=2)
+            e_a = true_att - XH[:, :, 12:]
+            attack = np.einsum("kri,kri->kr", e_a, e_a)
+            werr = werr + np.einsum("kri,kri,i->kr", e_a, e_a, self.q1[12:])
+        else:
+            attack = np.zeros((T + 1, R))
+        # disturbance energy |v|^2 + |n|^2 + |delta_a|^2 + |delta_s|^2 per step (zero at k = T)
+        cA = np.asarray(setup.attacks.actuator_coefficients)
+        cS = np.asarray(setup.attacks.sensor_coefficients)
+        delta_a = fa_ext[:, 1:] - sum(cA[i] * Fa[:, :-1, 4 * i:4 * (i + 1)] for i in range(d + 1))
+        delta_s = fs_ext[1:] - sum(cS[i] * Fs[:-1, i:i + 1] for i in range(d + 1))
+        delta_a[:, -1] = 0.0
+        delta_s[-1] = 0.0
+        dist = ((np.sum(sig["v"]**2, axis=1) + np.sum(delta_s**2, axis=1))[None, :]
+                + np.sum(rz.measurement_noise**2, axis=2) + np.sum(delta_a**2, axis=2))  # (R, T)
+        ref_e = np.append(np.sum(sig["r"]**2, axis=1), 0.0)
         dead = ~alive
         res = {
-            "diverged": dead,
-            "divergence_step": div_step,
-            "tracking_sq": out_sq["tracking"].T.copy(),
-            "estimation_sq": out_sq["estimation"].T.copy(),
-            "attack_sq": out_sq["attack"].T.copy(),
-            "weighted_error": out_sq["werr"].T.copy(),
-            "disturbance_energy": np.vstack([dist_energy, np.zeros((1, R))]).T.copy(),
-            "reference_energy": np.broadcast_to(np.append(ref_energy, 0.0), (R, T + 1)).copy(),
+            "diverged": dead, "divergence_step": div_step,
+            "tracking_sq": tracking.T.copy(), "estimation_sq": estimation.T.copy(),
+            "attack_sq": attack.T.copy(), "weighted_error": werr.T.copy(),
+            "disturbance_energy": np.hstack([dist, np.zeros((R, 1))]),
+            "reference_energy": np.broadcast_to(ref_e, (R, T + 1)).copy(),
             "x": None, "xhat": None, "u": None, "up": None, "y": None, "yp": None, "fa": None,
         }
         if trajectories:
@@ -582,14 +573,13 @@ class _Engine:
                        u=U_s.transpose(1, 0, 2).copy(), up=UP_s.transpose(1, 0, 2).copy(),
                        y=Y_s.transpose(1, 0, 2).copy(), yp=YP_s.transpose(1, 0, 2).copy(),
                        fa=fa.copy())
-        if dead.any():
-            for r in np.flatnonzero(dead):
-                s = div_step[r]
-                for key in ("tracking_sq", "estimation_sq", "attack_sq", "weighted_error"):
+        for r in np.flatnonzero(dead):
+            s = div_step[r]
+            for key in ("tracking_sq", "estimation_sq", "attack_sq", "weighted_error"):
+                res[key][r, s:] = np.nan
+            if trajectories:
+                for key in ("x", "xhat"):
                     res[key][r, s:] = np.nan
-                if trajectories:
-                    for key in ("x", "xhat"):
-                        res[key][r, s:] = np.nan
-                    for key in ("u", "up", "y", "yp"):
-                        res[key][r, s:] = np.nan
+                for key in ("u", "up", "y", "yp"):
+                    res[key][r, s:] = np.nan
         return res
