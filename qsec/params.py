@@ -140,10 +140,12 @@ class AttackParams:
     """Attack signals of Section V and their smoothed models, eqs. (7)-(10)."""
 
     actuator_coefficients: tuple = (0.9, 0.06, 0.03, 0.01)
-    """(a_0, ..., a_d) of (7)-(8). Section V prints them as a_1..a_4; with d = 3
-    they are a_0..a_3 of (7). They sum to 1 (Remark 5 (ii))."""
+    """Deviation (reading): (a_0, ..., a_d) of (7)-(8). Section V prints a_1..a_4 = 0.9, 0.06,
+    0.03, 0.01; with d = 3 they are a_0..a_3 of (7). They sum to 1 (Remark 5 (ii)); they
+    decrease, against Remark 5 (i)'s printed 'a_i >= a_(i-1)'. The first row of the printed
+    (8) ends in 0; we use a_d I as in (10)."""
     sensor_coefficients: tuple = (0.96, 0.02, 0.01, 0.01)
-    """(b_0, ..., b_d) of (9)-(10); printed as b_1..b_4 in Section V."""
+    """Deviation (reading): (b_0, ..., b_d) of (9)-(10); printed as b_1..b_4 in Section V."""
     allow_unnormalized: bool = False
     """Allow coefficients that do not sum to 1 (Remark 5 (ii) asks for sum = 1)."""
     sensor_attack_gain: tuple = (5.0, 5.0, 5.0, 0.5, 0.5, 0.5)
@@ -151,7 +153,7 @@ class AttackParams:
     thrust_attack_pulses: tuple = ((13.0, 18.0, 15.0), (30.0, 35.0, 22.5))
     """f_a,1: (t_start, t_end, value) with f_a,1 = value for t in (t_start, t_end], Section V."""
     torque_attack_std: tuple = (1e-4, 1e-4, 1e-5)
-    """Std of f_a,2, f_a,3, f_a,4. Section V prints 10^-3 N(0, 0.01) and 10^-4 N(0, 0.01):
+    """Deviation (reading): std of f_a,2, f_a,3, f_a,4. Section V prints 10^-3 N(0, 0.01) and 10^-4 N(0, 0.01):
     N(0, 0.01) has variance 0.01 (std 0.1), so the stds are 1e-4, 1e-4, 1e-5."""
     sensor_attack_frequency: float = 5.0
     """f_s = A sin(5 t) + offset, Section V."""
@@ -515,3 +517,41 @@ def paper_setup() -> Setup:
     (0.01, 3, 6000)
     """
     return Setup()
+
+
+def deviation_table():
+    """Every parameter documented as a deviation from (or reading of) the paper.
+
+    Parses the field docstrings of this module (the text after each field), so the
+    table cannot drift from the code.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns: group, field, value (in :func:`paper_setup`), note (the docstring).
+    """
+    import ast
+    import inspect
+    import sys
+
+    import pandas as pd
+    tree = ast.parse(inspect.getsource(sys.modules[__name__]))
+    setup = paper_setup()
+    group_of = {type(getattr(setup, f.name)).__name__: f.name for f in fields(setup)}
+    rows = []
+    for node in tree.body:
+        if not isinstance(node, ast.ClassDef) or node.name not in group_of:
+            continue
+        body = node.body
+        for a, b in zip(body, body[1:]):
+            if (isinstance(a, ast.AnnAssign) and isinstance(b, ast.Expr)
+                    and isinstance(b.value, ast.Constant) and isinstance(b.value.value, str)):
+                doc = " ".join(b.value.value.split())
+                if doc.startswith("Deviation"):
+                    name = a.target.id
+                    value = getattr(getattr(setup, group_of[node.name]), name)
+                    if isinstance(value, np.ndarray):
+                        value = "0.05 I_12" if np.allclose(value, 0.05 * np.eye(12)) else "matrix"
+                    rows.append({"group": group_of[node.name], "field": name,
+                                 "value": value, "note": doc})
+    return pd.DataFrame(rows)

@@ -167,8 +167,10 @@ def initial_states(setup: Setup, n_observer: int):
 class BlendedOperator:
     """y = sum_i w_i M_i x for a stack M (rules, p, q), batched over runs.
 
-    Only the entries that differ between rules are blended: M_i = mean + Delta_i with
-    Delta_i supported on a (rows x cols) sub-block; identical stacks cost one matmul.
+    Only the entries that differ between rules are blended: M_i = M_0 + Delta_i with
+    Delta_i supported on a (rows x cols) sub-block (entries equal across rules give exact
+    zeros, since Delta is taken against M_0, not a rounded mean; sum_i w_i = 1 is used);
+    identical stacks cost one matmul.
     """
 
     def __init__(self, stack):
@@ -176,8 +178,8 @@ class BlendedOperator:
         if S.ndim == 2:
             S = S[None]
         self.rules, self.p, self.q = S.shape
-        self.mean_T = np.ascontiguousarray(S.mean(axis=0).T)
-        delta = S - S.mean(axis=0)
+        self.mean_T = np.ascontiguousarray(S[0].T)
+        delta = S - S[0]
         nz = delta != 0
         self.rows = np.flatnonzero(nz.any(axis=(0, 2)))
         self.cols = np.flatnonzero(nz.any(axis=(0, 1)))
@@ -192,7 +194,7 @@ class BlendedOperator:
         y = x @ self.mean_T
         if self.varying:
             t = (x[:, self.cols] @ self.sub_T).reshape(x.shape[0], self.rules, self.nr)
-            y[:, self.rows] += np.einsum("rm,rmj->rj", w, t)
+            y[:, self.rows] += np.matmul(w[:, None, :], t)[:, 0]
         return y
 
 
