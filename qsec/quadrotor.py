@@ -208,7 +208,7 @@ class FastEulerMaruyama:
         Bt[1, 7], Bt[2, 9], Bt[3, 11] = h / jp, h / jt, h / js
         self.hBtorque_T = Bt
         self.h_gravity = np.zeros(12)
-        self.h_gravity[5] = -h * quad.gravity
+        self.h_gravity[5] = -h * quad.gravity       # folded into h v in step_scaled
         self.gyro = h * np.array([(jt - js) / jp, (js - jp) / jt, (jp - jt) / js])
         self.wiener = np.zeros(12)
         self.wiener[[1, 3, 5]] = quad.wiener_gain
@@ -216,17 +216,26 @@ class FastEulerMaruyama:
 
     def __call__(self, x, u, v, dw):
         """X + h (f + g u + v) + sigma(X) dW for a batch x (R, 12), u (R, 4), v (12,), dw (R,)."""
+        return self.step_scaled(x, u, self.h * np.asarray(v) + self.h_gravity, self.wiener_scale(dw))
+
+    def wiener_scale(self, dw):
+        """wiener_gain * dW as a column, (R, 1): precompute it for a whole realization."""
+        return (self.quad.wiener_gain * np.asarray(dw))[..., None]
+
+    def step_scaled(self, x, u, hv, gdw):
+        """The step with hv = h v + [0, .., -h g, .., 0] (12,) and wiener_gain dW (R, 1) precomputed."""
         ang = x[:, 6:11:2]
         c, s = np.cos(ang), np.sin(ang)
         cf, ct, cp = c[:, 0], c[:, 1], c[:, 2]
         sf, st, sp = s[:, 0], s[:, 1], s[:, 2]
         thrust = u[:, 0] * self.h_over_m
-        out = x @ self.I_hA_T + u @ self.hBtorque_T + self.h * v + self.h_gravity
-        cfst = cf * st
-        out[:, 1] += thrust * (cfst * cp + sf * sp)
-        out[:, 3] += thrust * (cfst * sp - sf * cp)
+        out = x @ self.I_hA_T + u @ self.hBtorque_T + hv
+        cfst_t = cf * st * thrust
+        sf_t = sf * thrust
+        out[:, 1] += cfst_t * cp + sf_t * sp
+        out[:, 3] += cfst_t * sp - sf_t * cp
         out[:, 5] += thrust * (cf * ct)
         rates = x[:, 7:12:2]
         out[:, 7:12:2] += self.gyro * rates[:, [1, 2, 0]] * rates[:, [2, 0, 1]]
-        out += x * self.wiener * dw[:, None]
+        out[:, 1:6:2] += x[:, 1:6:2] * gdw
         return out

@@ -443,10 +443,11 @@ class _Engine:
         A = np.broadcast_to(models.A, (M,) + models.A.shape[1:])
         B = np.broadcast_to(models.B, (M,) + models.B.shape[1:])
         Lg = np.broadcast_to(design.L, (M,) + design.L.shape[1:])
-        self.observer = BlendedOperator(np.concatenate([A, B, Lg], axis=2))
+        # A_i X-hat + B_i u + L_i (Y_p - C X-hat) = (A_i - L_i C) X-hat + B_i u + L_i Y_p
+        self.observer = BlendedOperator(np.concatenate([A - Lg @ C[0], B, Lg], axis=2))
         Mk = design.K1.shape[0]
-        self.controller = BlendedOperator(np.concatenate(
-            [design.K_total, -design.K2[:, :, :12]], axis=2))
+        self.controller = BlendedOperator(design.K_total)
+        self.reference_gain = BlendedOperator(-design.K2[:, :, :12])
         if M not in (1, fuzzy.N_RULES) or Mk not in (1, fuzzy.N_RULES):
             raise ValueError(f"design: gains must be common (1) or per rule ({fuzzy.N_RULES})")
         self.u0 = quadrotor.hover_input(setup.quadrotor)
@@ -468,7 +469,8 @@ class _Engine:
         dw = np.ascontiguousarray(rz.wiener.T)
         fa = attack_signals.actuator_attack(T, h, setup.attacks, rz.torque_attack_noise)  # (R,T,4)
         fa_t = np.ascontiguousarray(fa.transpose(1, 0, 2))
-        v = sig["v"]
+        hv = setup.h * sig["v"] + self.step.h_gravity          # h v(k) plus gravity h g
+        gdw = self.step.wiener_scale(dw)                          # (T, R, 1)
         xr = sig["xr"]
         dl_on = rz.downlink.delayed.T[:, :, None]
         ul_on = rz.uplink.delayed.T[:, :, None]
@@ -498,16 +500,21 @@ class _Engine:
         out_idx = np.array(quadrotor.OUTPUT_INDICES)
         bound = self.bound
         u0 = self.u0
-        C_T = self.C_T
         obs, ctrl, step = self.observer, self.controller, self.step
-        blended = obs.varying or ctrl.varying
+        ref_gain = self.reference_gain
+        blended = obs.varying or ctrl.varying or ref_gain.varying
+        if not ref_gain.varying:          # common K2: the reference feed-forward is precomputed
+            feedforward = xr[:T] @ ref_gain.mean_T
         w = None
         for k in range(T):
             x, xhat = X[k], XH[k]
             if blended:
                 g2 = np.clip((xhat[:, prem] - lo) * inv_span, 0.0, 1.0)
                 w = np.concatenate([1.0 - g2, g2], axis=1)[:, pick].prod(axis=2)
-            u_dev = ctrl.apply(w, np.concatenate([xhat, np.broadcast_to(xr[k], (R, 12))], axis=1))
+            if ref_gain.varying:
+                u_dev = ctrl.apply(w, xhat) + ref_gain.apply(w, np.broadcast_to(xr[k], (R, 12)))
+            else:
+                u_dev = ctrl.apply(w, xhat) + feedforward[k]
             U = u0 + u_dev
             bufU[k % L1] = U
             Up = np.where(dl_on[k], bufU[dl_slot[k], ar], U)
@@ -515,10 +522,11 @@ class _Engine:
             bufY[k % L2] = Y
             Yp = np.where(ul_on[k], bufY[ul_slot[k], ar], Y)
             U_s[k], UP_s[k], Y_s[k], YP_s[k] = U, Up, Y, Yp
-            x_new = step(x, Up + fa_t[k], v[k], dw[k])
-            xhat_new = obs.apply(w, np.concatenate([xhat, u_dev, Yp - xhat @ C_T], axis=1))
-            bad = ~(np.abs(x_new) <= bound).all(axis=1) | ~np.isfinite(xhat_new).all(axis=1)
-            if bad.any():
+            x_new = step.step_scaled(x, Up + fa_t[k], hv[k], gdw[k])
+            xhat_new = obs.apply(w, np.concatenate([xhat, u_dev, Yp], axis=1))
+            # a non-finite X-hat reaches X through U one step later, so checking X suffices
+            if not (np.abs(x_new) <= bound).all():
+                bad = ~(np.abs(x_new) <= bound).all(axis=1) | ~np.isfinite(xhat_new).all(axis=1)
                 newly = bad & alive
                 div_step[newly] = k + 1
                 alive &= ~bad
