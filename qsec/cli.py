@@ -1,4 +1,5 @@
-"""Command line: ``qsec reproduce``, ``qsec design``, ``qsec observability``, ``qsec simulate``.
+"""Command line: ``qsec reproduce``, ``qsec design``, ``qsec theorem3``, ``qsec observability``,
+``qsec simulate``.
 
 ``qsec reproduce`` regenerates every figure of the paper (Figs. 3-13) into
 ``paper_figures/`` from the stored designs in ``data/gains/``, with the numbers behind
@@ -59,6 +60,9 @@ def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == "design":
         return _design(argv[1:])
+    if argv and argv[0] == "theorem3":
+        from .theorem3 import main as theorem3_main
+        return int(theorem3_main(argv[1:]) or 0)
     parser = argparse.ArgumentParser(prog="qsec", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -72,6 +76,7 @@ def main(argv=None) -> int:
                    help="run the design (minutes) instead of loading data/gains")
     p.set_defaults(func=_reproduce)
     sub.add_parser("design", help="design and certify the gains (see qsec design --help)")
+    sub.add_parser("theorem3", help="solve Theorem 3 as printed with SCS, M = 1 (see qsec theorem3 --help)")
     p = sub.add_parser("observability", help="Theorem 2 conditions and PBH test, all 32 rules")
     p.set_defaults(func=_observability)
     p = sub.add_parser("simulate", help="Monte Carlo of the stand-in design")
