@@ -474,6 +474,8 @@ class _Engine:
         xr = sig["xr"]
         dl_on = rz.downlink.delayed.T[:, :, None]
         ul_on = rz.uplink.delayed.T[:, :, None]
+        dl_any = rz.downlink.delayed.any(axis=0)       # steps at which some run is delayed
+        ul_any = rz.uplink.delayed.any(axis=0)
         dl_slot = (kk - rz.downlink.effective_delay().T) % L1
         ul_slot = (kk - rz.uplink.effective_delay().T) % L2
 
@@ -517,10 +519,10 @@ class _Engine:
                 u_dev = ctrl.apply(w, xhat) + feedforward[k]
             U = u0 + u_dev
             bufU[k % L1] = U
-            Up = np.where(dl_on[k], bufU[dl_slot[k], ar], U)
+            Up = np.where(dl_on[k], bufU[dl_slot[k], ar], U) if dl_any[k] else U
             Y = x[:, out_idx] + meas_offset[k]
             bufY[k % L2] = Y
-            Yp = np.where(ul_on[k], bufY[ul_slot[k], ar], Y)
+            Yp = np.where(ul_on[k], bufY[ul_slot[k], ar], Y) if ul_any[k] else Y
             U_s[k], UP_s[k], Y_s[k], YP_s[k] = U, Up, Y, Yp
             x_new = step.step_scaled(x, Up + fa_t[k], hv[k], gdw[k])
             xhat_new = obs.apply(w, np.concatenate([xhat, u_dev, Yp], axis=1))
