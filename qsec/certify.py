@@ -1,0 +1,1062 @@
+"""Mean-square H-infinity certificate of the networked observer-based loop (ours, not the paper's).
+
+What is certified
+-----------------
+For fixed common gains (K1, K2, L) and one local model (A-bar_i, B-bar_i) at a time (the
+"vertex" i; plant and observer use the same rule), the linear closed loop of the simulator
+(see :mod:`qsec.simulate`: controller (34), downlink (5), sensor and uplink (4), plant (6)
+linearized, observer (32), reference model (13)) is written in coordinates that exclude the
+attack models' marginal modes (eigenvalue 1 of A_fa, A_fs, Remark 5 (ii): sum a_i = sum b_i
+= 1)::
+
+    xi = [x, X_r, e, Da, Ds, u~(k-1..k-d1M), y~(k-1..k-d2M)]
+
+* x: plant state (12), X_r: reference-model state (12);
+* e = X-bar - X-hat: estimation error of the augmented state (n-bar);
+* Da = [f_a(k) - f_a(k-1), ..., f_a(k-m+1) - f_a(k-m)], Ds likewise for f_s (attack
+  increments; m = max(d, d_1M, d_2M, 1)). With sum a_i = 1 they obey the stable recursion
+  Df(k+1) = -sum_j (sum_{i>j} a_i) Df(k-j) + delta(k);
+* u~(k) = u(k) + f_a(k): the controller output without the level of the actuator attack
+  (the cancellation -f-hat_a in (33) leaves u~ a function of xi only; this needs the attack
+  columns of K-bar = K1 + K2 to sum to -I on f_a's lags and to 0 on f_s's lags);
+* y~(k) = C x(k) + n(k): the measurement without the sensor attack's level.
+
+The disturbance is w = [v (12), n (6), delta_a (4), delta_s (1), r (12)] (35 entries) for the
+security design; for the conventional design (no attack states, no cancellation) the attacks
+themselves are disturbances, w = [v, n, f_a (4), f_s (1), r]. The performance output is
+z = [Q1^{1/2} e; Q2^{1/2} (x - X_r)] with Q1, Q2 of :func:`qsec.simulate._weights`.
+
+With i.i.d. delay modes theta = (tau_1, tau_2) of probabilities p_theta (delay 0 with
+probability 1 - delta-bar + delta-bar/(d_M - d_m + 1), each delay in [d_m, d_M] with
+delta-bar/(d_M - d_m + 1); likewise for beta-bar), the lifted loop is the Markov-jump-free
+stochastic system::
+
+    xi(k+1) = A_theta xi + B_theta w + W xi dW(k),    E dW^2 = h,    z = C_z xi.
+
+The certificate is a P > 0 and rho with, at every vertex i,
+
+    Phi_i(P, rho) = sum_theta p_theta [A_theta B_theta]^T P [A_theta B_theta]
+                    + diag(h W^T P W + C_z^T C_z - P, -rho I)  <=  -margin I,        (MS-BRL)
+
+which gives mean-square stability and E sum_k |z(k)|^2 <= rho sum_k |w(k)|^2 from
+xi(0) = 0 (V = xi^T P xi, E[V(k+1) - V(k)] + |z|^2 - rho |w|^2 <= 0). It is the mean-square
+analogue of the paper's (14)/(18). Since E[A_theta^T P A_theta] is linear in P, there is no
+Schur copy per delay mode.
+
+Computation
+-----------
+* :func:`vertex_optimum`: the smallest rho of one vertex, by policy iteration on the
+  stochastic H-infinity Riccati equation (each step one stochastic Lyapunov equation, solved
+  by a fixed point around the mean mode) and bisection.
+* :func:`common_certificate`: one P for all vertices from one *robust* Riccati equation:
+  the vertex spread A_theta^i - A_theta^c = U Delta V^T is an extra, norm-bounded input per
+  delay mode (S-procedure with multiplier lambda), so its stabilizing solution satisfies
+  (MS-BRL) at every vertex.
+* :func:`check_certificate`: the independent judge: assembles Phi_i at the returned P and rho
+  and takes its largest eigenvalue (and a Cholesky factorization of -Phi_i), at every vertex.
+
+This module never imports cvxpy or an SDP solver.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg as sla
+
+from .augmented import AugmentedModels, augmented_models
+from .gains import ObserverBasedDesign
+from .params import Setup
+
+__all__ = ["delay_modes", "LiftedLoop", "lifted_loop", "simulate_lifted", "simulate_direct",
+           "vertex_matrix", "check_certificate", "CertificateCheck", "stochastic_lyapunov",
+           "riccati_policy_iteration", "vertex_optimum", "mean_system_hinf", "common_certificate",
+           "CommonCertificate", "INPUT_NAMES_SECURITY", "INPUT_NAMES_CONVENTIONAL"]
+
+INPUT_NAMES_SECURITY = (tuple(f"v{i}" for i in range(12)) + tuple(f"n{i}" for i in range(6))
+                        + tuple(f"delta_a{i + 1}" for i in range(4)) + ("delta_s",)
+                        + tuple(f"r{i}" for i in range(12)))
+INPUT_NAMES_CONVENTIONAL = (tuple(f"v{i}" for i in range(12)) + tuple(f"n{i}" for i in range(6))
+                            + tuple(f"f_a{i + 1}" for i in range(4)) + ("f_s",)
+                            + tuple(f"r{i}" for i in range(12)))
+CHANNELS = {"v": slice(0, 12), "n": slice(12, 18), "attack": slice(18, 23), "r": slice(23, 35)}
+
+
+def delay_modes(setup: Setup):
+    """The i.i.d. delay modes theta = (tau_1, tau_2) of eqs. (4)-(5) and their probabilities.
+
+    Returns
+    -------
+    list of (tau_1, tau_2, probability)
+        Probabilities sum to 1; modes of probability 0 are dropped.
+    """
+    net = setup.network
+
+    def channel(p, bounds):
+        lo, hi = bounds
+        out = {}
+        for tau in range(lo, hi + 1):
+            out[tau] = out.get(tau, 0.0) + p / (hi - lo + 1)
+        out[0] = out.get(0, 0.0) + (1.0 - p)
+        return {t: q for t, q in out.items() if q > 0}
+
+    d1 = channel(net.downlink_delay_probability, net.downlink_delay_bounds)
+    d2 = channel(net.uplink_delay_probability, net.uplink_delay_bounds)
+    return [(t1, t2, q1 * q2) for t1, q1 in sorted(d1.items()) for t2, q2 in sorted(d2.items())]
+
+
+@dataclass(frozen=True, eq=False)
+class LiftedLoop:
+    """The lifted linear closed loop at a set of vertices.
+
+    Attributes
+    ----------
+    A : ndarray (V, T, N, N)
+        A_theta at each vertex (V) and delay mode (T).
+    B : ndarray (V, T, N, nw)
+        B_theta at each vertex (it varies only through B-bar_i f_a in the conventional loop).
+    W : ndarray (N, N)
+        Wiener term: xi(k+1) gets W xi dW, E dW^2 = h.
+    Cz : ndarray (nz, N)
+        Performance output z = C_z xi.
+    probabilities : ndarray (T,)
+    modes : list of (tau_1, tau_2)
+    vertices : ndarray (V,)
+        Rule indices of the vertices.
+    h : float
+    slices : dict
+        Index ranges of the blocks of xi.
+    input_names : tuple
+    attack_states : bool
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    W: np.ndarray
+    Cz: np.ndarray
+    probabilities: np.ndarray
+    modes: list
+    vertices: np.ndarray
+    h: float
+    slices: dict
+    input_names: tuple
+    attack_states: bool
+
+    @property
+    def n_states(self) -> int:
+        return self.A.shape[-1]
+
+    @property
+    def n_inputs(self) -> int:
+        return self.B.shape[-1]
+
+    @property
+    def n_outputs(self) -> int:
+        return self.Cz.shape[0]
+
+    @property
+    def n_vertices(self) -> int:
+        return self.A.shape[0]
+
+    def mean_A(self, v: int) -> np.ndarray:
+        return np.einsum("t,tij->ij", self.probabilities, self.A[v])
+
+    def mean_B(self, v: int) -> np.ndarray:
+        return np.einsum("t,tij->ij", self.probabilities, self.B[v])
+
+    def size(self) -> dict:
+        """Problem size: states, inputs, outputs, delay modes, vertices, LMI side, variables."""
+        N = self.n_states
+        return {"states": N, "inputs": self.n_inputs, "outputs": self.n_outputs,
+                "delay_modes": len(self.modes), "vertices": self.n_vertices,
+                "lmi_side": N + self.n_inputs, "P_variables": N * (N + 1) // 2}
+
+
+def _common(design: ObserverBasedDesign, name):
+    arr = getattr(design, name)
+    if arr.shape[0] != 1:
+        raise ValueError(f"design.{name}: the certificate is written for common gains (M = 1), "
+                         f"got {arr.shape[0]} rules")
+    return arr[0]
+
+
+def lifted_loop(setup: Setup, design: ObserverBasedDesign, models: AugmentedModels | None = None,
+                vertices=None) -> LiftedLoop:
+    """Assemble the lifted loop (module docstring) for common gains at the given vertices.
+
+    Parameters
+    ----------
+    setup : Setup
+    design : ObserverBasedDesign
+        Common gains (M = 1). With attack states, the attack columns of K-bar = K1 + K2
+        must sum to -I over the lags of f_a and to 0 over the lags of f_s (the level of the
+        actuator attack is cancelled, the sensor attack's level is not fed back).
+    models : AugmentedModels, optional
+        Default ``augmented_models(setup, design.attack_states, 'fuzzy')``.
+    vertices : sequence of int, optional
+        Rules to assemble; default all.
+
+    Returns
+    -------
+    LiftedLoop
+
+    Raises
+    ------
+    ValueError
+        Per-rule gains, a lag mismatch, or attack columns that do not cancel the level.
+    """
+    if models is None:
+        models = augmented_models(setup, attack_states=design.attack_states, rules="fuzzy")
+    if models.attack_states != design.attack_states:
+        raise ValueError("models.attack_states: must match design.attack_states")
+    if design.attack_states and design.lag != setup.lag:
+        raise ValueError(f"design.lag: design has d = {design.lag}, setup has d = {setup.lag}")
+    if design.n_states != models.n_states:
+        raise ValueError(f"design.L: n = {design.n_states} does not match the models' "
+                         f"{models.n_states}")
+    Kbar = _common(design, "K1") + _common(design, "K2")
+    K2 = _common(design, "K2")
+    Lg = _common(design, "L")
+    vertices = np.arange(models.n_rules) if vertices is None else np.asarray(vertices, dtype=int)
+    if vertices.size == 0 or vertices.min() < 0 or vertices.max() >= models.n_rules:
+        raise ValueError(f"vertices: rule indices must lie in [0, {models.n_rules})")
+    h = setup.h
+    d = setup.lag
+    dM1 = setup.network.downlink_delay_bounds[1]
+    dM2 = setup.network.uplink_delay_bounds[1]
+    sec = design.attack_states
+    nb = models.n_states
+    m = max(d, dM1, dM2, 1) if sec else 0
+    sizes = [("x", 12), ("xr", 12), ("e", nb), ("Da", 4 * m), ("Ds", m),
+             ("bu", 4 * dM1), ("by", 6 * dM2)]
+    sl, o = {}, 0
+    for name, s in sizes:
+        sl[name] = slice(o, o + s)
+        o += s
+    N = o
+    nw = 35
+    wv, wn, wa, ws, wr = slice(0, 12), slice(12, 18), slice(18, 22), slice(22, 23), slice(23, 35)
+    Cmat = models.C[0][:, :12]
+    Dmat = models.C[0][:, models.sensor_attack][:, :1] if sec else None
+    Ar = np.array(setup.reference.reference_model_matrix)
+    q1, q2 = _weights(setup, nb)
+
+    def idx(name, j, width):
+        s = sl[name]
+        return slice(s.start + j * width, s.start + (j + 1) * width)
+
+    # u~(k) = Ku xi : controller output without the level of f_a
+    Ku = np.zeros((4, N))
+    Kx = Kbar[:, :12]
+    Ku[:, sl["x"]] = Kx
+    Ku[:, sl["xr"]] = -K2[:, :12]
+    Ku[:, sl["e"]] = -Kbar
+    if sec:
+        na = 4 * (d + 1)
+        KFa = Kbar[:, 12:12 + na]
+        KFs = Kbar[:, 12 + na:]
+        lev_a = sum(KFa[:, 4 * l:4 * (l + 1)] for l in range(d + 1))
+        lev_s = KFs.sum(axis=1)
+        if not np.allclose(lev_a, -np.eye(4), atol=1e-9):
+            raise ValueError("design.K1: the actuator-attack columns of K1 + K2 must sum to -I over "
+                             "the lags (cancellation of f-hat_a, form (33)); got sum "
+                             f"{np.round(lev_a, 6).tolist()}")
+        if not np.allclose(lev_s, 0.0, atol=1e-9):
+            raise ValueError("design.K1: the sensor-attack columns of K1 + K2 must sum to 0 over the "
+                             "lags (the level of f_s is not fed back)")
+        # F_a lag l = f(k) - sum_{j<l} Da_j
+        for l in range(d + 1):
+            for j in range(l):
+                Ku[:, idx("Da", j, 4)] -= KFa[:, 4 * l:4 * (l + 1)]
+                Ku[:, idx("Ds", j, 1)] -= KFs[:, l:l + 1]
+    # u~(k - tau) as a map from xi
+    def u_delayed(tau):
+        if tau == 0:
+            return Ku
+        M = np.zeros((4, N))
+        M[:, idx("bu", tau - 1, 4)] = np.eye(4)
+        return M
+
+    def y_delayed(tau):
+        """y~(k - tau) - y~(k) as maps (xi part, w part)."""
+        Mx = np.zeros((6, N))
+        Mw = np.zeros((6, nw))
+        if tau == 0:
+            return Mx, Mw
+        Mx[:, idx("by", tau - 1, 6)] = np.eye(6)
+        Mx[:, sl["x"]] -= Cmat
+        Mw[:, wn] -= np.eye(6)
+        if not sec:
+            Mw[:, ws] -= np.asarray(_sensor_matrix(setup))
+        return Mx, Mw
+
+    def sum_incr(name, tau, width):
+        M = np.zeros((width, N))
+        for j in range(tau):
+            M[:, idx(name, j, width)] += np.eye(width)
+        return M
+
+    modes = delay_modes(setup)
+    T = len(modes)
+    V = vertices.size
+    Aout = np.zeros((V, T, N, N))
+    Bout = np.zeros((V, T, N, nw))
+    probs = np.array([p for _, _, p in modes])
+    # attack-increment recursion coefficients
+    cA = np.asarray(setup.attacks.actuator_coefficients)
+    cS = np.asarray(setup.attacks.sensor_coefficients)
+    for t, (t1, t2, _) in enumerate(modes):
+        B = np.zeros((N, nw))
+        # plant input s(k) = u_p + f_a = u~(k - tau1) + sum_{j<tau1} Da_j   (security)
+        #               s(k) = u(k - tau1) + f_a(k)                         (conventional)
+        S_x = u_delayed(t1).copy()
+        S_w = np.zeros((4, nw))
+        if sec:
+            S_x += sum_incr("Da", t1, 4)
+        else:
+            S_w[:, wa] = np.eye(4)
+        # u_p - u
+        D_x = u_delayed(t1) - Ku
+        D_w = np.zeros((4, nw))
+        if sec:
+            D_x += sum_incr("Da", t1, 4)
+        # innovation y_p - C-bar X-hat = y~(k-tau2) - y~(k) + D(f_s(k-tau2) - f_s(k)) + C-bar e + n
+        Yx, Yw = y_delayed(t2)
+        I_x = Yx.copy()
+        I_w = Yw.copy()
+        I_x[:, sl["e"]] += models.C[0]
+        I_w[:, wn] += np.eye(6)
+        if sec:
+            I_x -= Dmat @ sum_incr("Ds", t2, 1)
+        else:
+            Dc = np.asarray(_sensor_matrix(setup))
+            # conventional: y~ includes D f_s (f_s is an input), innovation gets D f_s(k)
+            I_w[:, ws] += Dc
+        B[sl["xr"], wr] = np.eye(12) - Ar
+        if sec:
+            # attack increments
+            B[idx("Da", 0, 4), wa] = np.eye(4)
+            B[idx("Ds", 0, 1), ws] = 1.0
+        # buffers: u~(k) and y~(k) = C x + n (+ D f_s for the conventional loop)
+        if dM2 > 0:
+            B[idx("by", 0, 6), wn] = np.eye(6)
+            if not sec:
+                B[idx("by", 0, 6), ws] = np.asarray(_sensor_matrix(setup))
+        for v_i, rule in enumerate(vertices):
+            Ad = models.A[rule][:12, :12]
+            Bd = models.B[rule][:12]
+            Ab = models.A[rule]
+            Bb = models.B[rule]
+            A = np.zeros((N, N))
+            Bv = B.copy()
+            A[sl["x"], sl["x"]] += Ad
+            A[sl["x"]] += Bd @ S_x
+            Bv[sl["x"]] += Bd @ S_w
+            Bv[sl["x"], wv] += h * np.eye(12)
+            A[sl["xr"], sl["xr"]] = Ar
+            # e(k+1) = A-bar e + B-bar (u_p - u) + G-bar w - L innov   (+ B f_a for conventional)
+            A[sl["e"], sl["e"]] += Ab
+            A[sl["e"]] += Bb @ D_x - Lg @ I_x
+            Bv[sl["e"]] += Bb @ D_w - Lg @ I_w
+            Bv[sl["e"], wv] += models.G[:, wv]
+            if sec:
+                Bv[sl["e"], wa] += models.G[:, wa]
+                Bv[sl["e"], ws] += models.G[:, ws]
+            else:
+                Bv[sl["e"], wa] += Bb
+            if sec:
+                for j in range(m):
+                    if j < d:
+                        A[idx("Da", 0, 4), idx("Da", j, 4)] = -cA[j + 1:].sum() * np.eye(4)
+                        A[idx("Ds", 0, 1), idx("Ds", j, 1)] = -cS[j + 1:].sum()
+                for j in range(1, m):
+                    A[idx("Da", j, 4), idx("Da", j - 1, 4)] = np.eye(4)
+                    A[idx("Ds", j, 1), idx("Ds", j - 1, 1)] = 1.0
+            if dM1 > 0:
+                A[idx("bu", 0, 4)] = Ku
+                for j in range(1, dM1):
+                    A[idx("bu", j, 4), idx("bu", j - 1, 4)] = np.eye(4)
+            if dM2 > 0:
+                A[idx("by", 0, 6), sl["x"]] = Cmat
+                for j in range(1, dM2):
+                    A[idx("by", j, 6), idx("by", j - 1, 6)] = np.eye(6)
+            Aout[v_i, t] = A
+            Bout[v_i, t] = Bv
+    Wm = np.zeros((N, N))
+    E = models.E[:12, :12]
+    Wm[sl["x"], sl["x"]] = E
+    Wm[sl["e"].start:sl["e"].start + 12, sl["x"]] = E
+    Cz = np.zeros((nb + 12, N))
+    Cz[:nb, sl["e"]] = np.diag(np.sqrt(q1))
+    Cz[nb:, sl["x"]] = np.diag(np.sqrt(q2))
+    Cz[nb:, sl["xr"]] = -np.diag(np.sqrt(q2))
+    names = INPUT_NAMES_SECURITY if sec else INPUT_NAMES_CONVENTIONAL
+    return LiftedLoop(A=Aout, B=Bout, W=Wm, Cz=Cz, probabilities=probs,
+                      modes=[(a, b) for a, b, _ in modes], vertices=vertices, h=h, slices=sl,
+                      input_names=names, attack_states=sec)
+
+
+def _sensor_matrix(setup):
+    from .quadrotor import sensor_attack_matrix
+    return sensor_attack_matrix(setup.attacks)
+
+
+def _weights(setup: Setup, nb: int):
+    """Q1 (n-bar) and Q2 (12) diagonals, as in :func:`qsec.simulate._weights`."""
+    w = setup.weights
+    q1 = np.zeros(nb)
+    q1[:12] = w.estimation_weights
+    q1[12:] = w.attack_estimation_weight
+    return q1, np.array(w.tracking_weights)
+
+
+# ----------------------------------------------------------------------------- simulation
+
+def simulate_lifted(loop: LiftedLoop, vertex: int, w, modes, dW):
+    """Simulate the lifted loop from xi(0) = 0: returns z (steps, nz) and xi (steps+1, N)."""
+    steps = w.shape[0]
+    xi = np.zeros((steps + 1, loop.n_states))
+    for k in range(steps):
+        t = modes[k]
+        xi[k + 1] = loop.A[vertex, t] @ xi[k] + loop.B[vertex, t] @ w[k] + loop.W @ xi[k] * dW[k]
+    return xi @ loop.Cz.T, xi
+
+
+def simulate_direct(setup: Setup, design: ObserverBasedDesign, models: AugmentedModels, rule: int,
+                    w, taus, dW):
+    """Direct linear simulation of the delayed, attacked loop in the original coordinates.
+
+    X-bar(k+1) = A-bar X-bar + B-bar u_p + G-bar v-bar + E-bar X-bar dW (attack states driven
+    by delta_a, delta_s) -- or, for the conventional design, x(k+1) = A x + B (u_p + f_a) + h v
+    and y = C x + n + D f_s -- with u = K-bar X-hat - K2 X_r, u_p = u(k - tau_1),
+    y_p = y(k - tau_2) (zero history), observer (32), reference model (13). All from zero.
+
+    Parameters
+    ----------
+    w : ndarray (steps, 35)
+        Disturbance in the loop's input order.
+    taus : ndarray (steps, 2) of int
+        (tau_1, tau_2) per step.
+    dW : ndarray (steps,)
+
+    Returns
+    -------
+    z : ndarray (steps + 1, nz)
+    """
+    Kbar = design.K_total[0]
+    K2 = design.K2[0]
+    L = design.L[0]
+    A, B, C, G, E = models.A[rule], models.B[rule], models.C[rule], models.G, models.E
+    Ar = np.array(setup.reference.reference_model_matrix)
+    sec = design.attack_states
+    nb = models.n_states
+    q1, q2 = _weights(setup, nb)
+    steps = w.shape[0]
+    Dm = _sensor_matrix(setup)
+    if sec:
+        X = np.zeros(nb)
+    else:
+        X = np.zeros(12)
+    Xh = np.zeros(nb)
+    xr = np.zeros(12)
+    hist_u, hist_y = [], []
+    zs = []
+    for k in range(steps):
+        wk = w[k]
+        v, n, fa_or_da, fs_or_ds, r = wk[:12], wk[12:18], wk[18:22], wk[22:23], wk[23:]
+        e = X - Xh if sec else X[:12] - Xh
+        zs.append(np.concatenate([np.sqrt(q1) * e, np.sqrt(q2) * (X[:12] - xr)]))
+        u = Kbar @ Xh - K2[:, :12] @ xr
+        hist_u.append(u)
+        t1, t2 = taus[k]
+        up = hist_u[k - t1] if k - t1 >= 0 else np.zeros(4)
+        if sec:
+            y = C @ X + n
+        else:
+            y = C @ X + n + Dm @ fs_or_ds
+        hist_y.append(y)
+        yp = hist_y[k - t2] if k - t2 >= 0 else np.zeros(6)
+        if sec:
+            vbar = np.concatenate([v, n, fa_or_da, fs_or_ds])
+            Xn = A @ X + B @ up + G @ vbar + (E @ X) * dW[k]
+        else:
+            Xn = A @ X + B @ (up + fa_or_da) + setup.h * v + (E @ X) * dW[k]
+        Xhn = A @ Xh + B @ u + L @ (yp - C @ Xh)
+        xr = Ar @ xr + (np.eye(12) - Ar) @ r
+        X, Xh = Xn, Xhn
+    e = X - Xh if sec else X[:12] - Xh
+    zs.append(np.concatenate([np.sqrt(q1) * e, np.sqrt(q2) * (X[:12] - xr)]))
+    return np.array(zs)
+
+
+# ----------------------------------------------------------------------------- the LMI
+
+def vertex_matrix(loop: LiftedLoop, v: int, P, rho: float) -> np.ndarray:
+    """Phi_v(P, rho) of (MS-BRL), side N + nw, assembled explicitly."""
+    P = np.asarray(P, dtype=float)
+    N, nw = loop.n_states, loop.n_inputs
+    Phi = np.zeros((N + nw, N + nw))
+    for t, p in enumerate(loop.probabilities):
+        AB = np.hstack([loop.A[v, t], loop.B[v, t]])
+        Phi += p * AB.T @ P @ AB
+    Phi[:N, :N] += loop.h * loop.W.T @ P @ loop.W + loop.Cz.T @ loop.Cz - P
+    Phi[N:, N:] -= rho * np.eye(nw)
+    return 0.5 * (Phi + Phi.T)
+
+
+@dataclass
+class CertificateCheck:
+    """Result of the independent eigenvalue re-check of (MS-BRL) at every vertex.
+
+    Attributes
+    ----------
+    max_eigenvalues : ndarray (V,)
+        Largest eigenvalue of Phi_v at the given P, rho.
+    relative : ndarray (V,)
+        The same divided by max(||P||_2, rho).
+    cholesky_ok : ndarray of bool (V,)
+        Whether -Phi_v - margin I has a Cholesky factor.
+    min_eig_P : float
+    margin : float
+        Required margin: passed iff max_eigenvalues <= -margin everywhere and P > 0.
+    passed : bool
+    """
+
+    max_eigenvalues: np.ndarray
+    relative: np.ndarray
+    cholesky_ok: np.ndarray
+    min_eig_P: float
+    margin: float
+    passed: bool
+    rho: float
+
+    def worst(self) -> float:
+        return float(np.max(self.max_eigenvalues))
+
+
+def check_certificate(loop: LiftedLoop, P, rho: float, margin: float = 0.0) -> CertificateCheck:
+    """Independent judge: max eigenvalue of every vertex matrix Phi_v(P, rho) <= -margin.
+
+    Parameters
+    ----------
+    loop : LiftedLoop
+    P : ndarray (N, N)
+    rho : float
+    margin : float
+        Absolute margin demanded of the eigenvalues (>= 0).
+
+    Returns
+    -------
+    CertificateCheck
+    """
+    P = np.asarray(P, dtype=float)
+    if P.shape != (loop.n_states, loop.n_states):
+        raise ValueError(f"P: must be {loop.n_states}x{loop.n_states}, got {P.shape}")
+    if not np.all(np.isfinite(P)):
+        raise ValueError("P: must be finite")
+    P = 0.5 * (P + P.T)
+    eP = np.linalg.eigvalsh(P)
+    scale = max(eP[-1], rho)
+    lam = np.empty(loop.n_vertices)
+    chol = np.zeros(loop.n_vertices, dtype=bool)
+    for v in range(loop.n_vertices):
+        Phi = vertex_matrix(loop, v, P, rho)
+        lam[v] = np.linalg.eigvalsh(Phi)[-1]
+        try:
+            np.linalg.cholesky(-Phi - margin * np.eye(Phi.shape[0]))
+            chol[v] = True
+        except np.linalg.LinAlgError:
+            chol[v] = False
+    passed = bool(eP[0] > 0 and np.all(lam <= -margin) and np.all(chol))
+    return CertificateCheck(max_eigenvalues=lam, relative=lam / scale, cholesky_ok=chol,
+                            min_eig_P=float(eP[0]), margin=float(margin), passed=passed,
+                            rho=float(rho))
+
+
+# ----------------------------------------------------------------------------- Riccati
+
+class _Stein:
+    """X = a X a^T + q for a fixed Schur-stable a: bilinear map to a continuous Lyapunov
+    equation, one real Schur factorization, then LAPACK ``trsyl`` per right-hand side."""
+
+    def __init__(self, a):
+        n = a.shape[0]
+        I = np.eye(n)
+        self.Ainv = np.linalg.inv(a + I)
+        Ac = (a - I) @ self.Ainv
+        self.T, self.Z = sla.schur(Ac, output="real")
+
+    def __call__(self, q):
+        from scipy.linalg import lapack
+        Qc = -2.0 * self.Ainv @ q @ self.Ainv.T
+        F = self.Z.T @ Qc @ self.Z
+        Y, scale, info = lapack.dtrsyl(self.T, self.T, F, trana="N", tranb="T", isgn=1)
+        if info < 0:
+            raise np.linalg.LinAlgError("trsyl failed")
+        X = self.Z @ (Y / scale) @ self.Z.T
+        return 0.5 * (X + X.T)
+
+
+def stochastic_lyapunov(As, probs, Q, Ws=(), tol=1e-13, max_iter=2000):
+    """Solve P = sum_t p_t A_t^T P A_t + sum_W W^T P W + Q (mean-square stable modes).
+
+    Fixed point around the mean mode: P_{j+1} = Stein(A-mean, Q + sum_t p_t D_t^T P_j D_t
+    + sum W^T P_j W), D_t = A_t - A-mean (exact since sum_t p_t D_t = 0). The map
+    P -> Stein(...) is a positive operator, so the iteration converges iff the loop is
+    mean-square stable (regular splitting); the D_t are low rank (only some rows vary).
+
+    Returns
+    -------
+    P : ndarray or None
+        None when the iteration diverges or the mean mode is not Schur (not MS-stable).
+    """
+    Am = np.einsum("t,tij->ij", probs, As)
+    if np.max(np.abs(np.linalg.eigvals(Am))) >= 1.0:
+        return None
+    Ds = As - Am[None]
+    rows = np.flatnonzero(np.abs(Ds).max(axis=(0, 2)) > 0)
+    Gs = [(probs[t], Ds[t][rows]) for t in range(len(probs)) if np.any(Ds[t])]
+    Wr = []
+    for W in Ws:
+        wr = np.flatnonzero(np.abs(W).max(axis=1) > 0)
+        Wr.append((wr, W[wr]))
+    try:
+        stein = _Stein(Am.T)
+    except (np.linalg.LinAlgError, ValueError):
+        return None
+    P = stein(Q)
+    nrm0 = np.linalg.norm(P)
+    for _ in range(max_iter):
+        rhs = Q.copy()
+        Pr = P[np.ix_(rows, rows)]
+        for p, G in Gs:
+            rhs += p * G.T @ Pr @ G
+        for wr, Wm in Wr:
+            rhs += Wm.T @ P[np.ix_(wr, wr)] @ Wm
+        Pn = stein(rhs)
+        diff = np.linalg.norm(Pn - P)
+        P = Pn
+        if not np.isfinite(diff) or np.linalg.norm(P) > 1e12 * max(nrm0, 1.0):
+            return None
+        if diff <= tol * np.linalg.norm(P):
+            return P
+    return None
+
+
+@dataclass
+class RiccatiResult:
+    P: np.ndarray | None
+    feasible: bool
+    iterations: int
+    reason: str = ""
+
+
+def riccati_policy_iteration(As, Bs, probs, Q, Rw, Ws=(), max_iter=80, tol=1e-11, F0=None,
+                             Sc=None):
+    """Stabilizing solution of the mean-square H-infinity Riccati equation by policy iteration.
+
+    P = sum_t p_t A_t^T P A_t + sum W^T P W + Q + (S + Sc)^T (Rw - H)^{-1} (S + Sc),
+    S = sum_t p_t B_t^T P A_t, H = sum_t p_t B_t^T P B_t, for the game with stage cost
+    xi^T Q xi + 2 xi^T Sc^T w - w^T Rw w and worst-case input w = F xi,
+    F = (Rw - H)^{-1} (S + Sc). Starting from F = 0, each step evaluates the policy by a
+    stochastic Lyapunov equation; the values increase monotonically to the stabilizing
+    solution when it exists.
+
+    Returns
+    -------
+    RiccatiResult
+        ``feasible`` is False when a policy is not mean-square stable or Rw - H loses
+        definiteness (rho below the optimum, up to the iteration's accuracy).
+    """
+    N = As.shape[-1]
+    nw = Bs.shape[-1]
+    F = np.zeros((nw, N)) if F0 is None else F0
+    Sc = np.zeros((nw, N)) if Sc is None else Sc
+    P_old = None
+    F_old = None
+
+    def evaluate(F):
+        Acl = As + Bs @ F
+        Qf = Q - F.T @ Rw @ F + F.T @ Sc + Sc.T @ F
+        return stochastic_lyapunov(Acl, probs, Qf, Ws)
+
+    for it in range(1, max_iter + 1):
+        P = evaluate(F)
+        if P is None and F_old is not None:
+            # damped step: the greedy policy may leave the mean-square stable set
+            for alpha in (0.5, 0.25):
+                Fa = F_old + alpha * (F - F_old)
+                P = evaluate(Fa)
+                if P is not None:
+                    F = Fa
+                    break
+        if P is None:
+            return RiccatiResult(None, False, it, "policy not mean-square stable")
+        F_old = F
+        H = np.zeros((nw, nw))
+        S = Sc.copy()
+        for t, p in enumerate(probs):
+            PB = P @ Bs[t]
+            H += p * Bs[t].T @ PB
+            S += p * PB.T @ As[t]
+        M = Rw - H
+        try:
+            c = sla.cho_factor(0.5 * (M + M.T))
+        except np.linalg.LinAlgError:
+            return RiccatiResult(None, False, it, "Rw - B^T P B not positive definite")
+        F = sla.cho_solve(c, S)
+        if P_old is not None and np.linalg.norm(P - P_old) <= tol * np.linalg.norm(P):
+            return RiccatiResult(P, True, it)
+        P_old = P
+    return RiccatiResult(P, True, max_iter, "max_iter reached")
+
+
+def _vertex_data(loop: LiftedLoop, v, eps: float):
+    """Modes, inputs, weights of one vertex, or (v = None) of all vertices as equiprobable modes."""
+    N = loop.n_states
+    Q = loop.Cz.T @ loop.Cz + eps * np.eye(N)
+    Ws = (np.sqrt(loop.h) * loop.W,)
+    if v is None:
+        V, T = loop.n_vertices, len(loop.probabilities)
+        probs = np.tile(loop.probabilities, V) / V
+        return (loop.A.reshape(V * T, N, N), loop.B.reshape(V * T, N, loop.n_inputs), Q, Ws,
+                probs)
+    return loop.A[v], loop.B[v], Q, Ws, loop.probabilities
+
+
+def mean_system_hinf(loop: LiftedLoop, v: int, n_freq: int = 400) -> tuple:
+    """Squared peak gain of the mean system (sum_t p_t A_t, sum_t p_t B_t, C_z) over a grid.
+
+    A lower bound on any mean-square rho at vertex v (E|z|^2 >= |E z|^2, and E xi follows
+    the mean system for deterministic w). A frequency grid gives a valid lower bound.
+
+    Returns
+    -------
+    (gain2, omega, channel_gains)
+        Squared peak gain, its frequency (rad/sample) and the squared peak per input channel.
+    """
+    A = loop.mean_A(v)
+    B = loop.mean_B(v)
+    if np.max(np.abs(np.linalg.eigvals(A))) >= 1:
+        return np.inf, 0.0, {}
+    w = np.concatenate([[0.0], np.logspace(-6, np.log10(np.pi), n_freq)])
+    Tm, Z = sla.schur(A, output="complex")
+    Bt = Z.conj().T @ B
+    Ct = loop.Cz @ Z
+    best, wbest = -1.0, 0.0
+    chans = {k: 0.0 for k in CHANNELS}
+    N = A.shape[0]
+    for om in w:
+        G = Ct @ sla.solve_triangular(np.exp(1j * om) * np.eye(N) - Tm, Bt)
+        s = np.linalg.norm(G, 2) ** 2
+        if s > best:
+            best, wbest = s, om
+        for k, c in CHANNELS.items():
+            chans[k] = max(chans[k], np.linalg.norm(G[:, c], 2) ** 2)
+    return float(best), float(wbest), chans
+
+
+def vertex_optimum(loop: LiftedLoop, v: int, rho_lo: float | None = None, rel_tol: float = 1e-3,
+                   eps: float = 1e-7, progress=None):
+    """Smallest rho of (MS-BRL) at one vertex, by bisection on the Riccati's feasibility.
+
+    Returns
+    -------
+    dict with 'rho' (feasible), 'rho_infeasible' (largest tested infeasible), 'P', 'lower'
+    (the mean-system bound) and 'evaluations'.
+    """
+    lb, _, _ = mean_system_hinf(loop, v)
+    if not np.isfinite(lb):
+        return {"rho": np.inf, "rho_infeasible": np.inf, "P": None, "lower": lb, "evaluations": 0}
+    A, B, Q, Ws, probs = _vertex_data(loop, v, eps)
+    lo = max(lb, rho_lo or 0.0) * (1 - 1e-9)
+    hi = lo * 1.05
+    n_eval = 0
+    best = None
+    while True:
+        r = riccati_policy_iteration(A, B, probs, Q, hi * np.eye(loop.n_inputs), Ws)
+        n_eval += 1
+        if r.feasible:
+            best = (hi, r.P)
+            break
+        lo, hi = hi, hi * 1.5
+        if hi > 1e12:
+            return {"rho": np.inf, "rho_infeasible": lo, "P": None, "lower": lb, "evaluations": n_eval}
+    while (hi - lo) > rel_tol * hi:
+        mid = 0.5 * (lo + hi)
+        r = riccati_policy_iteration(A, B, probs, Q, mid * np.eye(loop.n_inputs), Ws)
+        n_eval += 1
+        if r.feasible:
+            hi, best = mid, (mid, r.P)
+        else:
+            lo = mid
+        if progress:
+            progress(f"vertex {v}: rho in [{lo:.4g}, {hi:.4g}]")
+    return {"rho": best[0], "rho_infeasible": lo, "P": best[1], "lower": lb, "evaluations": n_eval}
+
+
+# ----------------------------------------------------------------------------- common P
+
+@dataclass
+class CommonCertificate:
+    """One P for all vertices (robust Riccati) and its independent check."""
+
+    P: np.ndarray | None
+    rho: float
+    kappa: float
+    check: CertificateCheck | None
+    feasible: bool
+    evaluations: int
+    seconds: float
+    history: list = field(default_factory=list)
+
+
+def _uncertainty_factors(loop: LiftedLoop, center: np.ndarray, tol=1e-12):
+    """Per mode t: U_t, V_t, sigma_t with A_t^v - C_t = U_t Delta V_t^T, ||Delta|| <= sigma_t."""
+    out = []
+    for t in range(len(loop.modes)):
+        D = loop.A[:, t] - center[t][None]                      # (V, N, N)
+        rows = np.flatnonzero(np.abs(D).max(axis=(0, 2)) > 0)
+        cols_stack = D[:, rows, :].reshape(-1, D.shape[2])     # all vertices stacked vertically
+        if rows.size == 0:
+            out.append(None)
+            continue
+        _, s, Vt = np.linalg.svd(cols_stack, full_matrices=False)
+        r = int(np.sum(s > tol * s[0]))
+        Vr = Vt[:r].T                                          # (N, r)
+        U = np.zeros((D.shape[1], rows.size))
+        U[rows, np.arange(rows.size)] = 1.0
+        sig = max(np.linalg.norm(D[v][rows] @ Vr, 2) for v in range(D.shape[0]))
+        out.append((U, Vr, sig))
+    return out
+
+
+def common_certificate(loop: LiftedLoop, rho_start: float, kappas=(0.0, 0.1, 0.3, 1.0),
+                       rel_tol: float = 0.005, eps: float = 1e-8, margin: float = 1e-9,
+                       max_factor: float = 64.0, progress=None) -> CommonCertificate:
+    """One common P for all vertices: candidate P from a Riccati equation, judged by eigenvalues.
+
+    Candidate: the stabilizing solution of the mean-square H-infinity Riccati equation of the
+    vertex-mean loop C_t = mean_v A_t^v (state weight C_z^T C_z + eps I), with, per delay mode,
+    the spread A_t^v - C_t = U_t Delta V_t^T, ||Delta|| <= sigma_t, added as a fictitious input
+    p_t (weight rho) and output kappa sigma_t V_t^T xi (the S-procedure with multiplier rho
+    and the spread scaled by kappa; kappa = 1 would be a guarantee, smaller kappa a
+    regularization). Feasibility of a level rho = the candidate exists AND
+    :func:`check_certificate` passes at every vertex with ``margin``. The smallest feasible
+    rho is bisected for each kappa; the best (rho, P) is returned with its check.
+
+    Returns
+    -------
+    CommonCertificate
+        ``feasible`` False (and P None) when no tested level passed the check.
+    """
+    t0 = time.perf_counter()
+    center = loop.A.mean(axis=0)
+    centerB = loop.B.mean(axis=0)
+    fac = _uncertainty_factors(loop, center)
+    N, nw = loop.n_states, loop.n_inputs
+    probs = loop.probabilities
+    Ws = (np.sqrt(loop.h) * loop.W,)
+    blocks = []
+    off = nw
+    for t, f in enumerate(fac):
+        if f is None:
+            continue
+        U, Vr, sig = f
+        blocks.append((t, off, U, Vr, sig))
+        off += U.shape[1]
+    ntot = off
+    history = []
+    n_eval = 0
+    best = None
+
+    def candidate(rho, kappa):
+        Q = loop.Cz.T @ loop.Cz + eps * np.eye(N)
+        Bx = np.zeros((len(probs), N, ntot if kappa > 0 else nw))
+        Bx[:, :, :nw] = centerB
+        if kappa > 0:
+            for t, o, U, Vr, sig in blocks:
+                Bx[t, :, o:o + U.shape[1]] = U
+                Q = Q + rho * probs[t] * (kappa * sig) ** 2 * Vr @ Vr.T
+        Rw = rho * np.eye(Bx.shape[2])
+        for t, o, U, Vr, sig in blocks:
+            if kappa > 0:
+                Rw[o:o + U.shape[1], o:o + U.shape[1]] = rho * probs[t] * np.eye(U.shape[1])
+        r = riccati_policy_iteration(center, Bx, probs, Q, Rw, Ws)
+        return r.P if r.feasible else None
+
+    def feasible(rho, kappa):
+        P = candidate(rho, kappa)
+        if P is None:
+            return None, None
+        chk = check_certificate(loop, P, rho, margin)
+        return (P, chk) if chk.passed else (None, chk)
+
+    for kappa in kappas:
+        lo, hi = rho_start, rho_start * 1.1
+        found = None
+        while hi <= rho_start * max_factor:
+            P, chk = feasible(hi, kappa)
+            n_eval += 1
+            if P is not None:
+                found = (hi, P, chk)
+                break
+            lo, hi = hi, hi * 1.5
+        entry = {"kappa": float(kappa), "rho": None}
+        if found is not None:
+            hi = found[0]
+            while hi - lo > rel_tol * hi:
+                mid = 0.5 * (lo + hi)
+                P, chk = feasible(mid, kappa)
+                n_eval += 1
+                if P is not None:
+                    hi, found = mid, (mid, P, chk)
+                else:
+                    lo = mid
+            entry["rho"] = float(found[0])
+            if best is None or found[0] < best[0]:
+                best = (found[0], found[1], kappa, found[2])
+        history.append(entry)
+        if progress:
+            progress(f"common P: kappa={kappa:g} -> rho "
+                     f"{'none' if entry['rho'] is None else format(entry['rho'], '.5g')}")
+    if best is None:
+        return CommonCertificate(None, np.inf, np.nan, None, False, n_eval,
+                                 time.perf_counter() - t0, history)
+    return CommonCertificate(best[1], best[0], best[2], best[3], True, n_eval,
+                             time.perf_counter() - t0, history)
+
+
+# ----------------------------------------------------------------------------- first-order common P
+
+class _ScaledFamily:
+    """Vertex matrices Phi_v in coordinates xi = R^{-1} xi~, w = w~ / sqrt(rho) (R = P0^{1/2}).
+
+    Phi~_v(S) = sum_t p_t M_vt^T S M_vt + h W~^T S W~ + C~^T C~ - diag(S, I), with
+    M_vt = [R A_vt R^{-1}, R B_vt / sqrt(rho)]; P = R S R and Phi_v(P, rho) = D Phi~_v D with
+    D = diag(R, sqrt(rho) I), so the signs of the eigenvalues agree. The vertex spread lives in
+    the rows that vary (k of them): M_vt = M_ct + U~ Gamma_vt, which makes an evaluation cheap.
+    """
+
+    def __init__(self, loop: LiftedLoop, rho: float, P0):
+        N, nw = loop.n_states, loop.n_inputs
+        ev, Q = np.linalg.eigh(0.5 * (P0 + P0.T))
+        if ev[0] <= 0:
+            raise ValueError("P0: must be positive definite")
+        self.R = (Q * np.sqrt(ev)) @ Q.T
+        self.Ri = (Q / np.sqrt(ev)) @ Q.T
+        self.N, self.nw, self.rho = N, nw, rho
+        self.p = loop.probabilities
+        M = np.concatenate([loop.A, loop.B / np.sqrt(rho)], axis=3)       # (V, T, N, N+nw)
+        Mc = M.mean(axis=0)
+        dev = M - Mc[None]
+        rows = np.flatnonzero(np.abs(dev).max(axis=(0, 1, 3)) > 0)
+        Dr = np.eye(N + nw)
+        Dr[:N, :N] = self.Ri
+        self.Mc = np.einsum("ij,tjk,kl->til", self.R, Mc, Dr)              # (T, N, N+nw)
+        self.U = self.R[:, rows]                                           # (N, k)
+        self.G = np.einsum("vtjk,kl->vtjl", dev[:, :, rows, :], Dr)        # (V, T, k, N+nw)
+        self.W = self.R @ (np.sqrt(loop.h) * loop.W) @ self.Ri
+        self.C = loop.Cz @ self.Ri
+        self.const = np.zeros((N + nw, N + nw))
+        self.const[:N, :N] = self.C.T @ self.C
+        self.const[N:, N:] = -np.eye(nw)
+        self.V = loop.n_vertices
+
+    def matrices(self, S):
+        N = self.N
+        SU = S @ self.U
+        out = np.empty((self.V, N + self.nw, N + self.nw))
+        base = self.const.copy()
+        base[:N, :N] += self.W.T @ S @ self.W - S
+        cross = []
+        for t, p in enumerate(self.p):
+            Mc = self.Mc[t]
+            base += p * Mc.T @ S @ Mc
+            cross.append((p, Mc.T @ SU))
+        USU = self.U.T @ SU
+        for v in range(self.V):
+            Phi = base.copy()
+            for t, (p, McSU) in enumerate(cross):
+                Gm = self.G[v, t]
+                X = McSU @ Gm
+                Phi += p * (X + X.T + Gm.T @ USU @ Gm)
+            out[v] = 0.5 * (Phi + Phi.T)
+        return out
+
+    def adjoint(self, Gs):
+        """Gradient of sum_v <G_v, Phi~_v(S)> with respect to S (symmetric G_v)."""
+        N = self.N
+        Gsum = Gs.sum(axis=0)
+        grad = self.W @ Gsum[:N, :N] @ self.W.T - Gsum[:N, :N]
+        for t, p in enumerate(self.p):
+            Mc = self.Mc[t]
+            grad += p * Mc @ Gsum @ Mc.T
+            A1 = np.zeros((N + self.nw, self.U.shape[1]))
+            A2 = np.zeros((self.U.shape[1], self.U.shape[1]))
+            for v in range(self.V):
+                Gm = self.G[v, t]
+                A1 += Gs[v] @ Gm.T
+                A2 += Gm @ Gs[v] @ Gm.T
+            X = Mc @ A1 @ self.U.T
+            grad += p * (X + X.T + self.U @ A2 @ self.U.T)
+        return 0.5 * (grad + grad.T)
+
+
+def first_order_common_P(loop: LiftedLoop, rho: float, P0, target: float = 1e-4,
+                         max_eval: int = 600, progress=None, S0=None):
+    """Search one P for all vertices at level rho by a first-order method on the eigenvalues.
+
+    In the scaled coordinates of :class:`_ScaledFamily` (start S = I, i.e. P = P0), minimize
+    the squared hinge f(S) = sum_{v, j} max(0, lambda_j(Phi~_v(S)) + target)^2
+    + sum_j max(0, target - lambda_j(S))^2 by L-BFGS; f = 0 means every vertex matrix has
+    all eigenvalues <= -target and S >= target I. The gradient is the adjoint of the affine map
+    S -> Phi~_v(S) applied to sum_j 2 (lambda_j + target)_+ u_j u_j^T.
+
+    Returns
+    -------
+    dict with 'P' (original coordinates, or None), 'S', 'max_scaled_eigenvalue', 'evaluations'.
+    """
+    from scipy.optimize import minimize
+    fam = _ScaledFamily(loop, rho, P0)
+    N = fam.N
+    S = np.eye(N) if S0 is None else S0
+    n_eval = [0]
+    best = {"S": S, "val": np.inf}
+
+    class Done(Exception):
+        pass
+
+    def fun(x):
+        S = x.reshape(N, N)
+        S = 0.5 * (S + S.T)
+        n_eval[0] += 1
+        Phis = fam.matrices(S)
+        lam, vec = np.linalg.eigh(Phis)
+        ls, vs = np.linalg.eigh(S)
+        if ls[0] > 0 and lam.max() < best["val"]:
+            best["val"], best["S"] = float(lam.max()), S.copy()
+        if ls[0] >= target and lam.max() <= -target:
+            raise Done
+        h1 = np.maximum(lam + target, 0.0)
+        h2 = np.maximum(target - ls, 0.0)
+        f = float(np.sum(h1 ** 2) + np.sum(h2 ** 2))
+        Gs = np.einsum("vij,vj,vkj->vik", vec, 2 * h1, vec)
+        grad = fam.adjoint(Gs) - (vs * (2 * h2)) @ vs.T
+        return f, grad.ravel()
+
+    try:
+        minimize(fun, S.ravel(), jac=True, method="L-BFGS-B",
+                 options={"maxiter": max_eval, "maxfun": max_eval, "maxcor": 50,
+                          "gtol": 1e-20, "ftol": 1e-20})
+    except Done:
+        pass
+    if progress:
+        progress(f"first-order common P at rho={rho:.5g}: max scaled eigenvalue "
+                 f"{best['val']:.3e} after {n_eval[0]} evaluations")
+    ok = best["val"] <= -0.5 * target
+    P = fam.R @ best["S"] @ fam.R if ok else None
+    return {"P": None if P is None else 0.5 * (P + P.T), "S": best["S"],
+            "max_scaled_eigenvalue": best["val"], "evaluations": n_eval[0]}

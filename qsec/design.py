@@ -1,0 +1,928 @@
+"""Our designs (not the paper's): security observer-based tracking, and the conventional
+baseline of the paper's [43], with certificates checked by eigenvalues.
+
+Theorem 3 as printed cannot be satisfied (FINDINGS.md / REPRODUCTION.md), so this module keeps
+the paper's architecture and replaces its LMIs by a two-step synthesis followed by a joint
+mean-square analysis of the delayed loop (:mod:`qsec.certify`).
+
+Architecture (paper, eqs. (25), (32)-(34)): augmented state X-bar = [X; F_a; F_s] with the
+smoothed attack models (7)-(10); observer (32) with a common gain L (M = 1); controller (33)-(34)
+U = U0 + K1 X-hat + K2 (X-hat - X-bar_r) with K1 = [0, -C_fa, 0] (cancels the estimated actuator
+attack) and K2 = [K, 0, 0]. Common gains: the 32 discrete models differ by at most 9.8e-3 in A
+and 5e-4 in B (:func:`model_spread`), in four clusters set by the signs of phi_1 and theta_1.
+
+Synthesis
+---------
+1. Controller: LQR gain of the hover/centre model (:func:`tracking_gain`,
+   :func:`qsec.standin.lqr_tracking_gain`; they agree to 1e-2).
+2. Observer, ``observer='kalman'`` (default, stored as ``ours_security``): the steady-state
+   Kalman gain (``control.dlqe``) of the hover augmented model with
+   :data:`KALMAN_OBSERVER_WEIGHTS`, chosen by a screen on the *nonlinear* plant: the gains must
+   fly the paper's scenario.
+3. Observer, ``observer='hinf'`` (stored as ``ours_security_hinf``): the central discrete
+   H-infinity filter (:func:`hinf_filter_gain`) of the centre model for
+   sum |Q1^{1/2} e|^2 <= rho_o sum |v-bar|^2, v-bar = [v, n, delta_a, delta_s] (or
+   [v, n, f_a, f_s] without attack states), computed exactly through its game Riccati equation
+   and bisection on rho_o, at rho_d = factor * rho_o*, regularized by fictitious channels along
+   the model spread (kappa); theta = (kappa, factor, input_scale) minimizes
+   max_{i in corners} ||T_i^mean(theta)||^2 of the lifted delay-mean loop (:func:`synthesize`).
+   Its certified rho is 4x smaller than the Kalman design's, but its gains diverge on the
+   nonlinear plant in the paper's scenario (initial yaw error 1.57 rad, unknown initial
+   velocity): certified for the 32 local linear models only.
+The delta-operator LMI of the filter (:func:`observer_lmi`) is kept for reference: on this
+machine Clarabel returns 'optimal_inaccurate' for one vertex and fails for four vertices or the
+robust form.
+
+Analysis (:func:`certify_design`)
+---------------------------------
+Mean-system bound at all rules, per-rule optimum at the corner rules, one common P over all rules
+(first-order search at 1.25 x the largest per-rule optimum), independent eigenvalue re-check.
+A failed step gives a :class:`DesignFailure` (gains kept as 'uncertified' for diagnosis), never a
+design marked certified.
+
+Conventional baseline ([43])
+----------------------------
+Observer without attack states (attacks are disturbances; Kalman by default, H-infinity filter
+with ``observer='hinf'``, which diverges on the nonlinear plant after the thrust attack),
+designed without delays, no cancellation (K1 = 0); certified, with delays, against
+w = [v, n, f_a, f_s, r].
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+import tracemalloc
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import certify, fuzzy
+from .augmented import augmented_models
+from .gains import ObserverBasedDesign, save_design
+from .params import Setup, paper_setup
+
+__all__ = ["DesignResult", "DesignFailure", "model_spread", "design_vertices",
+           "observer_lmi", "certify_design", "security_design", "conventional_design",
+           "standin_certificate", "design_cli", "DEFAULT_CONTROL_WEIGHT", "DEFAULT_FORCE_SCALE",
+           "KALMAN_OBSERVER_WEIGHTS"]
+
+DEFAULT_CONTROL_WEIGHT = 1e-4
+"""r_u: weight of |u|^2 in the controller's H-infinity output (our choice)."""
+DEFAULT_FORCE_SCALE = 1.0
+"""s_f: scale of the actuator force error in the controller's disturbance (our choice)."""
+
+
+@dataclass
+class DesignResult:
+    """A certified design: the gains (status 'certified'), the certificate and the numbers.
+
+    Attributes
+    ----------
+    design : ObserverBasedDesign
+    P : ndarray
+        The common certificate matrix of (MS-BRL) (see :mod:`qsec.certify`).
+    rho : float
+        Certified level over all vertices.
+    report : dict
+        JSON-able: synthesis levels, lower bounds, margins, problem sizes, timings.
+    """
+
+    design: ObserverBasedDesign
+    P: np.ndarray
+    rho: float
+    report: dict
+    ok: bool = True
+
+
+@dataclass
+class DesignFailure:
+    """An explicit failed design: why and where, the uncertified gains for diagnosis only.
+
+    ``ok`` is False; there is no ``design`` attribute (nothing to simulate as if valid).
+    """
+
+    name: str
+    stage: str
+    reason: str
+    gains: dict = field(default_factory=dict)
+    report: dict = field(default_factory=dict)
+    ok: bool = False
+
+
+def _progress(progress, msg):
+    if progress is not None:
+        progress(msg)
+
+
+def model_spread(setup: Setup) -> dict:
+    """Measured spread of the 32 discrete local models (the justification of common gains).
+
+    Returns
+    -------
+    dict
+        'max_dA', 'max_dB' (largest entry of A_i - A_j, B_i - B_j over all pairs),
+        'within_cluster_dA', 'within_cluster_dB' (the same inside the four (phi_1, theta_1)
+        clusters), 'relative_dA' (max |dA| / ||hA||_max).
+    """
+    m = augmented_models(setup, attack_states=False, rules="fuzzy")
+    A, B = m.A, m.B
+    dA = np.abs(A[:, None] - A[None]).max()
+    dB = np.abs(B[:, None] - B[None]).max()
+    tab = fuzzy.rule_table()
+    wa, wb = 0.0, 0.0
+    for s1 in (0, 1):
+        for s2 in (0, 1):
+            idx = np.flatnonzero((tab[:, 1] == s1) & (tab[:, 3] == s2))
+            wa = max(wa, np.abs(A[idx][:, None] - A[idx][None]).max())
+            wb = max(wb, np.abs(B[idx][:, None] - B[idx][None]).max())
+    hA = np.abs(A - np.eye(12)).max()
+    return {"max_dA": float(dA), "max_dB": float(dB), "within_cluster_dA": float(wa),
+            "within_cluster_dB": float(wb), "relative_dA": float(dA / hA)}
+
+
+def design_vertices(setup: Setup) -> list:
+    """The four design vertices: rules with (phi_1, theta_1) at their corners, others low."""
+    tab = fuzzy.rule_table()
+    return [int(i) for i in range(len(tab)) if tab[i, 0] == 0 and tab[i, 2] == 0 and tab[i, 4] == 0]
+
+
+# ----------------------------------------------------------------------------- LMIs
+
+def _delta_brl(cp, PA, PB, Cz, P, rho, h):
+    """Delta-operator bounded-real LMI (exact discrete BRL divided by h), as a cvxpy matrix.
+
+    For e(k+1) = (I + h Acal) e + h Bcal w, z = Cz e with PA = P Acal, PB = P Bcal:
+    sum |z|^2 <= rho sum |w|^2 iff (with P > 0) this matrix is negative definite.
+    """
+    n = PA.shape[0]
+    nw = PB.shape[1]
+    nz = Cz.shape[0]
+    Z = np.zeros
+    M = cp.bmat([[PA + PA.T, PB, PA.T, Cz.T],
+                 [PB.T, -(rho / h) * np.eye(nw), PB.T, Z((nw, nz))],
+                 [PA, PB, -P / h, Z((n, nz))],
+                 [Cz, Z((nz, nw)), Z((nz, n)), -h * np.eye(nz)]])
+    return 0.5 * (M + M.T)
+
+
+def _solve(cp, prob):
+    try:
+        prob.solve(solver="CLARABEL")
+    except Exception as exc:  # solver error -> reported as failure by the caller
+        return f"solver error: {exc}"
+    return prob.status
+
+
+def _filter_uncertainty(A, tol=1e-10):
+    """A_i - A_c = U Delta_i sigma V^T with ||Delta_i|| <= 1 over all rules (A: (M, n, n))."""
+    Ac = 0.5 * (A.max(axis=0) + A.min(axis=0))
+    D = A - Ac[None]
+    rows = np.flatnonzero(np.abs(D).max(axis=(0, 2)) > tol)
+    if rows.size == 0:
+        return Ac, None, None, 0.0
+    _, sv, Vt = np.linalg.svd(D[:, rows, :].reshape(-1, A.shape[2]), full_matrices=False)
+    r = int(np.sum(sv > 1e-12 * sv[0]))
+    V = Vt[:r].T
+    U = np.zeros((A.shape[1], rows.size))
+    U[rows, np.arange(rows.size)] = 1.0
+    sigma = max(np.linalg.norm(D[i][rows] @ V, 2) for i in range(A.shape[0]))
+    return Ac, U, V, float(sigma)
+
+
+def observer_lmi(setup: Setup, attack_states: bool = True, robust: bool = False,
+                 margin: float = 1e-7) -> dict:
+    """Step 2: common observer gain L by the delta-operator robust H-infinity filter LMI.
+
+    Error system (plant and observer at the same rule i, no delays):
+    e(k+1) = (A-bar_i - L C-bar) e + (G-bar_w - L D-bar_w) w, z_o = Q1^{1/2} e, with
+    w = [v, n, delta_a, delta_s] (attack states) or w = [v, n, f_a, f_s] (no attack states: the
+    attacks enter as disturbances through B_i and D). All 32 rules are covered at once by
+    A-bar_i = A-bar_c + U Delta_i sigma V^T, ||Delta_i|| <= 1 (``robust=True``; the centre
+    A-bar_c of the box only with ``robust=False``). With p = Delta q, q = sigma V^T e and the
+    S-procedure multiplier lam >= 0, minimize rho_o over (P > 0, Y, lam >= 0) subject to
+
+        [[He(P A_d - Y C) + (Q1 + lam sigma^2 V V^T)/h, P B_d - Y D, P U / h, (P A_d - Y C)^T],
+         [*, -(rho_o / h) I, 0, (P B_d - Y D)^T],
+         [*, *, -(lam / h) I, U^T P / h],
+         [*, *, *, -P / h]]  < 0,
+
+    A_d = (A-bar_c - I)/h, B_d = G-bar_w/h, L = h P^{-1} Y (the discrete bounded-real lemma of
+    the error system with inputs [w; p], divided by h).
+
+    Returns
+    -------
+    dict with 'L' (n, 6), 'rho' (squared level), 'lambda', 'status', 'seconds', 'size'.
+    """
+    import cvxpy as cp
+    from .quadrotor import sensor_attack_matrix
+    t0 = time.perf_counter()
+    h = setup.h
+    m = augmented_models(setup, attack_states=attack_states, rules="fuzzy")
+    n = m.n_states
+    q1, _ = certify._weights(setup, n)
+    Cm = m.C[0]
+    Ac, U, V, sigma = _filter_uncertainty(m.A)
+    Bc = 0.5 * (m.B.max(axis=0) + m.B.min(axis=0))
+    if attack_states:
+        G, D = m.G, m.D
+    else:
+        # attacks as disturbances: f_a through B (its rule spread is small; centre used), f_s via D
+        G = np.hstack([m.G[:, :18], Bc, np.zeros((12, 1))])
+        D = np.hstack([m.D[:, :18], np.zeros((6, 4)), sensor_attack_matrix(setup.attacks)])
+    if not robust or U is None:
+        U = np.zeros((n, 0))
+        V = np.zeros((n, 0))
+    nw, nu = G.shape[1], U.shape[1]
+    P = cp.Variable((n, n), symmetric=True)
+    Y = cp.Variable((n, 6))
+    r = cp.Variable()
+    lam = cp.Variable(nonneg=True)
+    Ad = (Ac - np.eye(n)) / h
+    Bd = G / h
+    PA = P @ Ad - Y @ Cm
+    PB = P @ Bd - Y @ D
+    Q = np.diag(q1) / h
+    Z = np.zeros
+    blocks = [[PA + PA.T + Q + lam * (sigma ** 2 / h) * (V @ V.T), PB, P @ U / h, PA.T],
+              [PB.T, -(r / h) * np.eye(nw), Z((nw, nu)), PB.T],
+              [U.T @ P / h, Z((nu, nw)), -(lam / h) * np.eye(nu), U.T @ P / h],
+              [PA, PB, P @ U / h, -P / h]]
+    if nu == 0:
+        blocks = [[b for j, b in enumerate(row) if j != 2] for i, row in enumerate(blocks) if i != 2]
+    M = cp.bmat(blocks)
+    M = 0.5 * (M + M.T)
+    side = 2 * n + nw + nu
+    prob = cp.Problem(cp.Minimize(r), [P >> margin * np.eye(n), M << -margin * np.eye(side)])
+    status = _solve(cp, prob)
+    out = {"status": status, "seconds": time.perf_counter() - t0, "robust": bool(robust),
+           "sigma": sigma, "uncertainty_rank": int(V.shape[1]),
+           "size": {"lmis": 1, "side": int(side),
+                    "variables": n * (n + 1) // 2 + 6 * n + 2}}
+    if P.value is None or Y.value is None:
+        out.update(L=None, rho=np.inf, **{"lambda": np.nan})
+        return out
+    out.update(L=h * np.linalg.solve(P.value, Y.value), rho=float(r.value),
+               **{"lambda": float(lam.value)})
+    return out
+
+
+# ----------------------------------------------------------------------------- Riccati synthesis
+
+def hinf_filter_gain(A, B, C, D, Cz, rho):
+    """Central discrete H-infinity filter gain for sum |Cz e|^2 <= rho sum |w|^2, or None.
+
+    Error system e(k+1) = (A - L C) e + (B - L D) w. Its transpose is a state-feedback game
+    zeta(k+1) = A^T zeta + C^T u + Cz^T w~ with cost |B^T zeta + D^T u|^2 - rho |w~|^2 and
+    u = -L^T zeta; its game Riccati equation (``scipy.linalg.solve_discrete_are`` with the
+    indefinite weight diag(D D^T, -rho I)) has a stabilizing solution X >= 0 with
+    rho I - (Schur complement) > 0 iff the level rho is achievable (bounded-real lemma).
+
+    Returns
+    -------
+    (L, reason)
+        L is None when rho is not achieved (reason says why).
+    """
+    import scipy.linalg as sla
+    n, ny, nz = A.shape[0], C.shape[0], Cz.shape[0]
+    a = A.T
+    b = np.hstack([C.T, Cz.T])
+    q = B @ B.T
+    r = sla.block_diag(D @ D.T, -rho * np.eye(nz))
+    s = np.hstack([B @ D.T, np.zeros((n, nz))])
+    try:
+        X = sla.solve_discrete_are(a, b, q, r, s=s)
+    except Exception as exc:
+        return None, f"Riccati: {exc}"
+    X = 0.5 * (X + X.T)
+    if not np.all(np.isfinite(X)) or np.linalg.eigvalsh(X)[0] < -1e-9 * max(1.0, np.abs(X).max()):
+        return None, "Riccati solution not positive semidefinite"
+    Rt = r + b.T @ X @ b
+    Ryy = Rt[:ny, :ny]
+    if np.linalg.eigvalsh(Ryy)[0] <= 0:
+        return None, "output block not positive definite"
+    Sc = Rt[ny:, ny:] - Rt[ny:, :ny] @ np.linalg.solve(Ryy, Rt[:ny, ny:])
+    if np.linalg.eigvalsh(Sc)[-1] >= 0:
+        return None, "disturbance block not negative definite"
+    F = np.linalg.solve(Rt, b.T @ X @ a + s.T)
+    L = F[:ny].T
+    if np.max(np.abs(np.linalg.eigvals(A - L @ C))) >= 1.0:
+        return None, "A - L C not Schur"
+    return L, "ok"
+
+
+def optimal_filter_level(A, B, C, D, Cz, lo=1e-3, hi=1e8, rel_tol=1e-3):
+    """Smallest achievable filter level rho_o* by bisection on :func:`hinf_filter_gain`."""
+    if hinf_filter_gain(A, B, C, D, Cz, hi)[0] is None:
+        return np.inf
+    while hi / lo > 1 + rel_tol:
+        mid = np.sqrt(lo * hi)
+        if hinf_filter_gain(A, B, C, D, Cz, mid)[0] is None:
+            lo = mid
+        else:
+            hi = mid
+    return hi
+
+
+def _filter_data(setup: Setup, attack_states: bool):
+    """Centre model and disturbance maps of the observer-error system (no delays)."""
+    from .quadrotor import sensor_attack_matrix
+    m = augmented_models(setup, attack_states=attack_states, rules="fuzzy")
+    n = m.n_states
+    q1, _ = certify._weights(setup, n)
+    Ac, U, V, sigma = _filter_uncertainty(m.A)
+    Bc = 0.5 * (m.B.max(axis=0) + m.B.min(axis=0))
+    if attack_states:
+        G, D = m.G[:, :23], m.D[:, :23]
+    else:
+        G = np.hstack([m.G[:, :18], Bc, np.zeros((12, 1))])
+        D = np.hstack([m.D[:, :18], np.zeros((6, 4)), sensor_attack_matrix(setup.attacks)])
+    return m, Ac, Bc, U, V, sigma, G, D, np.diag(np.sqrt(q1))
+
+
+def observer_gain(setup: Setup, attack_states: bool, level_factor: float,
+                  robustness: float = 0.0):
+    """Observer gain L: central H-infinity filter of the centre model at rho_d = factor rho_o*.
+
+    With ``robustness`` = kappa > 0 the model-spread directions are added as fictitious
+    channels (input kappa U, output kappa sigma V^T): the S-procedure form of the robust filter
+    with a fixed multiplier, used here as a regularizer (the unweighted S-procedure, which would
+    guarantee all 32 rules, is infeasible for every level: measured).
+
+    Returns
+    -------
+    dict with 'L', 'rho_opt' (rho_o* of the regularized problem), 'rho_design'.
+    """
+    m, Ac, Bc, U, V, sigma, G, D, Cz = _filter_data(setup, attack_states)
+    if robustness > 0 and U is not None:
+        B = np.hstack([G, robustness * U])
+        Dx = np.hstack([D, np.zeros((D.shape[0], U.shape[1]))])
+        Czx = np.vstack([Cz, robustness * sigma * V.T])
+    else:
+        B, Dx, Czx = G, D, Cz
+    Cm = m.C[0]
+    rho_opt = optimal_filter_level(Ac, B, Cm, Dx, Czx)
+    if not np.isfinite(rho_opt):
+        return {"L": None, "rho_opt": rho_opt, "rho_design": np.inf}
+    rd = level_factor * rho_opt
+    L, why = hinf_filter_gain(Ac, B, Cm, Dx, Czx, rd)
+    return {"L": L, "rho_opt": float(rho_opt), "rho_design": float(rd), "reason": why}
+
+
+def tracking_gain(setup: Setup, input_scale: float = 1.0, state_weights=None):
+    """State-feedback gain K (u = K x) of the centre plant model by ``control.dlqr``.
+
+    Weights: the stand-in LQR weights (:data:`qsec.standin.DEFAULT_STATE_WEIGHTS`,
+    :data:`~qsec.standin.DEFAULT_INPUT_WEIGHTS`), the input weights scaled by ``input_scale``.
+    """
+    import control
+    from .standin import DEFAULT_INPUT_WEIGHTS, DEFAULT_STATE_WEIGHTS
+    m = augmented_models(setup, attack_states=False, rules="fuzzy")
+    Ac = 0.5 * (m.A.max(axis=0) + m.A.min(axis=0))
+    Bc = 0.5 * (m.B.max(axis=0) + m.B.min(axis=0))
+    sw = DEFAULT_STATE_WEIGHTS if state_weights is None else state_weights
+    K, _, _ = control.dlqr(Ac, Bc, np.diag(sw), input_scale * np.diag(DEFAULT_INPUT_WEIGHTS))
+    return -np.asarray(K)
+
+
+def _assemble(setup: Setup, attack_states: bool, K, L, name, label, status="uncertified",
+              info=None) -> ObserverBasedDesign:
+    n = L.shape[0]
+    K1 = np.zeros((4, n))
+    K2 = np.zeros((4, n))
+    K2[:, :12] = K
+    if attack_states:
+        K1[:, 12:16] = -np.eye(4)          # cancel f-hat_a(k) = C_fa F-hat_a(k), form (33)
+    return ObserverBasedDesign(name=name, K1=K1, K2=K2, L=L, attack_states=attack_states,
+                               lag=setup.lag, status=status, label=label, info=info or {})
+
+
+def synthesis_objective(setup: Setup, design: ObserverBasedDesign, vertices, n_freq=200) -> float:
+    """max over the given vertices of the squared peak gain of the lifted mean system.
+
+    This is the lower bound (:func:`qsec.certify.mean_system_hinf`) of the certified rho at
+    those vertices: the quantity the synthesis grid minimizes.
+    """
+    try:
+        loop = certify.lifted_loop(setup, design, vertices=vertices)
+    except ValueError:
+        return np.inf
+    return max(certify.mean_system_hinf(loop, v, n_freq)[0] for v in range(loop.n_vertices))
+
+
+DEFAULT_GRID = {"level_factor": (1.1, 1.5, 3.0, 10.0), "robustness": (0.0, 0.3, 1.0, 3.0),
+                "input_scale": (1.0,)}
+QUICK_GRID = {"level_factor": (1.5, 3.0), "robustness": (0.0, 1.0), "input_scale": (1.0,)}
+
+
+def synthesize(setup: Setup, attack_states: bool = True, grid=None, vertices=None,
+               progress=None) -> dict:
+    """Two-step synthesis: filter gain L (robust H-infinity filter) and LQR K, over a grid.
+
+    The optimization written down: minimize over theta = (level_factor, robustness,
+    input_scale) the largest squared H-infinity norm of the lifted mean loop over the design
+    vertices (:func:`synthesis_objective`), where L(theta) is the central H-infinity filter of
+    the centre model and K(theta) the LQR gain (both exact Riccati solutions).
+
+    Returns
+    -------
+    dict with 'K', 'L', 'theta', 'objective', 'table' (every grid point), 'seconds'.
+    """
+    t0 = time.perf_counter()
+    grid = DEFAULT_GRID if grid is None else grid
+    vertices = design_vertices(setup) if vertices is None else list(vertices)
+    table = []
+    best = None
+    Ks = {s: tracking_gain(setup, s) for s in grid["input_scale"]}
+    for kappa in grid["robustness"]:
+        for lf in grid["level_factor"]:
+            obs = observer_gain(setup, attack_states, lf, kappa)
+            for s, K in Ks.items():
+                row = {"level_factor": lf, "robustness": kappa, "input_scale": s,
+                       "rho_filter_opt": obs["rho_opt"], "rho_filter_design": obs["rho_design"]}
+                if obs["L"] is None:
+                    row["objective"] = np.inf
+                else:
+                    d = _assemble(setup, attack_states, K, obs["L"], "tmp", "tmp")
+                    row["objective"] = synthesis_objective(setup, d, vertices)
+                table.append(row)
+                _progress(progress, f"synthesis: kappa={kappa:g} factor={lf:g} input_scale={s:g}"
+                                    f" -> objective {row['objective']:.4g}")
+                if best is None or row["objective"] < best[0]:
+                    best = (row["objective"], K, obs["L"], row)
+    return {"K": best[1], "L": best[2], "theta": best[3], "objective": float(best[0]),
+            "table": table, "vertices": vertices, "seconds": time.perf_counter() - t0}
+
+
+# ----------------------------------------------------------------------------- certification
+
+def certify_design(setup: Setup, design: ObserverBasedDesign, vertices=None,
+                   target_factor: float = 1.25, max_eval: int = 3000, margin: float = 1e-9,
+                   steps: int = 1, progress=None) -> dict:
+    """Joint analysis (step 3): lower bounds, per-vertex certificates, one common P, re-check.
+
+    1. mean-system bound at every vertex (:func:`qsec.certify.mean_system_hinf`);
+    2. per-vertex optimum rho_v and its P_v (Riccati bisection) at the four design vertices and
+       at the vertex of the largest mean-system bound, each re-checked by eigenvalues at its
+       own vertex; the largest infeasible level of these bisections is the lower bound no
+       common P can beat (exact up to the Riccati's accuracy: the stochastic bounded-real
+       lemma), the mean-system bound is the rigorous one;
+    3. one common P: first-order search (:func:`qsec.certify.first_order_common_P`) from the
+       Riccati solution of the vertex-averaged loop, at rho = target_factor * rho_vw, then
+       stepping rho down while it succeeds; judged by :func:`qsec.certify.check_certificate`
+       at every vertex with ``margin``.
+
+    Returns
+    -------
+    dict
+        'ok' (a common P passed), 'P', 'rho', 'check', 'lower_bound', 'vertexwise'
+        (per-vertex rho_v and re-check eigenvalues), 'size', timings.
+    """
+    t0 = time.perf_counter()
+    loop = certify.lifted_loop(setup, design, vertices=vertices)
+    size = loop.size()
+    _progress(progress, f"analysis: lifted loop {size}")
+    lbs = np.array([certify.mean_system_hinf(loop, v, 300)[0] for v in range(loop.n_vertices)])
+    out = {"size": size, "lower_bounds_mean_system": lbs.tolist(),
+           "vertices": loop.vertices.tolist(), "modes": [list(m) for m in loop.modes],
+           "probabilities": loop.probabilities.tolist(), "margin": float(margin)}
+    if not np.all(np.isfinite(lbs)):
+        out.update(ok=False, reason="the delay-mean loop is unstable at some vertex",
+                   seconds=time.perf_counter() - t0)
+        return out
+    t1 = time.perf_counter()
+    rv, rinf, eig_v = [], [], []
+    reps = [i for i, r in enumerate(loop.vertices) if int(r) in set(design_vertices(setup))]
+    reps = sorted(set(reps) | {int(np.argmax(lbs))})
+    for v in reps:
+        vo = certify.vertex_optimum(loop, v, rel_tol=1e-2)
+        if not np.isfinite(vo["rho"]):
+            out.update(ok=False, reason=f"no level found at rule {int(loop.vertices[v])}",
+                       seconds=time.perf_counter() - t0)
+            return out
+        sub = certify.lifted_loop(setup, design, vertices=[int(loop.vertices[v])])
+        chk = certify.check_certificate(sub, vo["P"], vo["rho"], margin)
+        rv.append(vo["rho"])
+        rinf.append(vo["rho_infeasible"])
+        eig_v.append(float(chk.max_eigenvalues[0]) if chk.passed else np.inf)
+        _progress(progress, f"analysis: rule {int(loop.vertices[v])}: rho_v = {vo['rho']:.5g} "
+                            f"(re-check {chk.max_eigenvalues[0]:.2e})")
+    rv, rinf, eig_v = np.array(rv), np.array(rinf), np.array(eig_v)
+    lower = float(max(rinf.max(), lbs.max()))
+    out["lower_bound_mean_system"] = float(lbs.max())
+    out["vertexwise"] = {"rules": [int(loop.vertices[v]) for v in reps],
+                         "rho": rv.tolist(), "rho_infeasible": rinf.tolist(),
+                         "max_eigenvalues": eig_v.tolist(), "passed": bool(np.all(eig_v <= -margin)),
+                         "rho_max": float(rv.max()), "seconds": time.perf_counter() - t1}
+    out["lower_bound"] = lower
+    t2 = time.perf_counter()
+    A, B, Q, Ws, pr = certify._vertex_data(loop, None, 1e-6)
+    best = None
+    history = []
+    rho = target_factor * float(rv.max())
+    for step in range(steps):
+        r = certify.riccati_policy_iteration(A, B, pr, Q, rho * np.eye(loop.n_inputs), Ws)
+        if not r.feasible:
+            history.append({"rho": rho, "result": "averaged Riccati infeasible"})
+            break
+        res = certify.first_order_common_P(loop, rho, r.P, max_eval=max_eval, progress=progress)
+        entry = {"rho": rho, "max_scaled_eigenvalue": res["max_scaled_eigenvalue"],
+                 "evaluations": res["evaluations"]}
+        if res["P"] is not None:
+            chk = certify.check_certificate(loop, res["P"], rho, margin)
+            entry["check_max_eigenvalue"] = float(chk.max_eigenvalues.max())
+            if chk.passed:
+                best = (rho, res["P"], chk)
+        history.append(entry)
+        if best is None or best[0] != rho:
+            break
+        nxt = 0.5 * (rho + lower)
+        if rho - nxt < 0.01 * rho:
+            break
+        rho = nxt
+    out["common"] = {"history": _jsonable(history), "seconds": time.perf_counter() - t2,
+                     "method": "L-BFGS on squared-hinge eigenvalue penalty, scaled by the "
+                               "vertex-averaged Riccati P"}
+    if best is None:
+        out.update(ok=False, reason="no common P over all vertices passed the eigenvalue "
+                                    f"re-check (tried rho = {history[0]['rho']:.5g})",
+                   seconds=time.perf_counter() - t0)
+        return out
+    chk = best[2]
+    out.update(ok=True, P=best[1], rho=float(best[0]), check=chk,
+               max_eigenvalue=float(chk.max_eigenvalues.max()),
+               max_relative_eigenvalue=float(chk.relative.max()),
+               min_eig_P=float(chk.min_eig_P), tightness=float(best[0] / lower),
+               seconds=time.perf_counter() - t0)
+    return out
+
+
+def _result(setup, name, label, attack_states, K, L, cert, extra_info, t0):
+    info = dict(extra_info)
+    rep = {k: v for k, v in cert.items() if k not in ("P", "check", "P_vertices")}
+    if "check" in cert:
+        rep["check_max_eigenvalues"] = cert["check"].max_eigenvalues.tolist()
+        rep["check_cholesky_ok"] = bool(np.all(cert["check"].cholesky_ok))
+    rep["total_seconds"] = time.perf_counter() - t0
+    info.update(certificate=_jsonable(rep))
+    if not cert.get("ok", False):
+        unc = _assemble(setup, attack_states, K, L, name, label + " [common-P certificate FAILED: "
+                        "uncertified]", status="uncertified", info=info)
+        return DesignFailure(name=name, stage="certificate", reason=cert.get("reason", "failed"),
+                             gains={"K": K, "L": L, "design": unc}, report=info)
+    design = _assemble(setup, attack_states, K, L, name, label, status="certified", info=info)
+    return DesignResult(design=design, P=cert["P"], rho=float(cert["rho"]), report=info)
+
+
+KALMAN_OBSERVER_WEIGHTS = {"thrust_increment_std": 2.0, "torque_increment_std": 0.1,
+                           "disturbance_std": 0.05, "sensor_increment_std": 0.05}
+"""Kalman weights of the default security observer (our choice, by a screen on the nonlinear
+plant): std of delta_a (thrust, torques), of v and of delta_s per sample. Faster torque-attack
+estimation (torque std <= 0.03) and the H-infinity filter gains of :func:`synthesize` give a lower
+mean-system bound but diverge in the paper's scenario (initial yaw error 1.57 rad, unknown initial
+velocity): see REPRODUCTION.md, 'Design'."""
+
+
+def security_design(setup: Setup | None = None, vertices=None, grid=None, max_eval: int = 3000,
+                    progress=None, observer: str = "kalman", kalman_weights=None):
+    """Our certified security design (module docstring): synthesis, analysis, re-check.
+
+    Parameters
+    ----------
+    setup : Setup, optional
+        Default :func:`qsec.params.paper_setup`.
+    vertices : sequence of int, optional
+        Rules to certify (default all 32); the synthesis uses :func:`design_vertices`
+        restricted to them.
+    grid : dict, optional
+        Synthesis grid of the 'hinf' observer (default :data:`DEFAULT_GRID`).
+    max_eval : int
+        Evaluation budget of each first-order common-P search.
+    progress : callable(str), optional
+    observer : {'kalman', 'hinf'}
+        'kalman' (default): the steady-state Kalman gain (``control.dlqe``) of the hover
+        augmented model with :data:`KALMAN_OBSERVER_WEIGHTS`, with the LQR gain of
+        :func:`qsec.standin.lqr_tracking_gain`: the gains that fly the nonlinear plant;
+        stored as 'ours_security'. 'hinf': the grid synthesis of :func:`synthesize` (central
+        H-infinity filter x LQR, lowest mean-system bound), stored as 'ours_security_hinf';
+        its gains diverge on the nonlinear plant in the paper's scenario.
+    kalman_weights : dict, optional
+        Overrides of :data:`KALMAN_OBSERVER_WEIGHTS`.
+
+    Returns
+    -------
+    DesignResult or DesignFailure
+        Either way the same certification (step 3) judged by the eigenvalue re-check.
+    """
+    from . import standin      # same floor: the stand-in's Riccati gain routines
+    t0 = time.perf_counter()
+    setup = paper_setup() if setup is None else setup
+    dv = design_vertices(setup)
+    if vertices is not None:
+        dv = [v for v in dv if v in set(int(x) for x in vertices)] or [int(vertices[0])]
+    if observer not in ("kalman", "hinf"):
+        raise ValueError(f"observer: must be 'kalman' or 'hinf', got {observer!r}")
+    if observer == "kalman":
+        weights = dict(KALMAN_OBSERVER_WEIGHTS)
+        for key in (kalman_weights or {}):
+            if key not in weights:
+                raise ValueError(f"kalman_weights.{key}: unknown; expected {sorted(weights)}")
+        weights.update(kalman_weights or {})
+        _progress(progress, f"synthesis: Kalman observer (dlqe, hover augmented model) {weights}"
+                            " x LQR (dlqr)")
+        ts = time.perf_counter()
+        t_std = weights["torque_increment_std"]
+        base = standin.standin_security_design(
+            setup, actuator_increment_std=(weights["thrust_increment_std"], t_std, t_std, t_std),
+            disturbance_std=weights["disturbance_std"],
+            sensor_increment_std=weights["sensor_increment_std"])
+        K, L = base.K2[0][:, :12].copy(), base.L[0].copy()
+        syn = {"theta": {"observer": "kalman", **weights}, "seconds": time.perf_counter() - ts,
+               "objective": synthesis_objective(setup, base, dv), "table": []}
+        name = "ours_security"
+        label = ("ours (not the paper's): Kalman observer on the augmented model (d attack lags),"
+                 " LQR tracking, estimated actuator attack cancelled; common gains certified by"
+                 " one common P over all rules and delay modes")
+    else:
+        _progress(progress, "synthesis: H-infinity filter x LQR grid (security, attack states)")
+        syn = synthesize(setup, True, grid=grid, vertices=dv, progress=progress)
+        if syn["L"] is None or not np.isfinite(syn["objective"]):
+            return DesignFailure(name="ours_security_hinf", stage="synthesis",
+                                 reason="no grid point gave a mean-square stable loop",
+                                 report={"synthesis": _jsonable(syn["table"])})
+        K, L = syn["K"], syn["L"]
+        name = "ours_security_hinf"
+        label = ("ours (not the paper's): robust H-infinity filter on the augmented model "
+                 "(d attack lags), LQR tracking, estimated actuator attack cancelled; "
+                 "common gains certified by one common P over all rules and delay modes")
+    cert = certify_design(setup, _assemble(setup, True, K, L, "tmp", "tmp"),
+                          vertices=vertices, max_eval=max_eval, progress=progress)
+    info = {"synthesis": {"theta": _jsonable(syn["theta"]), "objective": syn["objective"],
+                          "table": _jsonable(syn["table"]), "design_vertices": dv,
+                          "seconds": syn["seconds"]},
+            "model_spread": model_spread(setup),
+            "certified_signals": "w = [v, n, delta_a, delta_s, r]; z = [Q1^1/2 (Xbar - Xhat), "
+                                 "Q2^1/2 (X - X_r)]; mean-square, zero initial state, Bernoulli "
+                                 "delays on both channels, Wiener term, every listed rule"}
+    return _result(setup, name, label, True, K, L, cert, info, t0)
+
+
+def conventional_design(setup: Setup | None = None, vertices=None, level_factor: float = 1.5,
+                        max_eval: int = 3000, progress=None, observer: str = "kalman",
+                        disturbance_std: float = 0.05):
+    """The conventional baseline ([43]): observer without attack states, delays ignored.
+
+    Synthesis on the delay-free 12-state plant, no cancellation (K1 = 0), the LQR gain of
+    :func:`qsec.standin.lqr_tracking_gain`, and an observer gain from
+
+    * ``observer='kalman'`` (default): the steady-state Kalman gain (``control.dlqe``) with
+      process std ``disturbance_std`` on v (the stand-in conventional observer); or
+    * ``observer='hinf'``: the H-infinity filter of the centre model with w = [v, n, f_a, f_s]
+      (attacks as disturbances) at ``level_factor`` times its optimum. Its gains diverge on the
+      nonlinear plant in the paper's scenario after the 15 N thrust attack (measured), so it is
+      not the default.
+
+    Certified afterwards, for the loop *with* delays, against w = [v, n, f_a, f_s, r] (the
+    attacks' own energy: against delta_a, delta_s no finite bound exists for this loop).
+
+    Returns
+    -------
+    DesignResult or DesignFailure
+    """
+    from . import standin      # same floor: the stand-in's Riccati gain routines
+    t0 = time.perf_counter()
+    setup = paper_setup() if setup is None else setup
+    if observer not in ("kalman", "hinf"):
+        raise ValueError(f"observer: must be 'kalman' or 'hinf', got {observer!r}")
+    if observer == "kalman":
+        _progress(progress, "synthesis: Kalman observer (conventional, no attack states, no delays)")
+        base = standin.standin_conventional_design(setup, disturbance_std=disturbance_std)
+        K, L = base.K2[0].copy(), base.L[0].copy()
+        syn = {"observer": "kalman", "disturbance_std": disturbance_std, "delays_in_design": False}
+        label = ("conventional baseline after [43] (ours): Kalman observer without attack states, "
+                 "LQR tracking, no cancellation, designed without delays")
+    else:
+        _progress(progress, "synthesis: H-infinity filter (conventional, no attack states, no delays)")
+        obs = observer_gain(setup, False, level_factor, 0.0)
+        K = tracking_gain(setup, 1.0)
+        if obs["L"] is None:
+            return DesignFailure(name="conventional_hinf", stage="synthesis",
+                                 reason="filter infeasible", report={"observer": _jsonable(obs)})
+        L = obs["L"]
+        syn = {"observer": "hinf", "rho_filter_opt": obs["rho_opt"],
+               "rho_filter_design": obs["rho_design"], "level_factor": level_factor,
+               "delays_in_design": False}
+        label = ("conventional baseline after [43] (ours): H-infinity filter without attack "
+                 "states, LQR tracking, no cancellation, designed without delays")
+    cert = certify_design(setup, _assemble(setup, False, K, L, "tmp", "tmp"),
+                          vertices=vertices, max_eval=max_eval, progress=progress)
+    info = {"synthesis": syn,
+            "certified_signals": "w = [v, n, f_a, f_s, r] (attacks as disturbances); z = "
+                                 "[Q1^1/2 (X - Xhat), Q2^1/2 (X - X_r)]; mean-square, with delays"}
+    name = "conventional" if observer == "kalman" else "conventional_hinf"
+    return _result(setup, name, label, False, K, L, cert, info, t0)
+
+
+def standin_certificate(setup: Setup | None = None, vertices=None, progress=None) -> dict:
+    """Certify the stand-in Riccati design of :mod:`qsec.standin` with the same machinery."""
+    from .standin import standin_security_design
+    setup = paper_setup() if setup is None else setup
+    d = standin_security_design(setup)
+    return certify_design(setup, d, vertices=vertices, progress=progress)
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, (np.floating, float)):
+        f = float(obj)
+        return f if np.isfinite(f) else str(f)
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    return obj
+
+
+def save_result(result, setup: Setup, out_dir="data/gains") -> Path:
+    """Store a design: npz + manifest (:func:`qsec.gains.save_design`), certificate P alongside.
+
+    A :class:`DesignFailure` with gains is stored with status 'uncertified' and its failure
+    (stage, reason, the measured numbers) in the manifest; without gains only a
+    ``<name>.failed.json`` record is written.
+    """
+    import hashlib
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if not result.ok:
+        design = result.gains.get("design")
+        if design is None:
+            path = out_dir / f"{result.name}.failed.json"
+            path.write_text(json.dumps(_jsonable({"name": result.name, "status": "failed",
+                                                  "stage": result.stage, "reason": result.reason,
+                                                  "setup_hash": setup.hash(),
+                                                  "report": result.report}), indent=2) + "\n")
+            return path
+        cert = result.report.get("certificate", {})
+        extra = {"solver": _SOLVER_TEXT, "rho": None, "certificate_status": "failed",
+                 "failure": {"stage": result.stage, "reason": result.reason},
+                 "vertexwise_rho_max": cert.get("vertexwise", {}).get("rho_max"),
+                 "lower_bound": cert.get("lower_bound"),
+                 "timings": {"total_seconds": cert.get("total_seconds"),
+                             "analysis_seconds": cert.get("seconds")}}
+        return save_design(design, out_dir / design.name, setup, manifest_extra=_jsonable(extra))
+    d = result.design
+    cert = d.info["certificate"]
+    pfile = out_dir / f"{d.name}_certificate.npz"
+    np.savez(pfile, P=result.P, rho=np.array(result.rho))
+    extra = {"solver": _SOLVER_TEXT, "certificate_status": "passed",
+             "rho": result.rho, "lower_bound": cert.get("lower_bound"),
+             "max_eigenvalue": cert.get("max_eigenvalue"), "margin": cert.get("margin"),
+             "timings": {"total_seconds": cert.get("total_seconds"),
+                         "analysis_seconds": cert.get("seconds")},
+             "certificate_file": pfile.name,
+             "certificate_sha256": hashlib.sha256(pfile.read_bytes()).hexdigest()}
+    return save_design(d, out_dir / d.name, setup, manifest_extra=_jsonable(extra))
+
+
+_SOLVER_TEXT = ("scipy.linalg.solve_discrete_are (H-infinity filter, bisection), control.dlqr; "
+                "mean-square Riccati policy iteration (vertex optima); L-BFGS (scipy) on an "
+                "eigenvalue hinge (common P); numpy.linalg.eigvalsh/cholesky re-check")
+
+
+# ----------------------------------------------------------------------------- CLI
+
+def design_cli(argv: list[str] | None = None) -> int:
+    """``qsec design``: run the designs, print progress and results, store them.
+
+    Options: ``--which {ours,conventional,both}``, ``--rules`` (comma-separated rule indices,
+    default all), ``--lag`` (d of the attack models), ``--out`` (directory, default
+    data/gains), ``--quick`` (small synthesis and kappa grids), ``--no-save``.
+    Returns 0 when every requested design is certified, 1 otherwise.
+    """
+    ap = argparse.ArgumentParser(prog="qsec design", description=__doc__.splitlines()[0])
+    ap.add_argument("--which", choices=("ours", "conventional", "both"), default="both")
+    ap.add_argument("--rules", default=None, help="comma-separated rule indices (default: all 32)")
+    ap.add_argument("--lag", type=int, default=None, help="lag order d of the attack models")
+    ap.add_argument("--out", default="data/gains")
+    ap.add_argument("--quick", action="store_true", help="small grids")
+    ap.add_argument("--no-save", action="store_true")
+    ap.add_argument("--observer", choices=("kalman", "hinf"), default="kalman",
+                    help="security observer: Kalman weights that fly the nonlinear plant "
+                         "(default) or the H-infinity filter grid synthesis")
+    args = ap.parse_args(argv)
+    setup = paper_setup()
+    if args.lag is not None:
+        if args.lag < 0:
+            print("--lag: must be >= 0", file=sys.stderr)
+            return 2
+        d = args.lag
+        a = (1.0,) + (0.0,) * d if d > 0 else (1.0,)
+        base_a = setup.attacks.actuator_coefficients
+        base_b = setup.attacks.sensor_coefficients
+        if d != setup.lag:
+            a_coef = tuple(base_a[:d + 1]) if d + 1 <= len(base_a) else a
+            b_coef = tuple(base_b[:d + 1]) if d + 1 <= len(base_b) else a
+            a_coef = tuple(np.array(a_coef) / sum(a_coef))
+            b_coef = tuple(np.array(b_coef) / sum(b_coef))
+            setup = setup.with_changes(attacks__actuator_coefficients=a_coef,
+                                       attacks__sensor_coefficients=b_coef)
+    rules = None
+    if args.rules:
+        try:
+            rules = [int(x) for x in args.rules.split(",")]
+        except ValueError:
+            print("--rules: comma-separated integers", file=sys.stderr)
+            return 2
+    t0 = time.perf_counter()
+
+    def progress(msg):
+        print(f"[{time.perf_counter() - t0:7.1f} s] {msg}", flush=True)
+
+    grid = QUICK_GRID if args.quick else None
+    max_eval = 300 if args.quick else 3000
+    status = 0
+    todo = ("ours", "conventional") if args.which == "both" else (args.which,)
+    for which in todo:
+        if which == "ours":
+            res = security_design(setup, vertices=rules, grid=grid, max_eval=max_eval,
+                                  progress=progress, observer=args.observer)
+        else:
+            res = conventional_design(setup, vertices=rules, max_eval=max_eval, progress=progress,
+                                      observer=args.observer)
+        if res.ok:
+            c = res.report["certificate"]
+            print(f"{res.design.name}: certified rho = {res.rho:.5g} (lower bound "
+                  f"{c['lower_bound']:.5g}, ratio {c['tightness']:.3f}), max eigenvalue "
+                  f"{c['max_eigenvalue']:.3e} <= -margin {c['margin']:.1e}")
+        else:
+            print(f"{res.name}: FAILED at {res.stage}: {res.reason}")
+            status = 1
+        if not args.no_save:
+            path = save_result(res, setup, args.out)
+            print(f"  stored {path}")
+    return status
+
+
+def complete_common_certificate(setup: Setup, stored: ObserverBasedDesign, max_eval: int = 3000,
+                                margin: float = 1e-9, progress=None):
+    """Rerun only step 3 (common P) for a stored, uncertified design whose per-vertex analysis
+    is in ``stored.info['certificate']``, with a larger evaluation budget.
+
+    Returns
+    -------
+    DesignResult (status 'certified') or DesignFailure
+    """
+    t0 = time.perf_counter()
+    info = dict(stored.info)
+    cert = dict(info.get("certificate", {}))
+    if "vertexwise" not in cert:
+        raise ValueError("stored.info['certificate']: needs the per-vertex analysis "
+                         "(run certify_design first)")
+    loop = certify.lifted_loop(setup, stored)
+    lower = float(cert["lower_bound"])
+    rho = 1.25 * float(max(cert["vertexwise"]["rho"]))
+    A, B, Q, Ws, pr = certify._vertex_data(loop, None, 1e-6)
+    r = certify.riccati_policy_iteration(A, B, pr, Q, rho * np.eye(loop.n_inputs), Ws)
+    K = stored.K2[0][:, :12]
+    L = stored.L[0]
+    label = stored.label.replace(" [common-P certificate FAILED: uncertified]", "")
+    hist = list(cert.get("common", {}).get("history", []))
+    if not r.feasible:
+        return DesignFailure(stored.name, "certificate", "averaged Riccati infeasible",
+                             gains={"K": K, "L": L, "design": stored}, report=info)
+    res = certify.first_order_common_P(loop, rho, r.P, max_eval=max_eval, progress=progress)
+    entry = {"rho": rho, "max_scaled_eigenvalue": res["max_scaled_eigenvalue"],
+             "evaluations": res["evaluations"], "budget": max_eval}
+    ok = False
+    if res["P"] is not None:
+        chk = certify.check_certificate(loop, res["P"], rho, margin)
+        entry["check_max_eigenvalue"] = float(chk.max_eigenvalues.max())
+        ok = chk.passed
+    hist.append(entry)
+    cert["common"] = dict(cert.get("common", {}), history=_jsonable(hist),
+                          seconds_completion=time.perf_counter() - t0)
+    if not ok:
+        info["certificate"] = cert
+        unc = ObserverBasedDesign(name=stored.name, K1=stored.K1, K2=stored.K2, L=stored.L,
+                                  attack_states=stored.attack_states, lag=stored.lag,
+                                  status="uncertified", label=stored.label, info=info)
+        return DesignFailure(stored.name, "certificate", "no common P passed the re-check "
+                             f"(rho = {rho:.5g}, budget {max_eval})",
+                             gains={"K": K, "L": L, "design": unc}, report=info)
+    cert.update(ok=True, rho=float(rho), max_eigenvalue=float(chk.max_eigenvalues.max()),
+                max_relative_eigenvalue=float(chk.relative.max()), min_eig_P=float(chk.min_eig_P),
+                tightness=float(rho / lower), margin=float(margin),
+                check_max_eigenvalues=chk.max_eigenvalues.tolist(),
+                check_cholesky_ok=bool(np.all(chk.cholesky_ok)))
+    cert.pop("reason", None)
+    info["certificate"] = _jsonable(cert)
+    d = ObserverBasedDesign(name=stored.name, K1=stored.K1, K2=stored.K2, L=stored.L,
+                            attack_states=stored.attack_states, lag=stored.lag,
+                            status="certified", label=label, info=info)
+    return DesignResult(design=d, P=res["P"], rho=float(rho), report=info)

@@ -1,0 +1,170 @@
+"""Design pipeline on a reduced instance (2 rules, d = 0): synthesis, analysis, re-check.
+
+The module-scoped fixture runs the whole pipeline once (about 10-20 s); the other tests
+perturb its certificate and gains and check that the independent re-check fails.
+"""
+
+import numpy as np
+import pytest
+
+from qsec import certify, design
+from qsec.augmented import augmented_models
+from qsec.gains import ObserverBasedDesign, load_design
+from qsec.params import paper_setup
+from qsec.standin import standin_conventional_design, standin_security_design
+
+RULES = [10, 11]
+
+
+@pytest.fixture(scope="module")
+def small_setup():
+    return paper_setup().with_changes(attacks__actuator_coefficients=(1.0,),
+                                      attacks__sensor_coefficients=(1.0,))
+
+
+@pytest.fixture(scope="module")
+def result(small_setup):
+    return design.security_design(small_setup, vertices=RULES, grid=design.QUICK_GRID,
+                                  max_eval=300)
+
+
+def test_pipeline_certifies_reduced_instance(result, small_setup):
+    assert result.ok, getattr(result, "reason", "")
+    d = result.design
+    assert d.status == "certified" and d.attack_states and d.lag == 0
+    # the cancellation of form (33): K1 = [0, -C_fa, 0]
+    np.testing.assert_array_equal(d.K1[0][:, 12:16], -np.eye(4))
+    loop = certify.lifted_loop(small_setup, d, vertices=RULES)
+    chk = certify.check_certificate(loop, result.P, result.rho, margin=1e-9)
+    assert chk.passed and chk.max_eigenvalues.max() <= -1e-9
+    cert = result.report["certificate"]
+    # tightness: certified rho against the bound no common P can beat
+    # target 1.25 x the largest per-rule optimum, bisected to 1 %: within 1.25 * 1.01 of the bound
+    assert cert["lower_bound"] <= result.rho <= 1.25 * 1.01 * cert["lower_bound"]
+    assert all(e <= -1e-9 for e in cert["vertexwise"]["max_eigenvalues"])
+
+
+def test_perturbed_P_fails_the_check(result, small_setup):
+    loop = certify.lifted_loop(small_setup, result.design, vertices=RULES)
+    P = result.P.copy()
+    N = P.shape[0]
+    e = loop.slices["e"]
+    P[e, e] *= 0.5                       # shrink the estimation-error block
+    assert not certify.check_certificate(loop, P, result.rho).passed
+    assert not certify.check_certificate(loop, result.P, 0.5 * result.rho).passed
+    assert not certify.check_certificate(loop, -np.eye(N), result.rho).passed
+
+
+def test_perturbed_gains_fail_the_check(result, small_setup):
+    d = result.design
+    L = d.L[0].copy()
+    L *= 0.3
+    bad = ObserverBasedDesign(name="bad", K1=d.K1, K2=d.K2, L=L, attack_states=True, lag=0)
+    loop = certify.lifted_loop(small_setup, bad, vertices=RULES)
+    assert not certify.check_certificate(loop, result.P, result.rho).passed
+    K2 = d.K2[0].copy()
+    K2[:, :12] *= 3.0
+    bad = ObserverBasedDesign(name="bad", K1=d.K1, K2=K2, L=d.L, attack_states=True, lag=0)
+    loop = certify.lifted_loop(small_setup, bad, vertices=RULES)
+    assert not certify.check_certificate(loop, result.P, result.rho).passed
+
+
+@pytest.mark.parametrize("make", [standin_security_design, standin_conventional_design])
+def test_lifted_loop_matches_direct_simulation(make):
+    setup = paper_setup()
+    d = make(setup)
+    models = augmented_models(setup, attack_states=d.attack_states)
+    loop = certify.lifted_loop(setup, d, models, vertices=[0, 31])
+    rng = np.random.default_rng(1)
+    T = 200
+    w = 0.1 * rng.standard_normal((T, 35))
+    modes = rng.integers(0, len(loop.modes), T)
+    taus = np.array([loop.modes[t] for t in modes])
+    dW = np.sqrt(setup.h) * rng.standard_normal(T)
+    for vi, rule in enumerate([0, 31]):
+        z1, _ = certify.simulate_lifted(loop, vi, w, modes, dW)
+        z2 = certify.simulate_direct(setup, d, models, rule, w, taus, dW)
+        assert np.max(np.abs(z1 - z2)) <= 1e-11 * max(1.0, np.max(np.abs(z2)))
+
+
+def test_delay_modes_sum_to_one():
+    modes = certify.delay_modes(paper_setup())
+    assert len(modes) == 9
+    assert abs(sum(p for _, _, p in modes) - 1.0) < 1e-12
+    p00 = [p for a, b, p in modes if a == 0 and b == 0][0]
+    assert abs(p00 - (0.95 + 0.05 / 3) ** 2) < 1e-12
+
+
+def test_bad_input_raises():
+    setup = paper_setup()
+    d = standin_security_design(setup)
+    K1 = d.K1[0].copy()
+    K1[:, 12:16] = 0.0                    # no cancellation: the level of f_a is not removed
+    bad = ObserverBasedDesign(name="x", K1=K1, K2=d.K2, L=d.L, attack_states=True, lag=3)
+    with pytest.raises(ValueError, match="K1"):
+        certify.lifted_loop(setup, bad)
+    fuzzy_gains = ObserverBasedDesign(name="x", K1=np.repeat(d.K1, 32, 0),
+                                      K2=np.repeat(d.K2, 32, 0), L=np.repeat(d.L, 32, 0),
+                                      attack_states=True, lag=3)
+    with pytest.raises(ValueError, match="common gains"):
+        certify.lifted_loop(setup, fuzzy_gains)
+    with pytest.raises(ValueError, match="vertices"):
+        certify.lifted_loop(setup, d, vertices=[40])
+    loop = certify.lifted_loop(setup, d, vertices=[0])
+    with pytest.raises(ValueError, match="P"):
+        certify.check_certificate(loop, np.eye(3), 1.0)
+
+
+def test_failure_is_not_a_valid_design():
+    with pytest.raises(ValueError, match="failed"):
+        ObserverBasedDesign(name="x", K1=np.zeros((4, 12)), K2=np.zeros((4, 12)),
+                            L=np.zeros((12, 6)), attack_states=False, lag=0, status="failed")
+    f = design.DesignFailure(name="x", stage="certificate", reason="test")
+    assert not f.ok and not hasattr(f, "design")
+
+
+def test_saved_design_roundtrip(result, small_setup, tmp_path):
+    path = design.save_result(result, small_setup, tmp_path)
+    d = load_design(tmp_path / result.design.name, small_setup)
+    assert d.status == "certified"
+    np.testing.assert_array_equal(d.L, result.design.L)
+    with pytest.raises(ValueError, match="setup"):
+        load_design(tmp_path / result.design.name, paper_setup())
+    assert path.exists()
+
+
+def test_hinf_filter_level_is_achieved():
+    setup = paper_setup()
+    m, Ac, Bc, U, V, sigma, G, D, Cz = design._filter_data(setup, True)
+    rho_opt = design.optimal_filter_level(Ac, G, m.C[0], D, Cz, rel_tol=1e-2)
+    L, why = design.hinf_filter_gain(Ac, G, m.C[0], D, Cz, 1.5 * rho_opt)
+    assert L is not None, why
+    assert design.hinf_filter_gain(Ac, G, m.C[0], D, Cz, 0.9 * rho_opt)[0] is None
+    # the filter's peak gain (frequency grid, a lower estimate) stays below the design level
+    n = Ac.shape[0]
+    Acl, Bcl = Ac - L @ m.C[0], G - L @ D
+    peak = 0.0
+    for om in np.concatenate([[0.0], np.logspace(-5, np.log10(np.pi), 200)]):
+        T = Cz @ np.linalg.solve(np.exp(1j * om) * np.eye(n) - Acl, Bcl)
+        peak = max(peak, np.linalg.norm(T, 2) ** 2)
+    assert peak <= 1.5 * rho_opt * (1 + 1e-6)
+
+
+def test_cli_rejects_bad_options(capsys):
+    assert design.design_cli(["--lag", "-1", "--no-save"]) == 2
+    assert design.design_cli(["--rules", "a,b", "--no-save"]) == 2
+
+
+def test_hinf_observer_variant_certifies_reduced_instance(small_setup):
+    res = design.security_design(small_setup, vertices=RULES, grid=design.QUICK_GRID,
+                                 max_eval=300, observer="hinf")
+    assert res.ok and res.design.name == "ours_security_hinf"
+    loop = certify.lifted_loop(small_setup, res.design, vertices=RULES)
+    assert certify.check_certificate(loop, res.P, res.rho, margin=1e-9).passed
+
+
+def test_observer_choice_validated(small_setup):
+    with pytest.raises(ValueError, match="observer"):
+        design.security_design(small_setup, vertices=RULES, observer="luenberger")
+    with pytest.raises(ValueError, match="kalman_weights.torque"):
+        design.security_design(small_setup, vertices=RULES, kalman_weights={"torque": 1.0})
