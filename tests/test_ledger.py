@@ -1,0 +1,43 @@
+"""REPRODUCTION.md is the concatenation of docs/reproduction/[0-9]*.md (so they cannot drift),
+and the stored data it quotes is still what the code's manifests say."""
+
+import json
+import pathlib
+
+import qsec
+from qsec.gains import load_design
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+
+def test_ledger_matches_fragments():
+    parts = sorted((ROOT / "docs" / "reproduction").glob("[0-9]*.md"))
+    assert parts, "no ledger fragments"
+    expected = "\n".join(p.read_text() for p in parts)
+    assert (ROOT / "REPRODUCTION.md").read_text() == expected, (
+        "REPRODUCTION.md is stale: regenerate it (docs/reproduction/README.md)")
+
+
+def test_stored_designs_load_and_are_certified():
+    setup = qsec.paper_setup()
+    for name in ("ours_security", "conventional", "ours_security_hinf", "conventional_hinf"):
+        d = load_design(ROOT / "data" / "gains" / name, setup)
+        manifest = json.loads((ROOT / "data" / "gains" / f"{name}.json").read_text())
+        assert d.status == "certified" and manifest["certificate_status"] == "passed"
+        assert manifest["max_eigenvalue"] <= -manifest["margin"]
+
+
+def test_stored_certificate_rechecks_by_eigenvalues():
+    # the judge of a certificate: eigenvalues of the assembled vertex matrices at the stored
+    # P and rho (here at four rules; notebook 03 re-checks all 32), and a perturbed P fails
+    import numpy as np
+
+    from qsec import certify
+    setup = qsec.paper_setup()
+    d = load_design(ROOT / "data" / "gains" / "ours_security", setup)
+    with np.load(ROOT / "data" / "gains" / "ours_security_certificate.npz") as c:
+        P, rho = c["P"], float(c["rho"])
+    loop = certify.lifted_loop(setup, d, vertices=[0, 10, 21, 31])
+    chk = certify.check_certificate(loop, P, rho, margin=1e-9)
+    assert chk.passed and chk.max_eigenvalues.max() <= -1e-9
+    assert not certify.check_certificate(loop, P, 0.8 * rho, margin=1e-9).passed
