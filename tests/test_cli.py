@@ -24,3 +24,12 @@ def test_unknown_command_fails():
     with pytest.raises(SystemExit) as exc:
         main(["fly"])
     assert exc.value.code != 0
+
+
+def test_design_and_theorem3_help(capsys):
+    for cmd in ("design", "theorem3"):
+        with pytest.raises(SystemExit) as exc:
+            main([cmd, "--help"])
+        assert exc.value.code == 0
+    out = capsys.readouterr().out
+    assert "--observer" in out and "--lag" in out
