@@ -260,21 +260,28 @@ class SimulationResult:
                                f"{int(self.divergence_step[bad].min())})")
 
     def summary(self):
-        """Per-run table: diverged, divergence step, final MISE/MITSE, empirical energy ratio."""
+        """Per-run table: diverged, divergence step, final MISE/MITSE, energies.
+
+        For a diverged run every sum is NaN (a partial sum up to the divergence would look
+        like a result); filter on ``diverged``.
+        """
         import pandas as pd
-        return pd.DataFrame({
-            "run": np.arange(self.runs), "diverged": self.diverged,
-            "divergence_step": self.divergence_step,
-            "MISE_T": np.nansum(self.tracking_sq, axis=1),
-            "MITSE_T": np.nansum(self.tracking_sq * self.t, axis=1),
-            "MISE_O": np.nansum(self.estimation_sq, axis=1),
-            "MITSE_O": np.nansum(self.estimation_sq * self.t, axis=1),
-            "MISE_a": np.nansum(self.attack_sq, axis=1),
-            "MITSE_a": np.nansum(self.attack_sq * self.t, axis=1),
-            "weighted_error_energy": np.nansum(self.weighted_error, axis=1),
-            "disturbance_energy": np.nansum(self.disturbance_energy, axis=1),
-            "reference_energy": np.nansum(self.reference_energy, axis=1),
-        })
+        with np.errstate(invalid="ignore"):
+            table = pd.DataFrame({
+                "run": np.arange(self.runs), "diverged": self.diverged,
+                "divergence_step": self.divergence_step,
+                "MISE_T": self.tracking_sq.sum(axis=1),
+                "MITSE_T": (self.tracking_sq * self.t).sum(axis=1),
+                "MISE_O": self.estimation_sq.sum(axis=1),
+                "MITSE_O": (self.estimation_sq * self.t).sum(axis=1),
+                "MISE_a": self.attack_sq.sum(axis=1),
+                "MITSE_a": (self.attack_sq * self.t).sum(axis=1),
+                "weighted_error_energy": self.weighted_error.sum(axis=1),
+                "disturbance_energy": self.disturbance_energy.sum(axis=1),
+                "reference_energy": self.reference_energy.sum(axis=1),
+            })
+        table.loc[self.diverged, table.columns[3:]] = np.nan
+        return table
 
     def to_pandas(self, run: int = 0):
         """One run as a DataFrame with named columns (needs trajectories).

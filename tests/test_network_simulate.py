@@ -128,3 +128,9 @@ def test_result_metrics_consistent(setup, designs):
     with pytest.raises(ValueError, match="lag"):
         qsec.simulate(setup.with_changes(attacks__actuator_coefficients=(1.0,),
                                          attacks__sensor_coefficients=(1.0,)), designs[0], steps=5)
+
+
+def test_summary_of_diverged_runs_is_nan(setup, designs):
+    bad = ObserverBasedDesign("unstable", designs[1].K1, -designs[1].K2, designs[1].L, False, 3)
+    table = qsec.simulate(setup, bad, runs=1, seed=0, steps=3000).summary()
+    assert table.diverged.iloc[0] and np.isnan(table.MISE_T.iloc[0])
