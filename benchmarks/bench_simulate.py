@@ -49,7 +49,7 @@ def main():
     for name, des in (("one run, common gains", base), ("one run, 32-rule gains", fuzzy_gains)):
         t_engine = timed(lambda: qsec.simulate(setup, des, realization=rz1, trajectories=True),
                          a.repeats)
-        t_ref = timed(lambda: nlsys_loop.simulate_nlsys(setup, des, rz1), 1)
+        t_ref = timed(lambda: nlsys_loop.simulate_nlsys(setup, des, rz1), min(3, a.repeats))
         rows.append((name, t_engine, t_ref))
     t_mc = timed(lambda: qsec.simulate(setup, base, runs=a.mc_runs, seed=0, steps=steps,
                                        trajectories=False), 1)
@@ -59,7 +59,7 @@ def main():
         nlsys_loop.simulate_nlsys(setup, base, rzn, run=r)
     t_ref_mc = (time.perf_counter() - t0) / a.nlsys_runs * a.mc_runs
     rows.append((f"{a.mc_runs} Monte Carlo runs", t_mc, t_ref_mc))
-    print(f"steps per run: {steps}; medians of {a.repeats} repeats (nlsys: 1 repeat; "
+    print(f"steps per run: {steps}; medians of {a.repeats} repeats (nlsys: {min(3, a.repeats)} repeats; "
           f"Monte Carlo nlsys scaled from {a.nlsys_runs} run(s))")
     print(f"{'case':32s} {'qsec [s]':>10s} {'nlsys [s]':>11s} {'ratio':>8s}")
     for name, te, tr in rows:

@@ -188,13 +188,19 @@ class BlendedOperator:
             sub = delta[:, self.rows][:, :, self.cols]                 # (M, r, c)
             self.sub_T = np.ascontiguousarray(sub.reshape(-1, self.cols.size).T)  # (c, M r)
             self.nr = self.rows.size
+            self.all_rows = self.nr == self.p       # skip the fancy indexing when possible
+            self.all_cols = self.cols.size == self.q
 
     def apply(self, w, x):
         """w: (R, M) fuzzy bases; x: (R, q). Returns (R, p)."""
         y = x @ self.mean_T
         if self.varying:
-            t = (x[:, self.cols] @ self.sub_T).reshape(x.shape[0], self.rules, self.nr)
-            y[:, self.rows] += np.matmul(w[:, None, :], t)[:, 0]
+            xc = x if self.all_cols else x[:, self.cols]
+            t = (xc @ self.sub_T).reshape(x.shape[0], self.rules, self.nr)
+            if self.all_rows:
+                y += np.matmul(w[:, None, :], t)[:, 0]
+            else:
+                y[:, self.rows] += np.matmul(w[:, None, :], t)[:, 0]
         return y
 
 
@@ -453,8 +459,12 @@ class _Engine:
         # A_i X-hat + B_i u + L_i (Y_p - C X-hat) = (A_i - L_i C) X-hat + B_i u + L_i Y_p
         self.observer = BlendedOperator(np.concatenate([A - Lg @ C[0], B, Lg], axis=2))
         Mk = design.K1.shape[0]
-        self.controller = BlendedOperator(design.K_total)
         self.reference_gain = BlendedOperator(-design.K2[:, :, :12])
+        if self.reference_gain.varying:     # per-rule K2: one operator on [X-hat, X_r]
+            self.controller = BlendedOperator(np.concatenate(
+                [design.K_total, -design.K2[:, :, :12]], axis=2))
+        else:
+            self.controller = BlendedOperator(design.K_total)
         if M not in (1, fuzzy.N_RULES) or Mk not in (1, fuzzy.N_RULES):
             raise ValueError(f"design: gains must be common (1) or per rule ({fuzzy.N_RULES})")
         self.u0 = quadrotor.hover_input(setup.quadrotor)
@@ -521,7 +531,7 @@ class _Engine:
                 g2 = np.clip((xhat[:, prem] - lo) * inv_span, 0.0, 1.0)
                 w = np.concatenate([1.0 - g2, g2], axis=1)[:, pick].prod(axis=2)
             if ref_gain.varying:
-                u_dev = ctrl.apply(w, xhat) + ref_gain.apply(w, np.broadcast_to(xr[k], (R, 12)))
+                u_dev = ctrl.apply(w, np.concatenate([xhat, np.broadcast_to(xr[k], (R, 12))], axis=1))
             else:
                 u_dev = ctrl.apply(w, xhat) + feedforward[k]
             U = u0 + u_dev
