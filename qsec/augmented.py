@@ -103,7 +103,7 @@ class AugmentedModels:
 
 def _assemble(Ad, Bd, setup: Setup, attack_states: bool):
     """Stack discrete plant matrices (M, 12, 12), (M, 12, 4) into augmented ones."""
-    h, d = setup.h, setup.lag
+    h = setup.h
     M = Ad.shape[0]
     C = quadrotor.output_matrix()
     E = quadrotor.diffusion_matrix(setup.quadrotor)
@@ -136,7 +136,6 @@ def _assemble(Ad, Bd, setup: Setup, attack_states: bool):
     D[:, 12:18] = np.eye(6)
     Ebar = np.zeros((n, n))
     Ebar[:12, :12] = E
-    del d
     return A, B, np.repeat(Cbar[None], M, axis=0), G, D, Ebar
 
 

@@ -24,7 +24,7 @@ attack models' marginal modes (eigenvalue 1 of A_fa, A_fs, Remark 5 (ii): sum a_
 The disturbance is w = [v (12), n (6), delta_a (4), delta_s (1), r (12)] (35 entries) for the
 security design; for the conventional design (no attack states, no cancellation) the attacks
 themselves are disturbances, w = [v, n, f_a (4), f_s (1), r]. The performance output is
-z = [Q1^{1/2} e; Q2^{1/2} (x - X_r)] with Q1, Q2 of :func:`qsec.simulate._weights`.
+z = [Q1^{1/2} e; Q2^{1/2} (x - X_r)] with Q1, Q2 of :class:`qsec.params.WeightParams`.
 
 With i.i.d. delay modes theta = (tau_1, tau_2) of probabilities p_theta (delay 0 with
 probability 1 - delta-bar + delta-bar/(d_M - d_m + 1), each delay in [d_m, d_M] with
@@ -69,6 +69,7 @@ import scipy.linalg as sla
 from .augmented import AugmentedModels, augmented_models
 from .gains import ObserverBasedDesign
 from .params import Setup
+from .quadrotor import sensor_attack_matrix
 
 __all__ = ["delay_modes", "LiftedLoop", "lifted_loop", "simulate_lifted", "simulate_direct",
            "vertex_matrix", "check_certificate", "CertificateCheck", "stochastic_lyapunov",
@@ -289,7 +290,7 @@ def lifted_loop(setup: Setup, design: ObserverBasedDesign, models: AugmentedMode
         Mx[:, sl["x"]] -= Cmat
         Mw[:, wn] -= np.eye(6)
         if not sec:
-            Mw[:, ws] -= np.asarray(_sensor_matrix(setup))
+            Mw[:, ws] -= sensor_attack_matrix(setup.attacks)
         return Mx, Mw
 
     def sum_incr(name, tau, width):
@@ -331,7 +332,7 @@ def lifted_loop(setup: Setup, design: ObserverBasedDesign, models: AugmentedMode
         if sec:
             I_x -= Dmat @ sum_incr("Ds", t2, 1)
         else:
-            Dc = np.asarray(_sensor_matrix(setup))
+            Dc = sensor_attack_matrix(setup.attacks)
             # conventional: y~ includes D f_s (f_s is an input), innovation gets D f_s(k)
             I_w[:, ws] += Dc
         B[sl["xr"], wr] = np.eye(12) - Ar
@@ -343,7 +344,7 @@ def lifted_loop(setup: Setup, design: ObserverBasedDesign, models: AugmentedMode
         if dM2 > 0:
             B[idx("by", 0, 6), wn] = np.eye(6)
             if not sec:
-                B[idx("by", 0, 6), ws] = np.asarray(_sensor_matrix(setup))
+                B[idx("by", 0, 6), ws] = sensor_attack_matrix(setup.attacks)
         for v_i, rule in enumerate(vertices):
             Ad = models.A[rule][:12, :12]
             Bd = models.B[rule][:12]
@@ -398,18 +399,9 @@ def lifted_loop(setup: Setup, design: ObserverBasedDesign, models: AugmentedMode
                       input_names=names, attack_states=sec)
 
 
-def _sensor_matrix(setup):
-    from .quadrotor import sensor_attack_matrix
-    return sensor_attack_matrix(setup.attacks)
-
-
 def _weights(setup: Setup, nb: int):
-    """Q1 (n-bar) and Q2 (12) diagonals, as in :func:`qsec.simulate._weights`."""
-    w = setup.weights
-    q1 = np.zeros(nb)
-    q1[:12] = w.estimation_weights
-    q1[12:] = w.attack_estimation_weight
-    return q1, np.array(w.tracking_weights)
+    """Q1 (n-bar) and Q2 (12) diagonals (:meth:`qsec.params.WeightParams.estimation_diagonal`)."""
+    return setup.weights.estimation_diagonal(nb), setup.weights.tracking_diagonal()
 
 
 # ----------------------------------------------------------------------------- simulation
@@ -454,7 +446,7 @@ def simulate_direct(setup: Setup, design: ObserverBasedDesign, models: Augmented
     nb = models.n_states
     q1, q2 = _weights(setup, nb)
     steps = w.shape[0]
-    Dm = _sensor_matrix(setup)
+    Dm = sensor_attack_matrix(setup.attacks)
     if sec:
         X = np.zeros(nb)
     else:

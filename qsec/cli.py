@@ -38,8 +38,6 @@ def _observability(args) -> int:
 
 
 def _simulate(args) -> int:
-    import numpy as np
-
     from . import simulate, standin
     from .params import paper_setup
     setup = paper_setup()
@@ -51,7 +49,6 @@ def _simulate(args) -> int:
     print(table[["MISE_T", "MISE_O", "MISE_a"]].describe().round(3).to_string())
     if args.csv:
         table.to_csv(args.csv, index=False)
-    del np
     return 0
 
 

@@ -54,7 +54,6 @@ import argparse
 import json
 import sys
 import time
-import tracemalloc
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -67,13 +66,8 @@ from .params import Setup, paper_setup
 
 __all__ = ["DesignResult", "DesignFailure", "model_spread", "design_vertices",
            "observer_lmi", "certify_design", "security_design", "conventional_design",
-           "standin_certificate", "design_cli", "DEFAULT_CONTROL_WEIGHT", "DEFAULT_FORCE_SCALE",
+           "standin_certificate", "design_cli",
            "KALMAN_OBSERVER_WEIGHTS"]
-
-DEFAULT_CONTROL_WEIGHT = 1e-4
-"""r_u: weight of |u|^2 in the controller's H-infinity output (our choice)."""
-DEFAULT_FORCE_SCALE = 1.0
-"""s_f: scale of the actuator force error in the controller's disturbance (our choice)."""
 
 
 @dataclass
@@ -96,6 +90,7 @@ class DesignResult:
     rho: float
     report: dict
     ok: bool = True
+
 
 
 @dataclass
@@ -151,23 +146,6 @@ def design_vertices(setup: Setup) -> list:
 
 
 # ----------------------------------------------------------------------------- LMIs
-
-def _delta_brl(cp, PA, PB, Cz, P, rho, h):
-    """Delta-operator bounded-real LMI (exact discrete BRL divided by h), as a cvxpy matrix.
-
-    For e(k+1) = (I + h Acal) e + h Bcal w, z = Cz e with PA = P Acal, PB = P Bcal:
-    sum |z|^2 <= rho sum |w|^2 iff (with P > 0) this matrix is negative definite.
-    """
-    n = PA.shape[0]
-    nw = PB.shape[1]
-    nz = Cz.shape[0]
-    Z = np.zeros
-    M = cp.bmat([[PA + PA.T, PB, PA.T, Cz.T],
-                 [PB.T, -(rho / h) * np.eye(nw), PB.T, Z((nw, nz))],
-                 [PA, PB, -P / h, Z((n, nz))],
-                 [Cz, Z((nz, nw)), Z((nz, n)), -h * np.eye(nz)]])
-    return 0.5 * (M + M.T)
-
 
 def _solve(cp, prob):
     try:
@@ -867,62 +845,3 @@ def design_cli(argv: list[str] | None = None) -> int:
             path = save_result(res, setup, args.out)
             print(f"  stored {path}")
     return status
-
-
-def complete_common_certificate(setup: Setup, stored: ObserverBasedDesign, max_eval: int = 3000,
-                                margin: float = 1e-9, progress=None):
-    """Rerun only step 3 (common P) for a stored, uncertified design whose per-vertex analysis
-    is in ``stored.info['certificate']``, with a larger evaluation budget.
-
-    Returns
-    -------
-    DesignResult (status 'certified') or DesignFailure
-    """
-    t0 = time.perf_counter()
-    info = dict(stored.info)
-    cert = dict(info.get("certificate", {}))
-    if "vertexwise" not in cert:
-        raise ValueError("stored.info['certificate']: needs the per-vertex analysis "
-                         "(run certify_design first)")
-    loop = certify.lifted_loop(setup, stored)
-    lower = float(cert["lower_bound"])
-    rho = 1.25 * float(max(cert["vertexwise"]["rho"]))
-    A, B, Q, Ws, pr = certify._vertex_data(loop, None, 1e-6)
-    r = certify.riccati_policy_iteration(A, B, pr, Q, rho * np.eye(loop.n_inputs), Ws)
-    K = stored.K2[0][:, :12]
-    L = stored.L[0]
-    label = stored.label.replace(" [common-P certificate FAILED: uncertified]", "")
-    hist = list(cert.get("common", {}).get("history", []))
-    if not r.feasible:
-        return DesignFailure(stored.name, "certificate", "averaged Riccati infeasible",
-                             gains={"K": K, "L": L, "design": stored}, report=info)
-    res = certify.first_order_common_P(loop, rho, r.P, max_eval=max_eval, progress=progress)
-    entry = {"rho": rho, "max_scaled_eigenvalue": res["max_scaled_eigenvalue"],
-             "evaluations": res["evaluations"], "budget": max_eval}
-    ok = False
-    if res["P"] is not None:
-        chk = certify.check_certificate(loop, res["P"], rho, margin)
-        entry["check_max_eigenvalue"] = float(chk.max_eigenvalues.max())
-        ok = chk.passed
-    hist.append(entry)
-    cert["common"] = dict(cert.get("common", {}), history=_jsonable(hist),
-                          seconds_completion=time.perf_counter() - t0)
-    if not ok:
-        info["certificate"] = cert
-        unc = ObserverBasedDesign(name=stored.name, K1=stored.K1, K2=stored.K2, L=stored.L,
-                                  attack_states=stored.attack_states, lag=stored.lag,
-                                  status="uncertified", label=stored.label, info=info)
-        return DesignFailure(stored.name, "certificate", "no common P passed the re-check "
-                             f"(rho = {rho:.5g}, budget {max_eval})",
-                             gains={"K": K, "L": L, "design": unc}, report=info)
-    cert.update(ok=True, rho=float(rho), max_eigenvalue=float(chk.max_eigenvalues.max()),
-                max_relative_eigenvalue=float(chk.relative.max()), min_eig_P=float(chk.min_eig_P),
-                tightness=float(rho / lower), margin=float(margin),
-                check_max_eigenvalues=chk.max_eigenvalues.tolist(),
-                check_cholesky_ok=bool(np.all(chk.cholesky_ok)))
-    cert.pop("reason", None)
-    info["certificate"] = _jsonable(cert)
-    d = ObserverBasedDesign(name=stored.name, K1=stored.K1, K2=stored.K2, L=stored.L,
-                            attack_states=stored.attack_states, lag=stored.lag,
-                            status="certified", label=label, info=info)
-    return DesignResult(design=d, P=res["P"], rho=float(rho), report=info)

@@ -36,7 +36,7 @@ from . import quadrotor
 from .params import Setup
 
 __all__ = ["PREMISE_NAMES", "PREMISE_INDICES", "N_RULES", "rule_table", "premise_variables",
-           "memberships", "operating_points", "linearize", "local_linearizations",
+           "memberships", "FuzzyBases", "operating_points", "linearize", "local_linearizations",
            "hover_linearization", "local_models", "ApproximationErrors",
            "approximation_errors", "PAPER_EPSILON"]
 
@@ -57,11 +57,25 @@ def premise_variables(x) -> np.ndarray:
     return np.asarray(x, dtype=float)[..., PREMISE_INDICES]
 
 
-def _grades(z, setup: Setup) -> np.ndarray:
-    """Upper-point grade G^2_q(z_q) in [0, 1] for each premise, shape (..., 5)."""
-    pts = np.asarray(setup.fuzzy.premise_points)        # (5, 2)
-    lo, hi = pts[:, 0], pts[:, 1]
-    return np.clip((np.asarray(z, dtype=float) - lo) / (hi - lo), 0.0, 1.0)
+class FuzzyBases:
+    """The fuzzy bases h_i(z) of (24) for one setup, with the grade constants precomputed
+    (the simulator evaluates them at every step; :func:`memberships` is the one-off form).
+
+    h_i(z) = prod_q G_q^{(i)}(z_q), G^2_q(z) = clip((z - z^1_op) / (z^2_op - z^1_op), 0, 1),
+    G^1_q = 1 - G^2_q; rule i picks G^1 or G^2 per premise as in :func:`rule_table`.
+    """
+
+    def __init__(self, setup: Setup):
+        pts = np.asarray(setup.fuzzy.premise_points)        # (5, 2)
+        self.lower = pts[:, 0]
+        self.inverse_span = 1.0 / (pts[:, 1] - pts[:, 0])
+        n = len(PREMISE_INDICES)
+        # column of [G^1_1..G^1_5, G^2_1..G^2_5] that premise q contributes to rule i
+        self.pick = rule_table() * n + np.arange(n)[None, :]   # (32, 5)
+
+    def __call__(self, z) -> np.ndarray:
+        g2 = np.clip((np.asarray(z, dtype=float) - self.lower) * self.inverse_span, 0.0, 1.0)
+        return np.concatenate([1.0 - g2, g2], axis=-1)[..., self.pick].prod(axis=-1)
 
 
 def memberships(z, setup: Setup) -> np.ndarray:
@@ -87,14 +101,7 @@ def memberships(z, setup: Setup) -> np.ndarray:
     >>> round(float(w.sum()), 12), w.shape
     (1.0, (32,))
     """
-    g2 = _grades(z, setup)
-    g1 = 1.0 - g2
-    out = None
-    for q in range(len(PREMISE_INDICES)):
-        pair = np.stack([g1[..., q], g2[..., q]], axis=-1)      # (..., 2)
-        out = pair if out is None else (out[..., :, None] * pair[..., None, :]).reshape(
-            out.shape[:-1] + (-1,))
-    return out
+    return FuzzyBases(setup)(z)
 
 
 def operating_points(setup: Setup) -> np.ndarray:

@@ -415,6 +415,18 @@ class WeightParams:
         if not self.prescribed_attenuation > 0:
             _fail(o, "prescribed_attenuation", f"rho must be > 0, got {self.prescribed_attenuation}")
 
+    def estimation_diagonal(self, n: int) -> np.ndarray:
+        """Diagonal of Q1 extended to an n-state X-bar (12 plant states, then attack states)."""
+        q = np.full(n, self.attack_estimation_weight)
+        q[:12] = self.estimation_weights
+        return q
+
+    def tracking_diagonal(self, n: int = 12) -> np.ndarray:
+        """Diagonal of Q2 extended to n states (zero weight on attack states as printed)."""
+        q = np.full(n, self.tracking_attack_weight)
+        q[:12] = self.tracking_weights
+        return q
+
 
 def _jsonable(obj):
     if dataclasses.is_dataclass(obj):

@@ -342,15 +342,6 @@ class SimulationResult:
         return pd.DataFrame(cols)
 
 
-def _weights(setup: Setup, n: int, attack_states: bool):
-    w = setup.weights
-    q1 = np.zeros(n)
-    q1[:12] = w.estimation_weights
-    q1[12:] = w.attack_estimation_weight
-    q2 = np.array(w.tracking_weights)
-    return q1, q2
-
-
 def simulate(setup: Setup, design: ObserverBasedDesign, runs: int = 1, seed: int = 0,
              realization: Realization | None = None, steps: int | None = None,
              trajectories: bool | None = None, chunk: int = 100,
@@ -404,17 +395,19 @@ def simulate(setup: Setup, design: ObserverBasedDesign, runs: int = 1, seed: int
     signals = scenario_signals(setup, steps)
     models = augmented_models(setup, attack_states=design.attack_states)
     engine = _Engine(setup, design, models, signals, bound)
-    parts = []
-    keep_realization = realization if realization is not None else None
-    drawn = []
+    parts, drawn = [], []
     for first in range(0, total, chunk):
-        count = min(chunk, total - first)
-        rz = draw(first, count)
-        if realization is None and trajectories:
+        rz = draw(first, min(chunk, total - first))
+        if trajectories:
             drawn.append(rz)
         parts.append(engine.run(rz, trajectories))
-    if realization is None and trajectories:
+    # the draws behind kept trajectories stay available (Fig. 10 plots the delays)
+    if realization is not None:
+        keep_realization = realization
+    elif trajectories:
         keep_realization = drawn[0] if len(drawn) == 1 else _concat_realizations(drawn)
+    else:
+        keep_realization = None
     merged = {k: (np.concatenate([p[k] for p in parts]) if parts[0][k] is not None else None)
               for k in parts[0]}
     t = np.arange(steps + 1) * setup.h
@@ -444,14 +437,13 @@ class _Engine:
     """
 
     def __init__(self, setup, design, models, signals, bound):
-        self.setup, self.design, self.models = setup, design, models
+        self.setup = setup
         self.signals, self.bound = signals, bound
         n = models.n_states
         self.n = n
         C = models.C
         if np.any(C != C[0]):
             raise ValueError("augmented models: C-bar_i must not vary with i")
-        self.C_T = np.ascontiguousarray(C[0].T)
         M = max(models.A.shape[0], design.L.shape[0])
         A = np.broadcast_to(models.A, (M,) + models.A.shape[1:])
         B = np.broadcast_to(models.B, (M,) + models.B.shape[1:])
@@ -468,7 +460,8 @@ class _Engine:
         if M not in (1, fuzzy.N_RULES) or Mk not in (1, fuzzy.N_RULES):
             raise ValueError(f"design: gains must be common (1) or per rule ({fuzzy.N_RULES})")
         self.u0 = quadrotor.hover_input(setup.quadrotor)
-        self.q1, self.q2 = _weights(setup, n, design.attack_states)
+        self.q1 = setup.weights.estimation_diagonal(n)
+        self.q2 = setup.weights.tracking_diagonal()
         self.lag = setup.lag
         self.step = quadrotor.FastEulerMaruyama(setup.quadrotor, setup.h)
 
@@ -511,11 +504,7 @@ class _Engine:
         alive = np.ones(R, dtype=bool)
         div_step = np.full(R, -1, dtype=np.int64)
         prem = np.array(fuzzy.PREMISE_INDICES)
-        pts = np.asarray(setup.fuzzy.premise_points)
-        lo, inv_span = pts[:, 0], 1.0 / (pts[:, 1] - pts[:, 0])
-        # column of [G^1 (5), G^2 (5)] used by premise q in rule i
-        table = fuzzy.rule_table()
-        pick = table * 5 + np.arange(5)[None, :]                    # (32, 5)
+        bases = fuzzy.FuzzyBases(setup)
         out_idx = np.array(quadrotor.OUTPUT_INDICES)
         bound = self.bound
         u0 = self.u0
@@ -528,8 +517,7 @@ class _Engine:
         for k in range(T):
             x, xhat = X[k], XH[k]
             if blended:
-                g2 = np.clip((xhat[:, prem] - lo) * inv_span, 0.0, 1.0)
-                w = np.concatenate([1.0 - g2, g2], axis=1)[:, pick].prod(axis=2)
+                w = bases(xhat[:, prem])
             if ref_gain.varying:
                 u_dev = ctrl.apply(w, np.concatenate([xhat, np.broadcast_to(xr[k], (R, 12))], axis=1))
             else:

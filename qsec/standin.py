@@ -77,10 +77,8 @@ def standin_security_design(setup: Setup, state_weights=DEFAULT_STATE_WEIGHTS,
     m = augmented_models(setup, attack_states=True, rules="hover")
     n = m.n_states
     K = lqr_tracking_gain(setup, state_weights, input_weights)
-    na = m.actuator_attack.stop - m.actuator_attack.start
     K1 = np.zeros((4, n))
     K1[:, 12:16] = -np.eye(4)          # cancel f-hat_a(k) = C_fa F-hat_a(k)
-    del na
     K2 = np.zeros((4, n))
     K2[:, :12] = -K
     mstd = setup.noise.measurement_noise_std if measurement_std is None else measurement_std

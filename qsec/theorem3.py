@@ -214,9 +214,8 @@ def theorem3_data(setup: Setup, models: AugmentedModels | None = None,
     Ar[:12, :12] = A_r
     Br = np.zeros((nb, 12))
     Br[:12] = np.eye(12) - A_r
-    w = setup.weights
-    q1 = list(w.estimation_weights) + [w.attack_estimation_weight] * (nb - 12)
-    q2 = list(w.tracking_weights) + [w.tracking_attack_weight] * (nb - 12)
+    q1 = setup.weights.estimation_diagonal(nb)
+    q2 = setup.weights.tracking_diagonal(nb)
     label = (f"paper example, M={models.n_rules}, d={models.lag}, "
              f"{'with' if models.attack_states else 'without'} attack states")
     return Theorem3Data(A=models.A, B=models.B, C=models.C, G=models.G, D=models.D, E=models.E,
