@@ -184,7 +184,7 @@ def _common(design: ObserverBasedDesign, name):
 
 
 def lifted_loop(setup: Setup, design: ObserverBasedDesign, models: AugmentedModels | None = None,
-                vertices=None) -> LiftedLoop:
+                vertices=None, observer_rules=None) -> LiftedLoop:
     """Assemble the lifted loop (module docstring) for common gains at the given vertices.
 
     Parameters
@@ -198,6 +198,13 @@ def lifted_loop(setup: Setup, design: ObserverBasedDesign, models: AugmentedMode
         Default ``augmented_models(setup, design.attack_states, 'fuzzy')``.
     vertices : sequence of int, optional
         Rules to assemble; default all.
+    observer_rules : sequence of int, optional
+        The rule j of the observer's model at each vertex (default: the plant's rule i).
+        With j != i the plant runs on (A_i, B_i) and the observer (32) predicts with
+        (A-bar_j, B-bar_j): the estimation error gains the mismatch term
+        (A_i - A_j) x + (B_i - B_j)(u_p + f_a) on its plant rows. The pairs (i, j) are the
+        vertices of the double sum sum_i sum_j h_i(X) h_j(X-hat): a P that certifies every
+        pair covers plant memberships from X and observer memberships from X-hat.
 
     Returns
     -------
@@ -223,6 +230,11 @@ def lifted_loop(setup: Setup, design: ObserverBasedDesign, models: AugmentedMode
     vertices = np.arange(models.n_rules) if vertices is None else np.asarray(vertices, dtype=int)
     if vertices.size == 0 or vertices.min() < 0 or vertices.max() >= models.n_rules:
         raise ValueError(f"vertices: rule indices must lie in [0, {models.n_rules})")
+    obs_rules = vertices if observer_rules is None else np.asarray(observer_rules, dtype=int)
+    if obs_rules.shape != vertices.shape:
+        raise ValueError("observer_rules: must have one rule per vertex")
+    if obs_rules.min() < 0 or obs_rules.max() >= models.n_rules:
+        raise ValueError(f"observer_rules: rule indices must lie in [0, {models.n_rules})")
     h = setup.h
     d = setup.lag
     dM1 = setup.network.downlink_delay_bounds[1]
@@ -345,11 +357,11 @@ def lifted_loop(setup: Setup, design: ObserverBasedDesign, models: AugmentedMode
             B[idx("by", 0, 6), wn] = np.eye(6)
             if not sec:
                 B[idx("by", 0, 6), ws] = sensor_attack_matrix(setup.attacks)
-        for v_i, rule in enumerate(vertices):
+        for v_i, (rule, orule) in enumerate(zip(vertices, obs_rules)):
             Ad = models.A[rule][:12, :12]
             Bd = models.B[rule][:12]
-            Ab = models.A[rule]
-            Bb = models.B[rule]
+            Ab = models.A[orule]
+            Bb = models.B[orule]
             A = np.zeros((N, N))
             Bv = B.copy()
             A[sl["x"], sl["x"]] += Ad
@@ -362,6 +374,13 @@ def lifted_loop(setup: Setup, design: ObserverBasedDesign, models: AugmentedMode
             A[sl["e"]] += Bb @ D_x - Lg @ I_x
             Bv[sl["e"]] += Bb @ D_w - Lg @ I_w
             Bv[sl["e"], wv] += models.G[:, wv]
+            if orule != rule:
+                # plant on rule i, observer on rule j: (A_i - A_j) x + (B_i - B_j)(u_p + f_a)
+                e_x = slice(sl["e"].start, sl["e"].start + 12)
+                dB = Bd - models.B[orule][:12]
+                A[e_x, sl["x"]] += Ad - models.A[orule][:12, :12]
+                A[e_x] += dB @ S_x
+                Bv[e_x] += dB @ S_w
             if sec:
                 Bv[sl["e"], wa] += models.G[:, wa]
                 Bv[sl["e"], ws] += models.G[:, ws]
@@ -417,7 +436,7 @@ def simulate_lifted(loop: LiftedLoop, vertex: int, w, modes, dW):
 
 
 def simulate_direct(setup: Setup, design: ObserverBasedDesign, models: AugmentedModels, rule: int,
-                    w, taus, dW):
+                    w, taus, dW, observer_rule: int | None = None):
     """Direct linear simulation of the delayed, attacked loop in the original coordinates.
 
     X-bar(k+1) = A-bar X-bar + B-bar u_p + G-bar v-bar + E-bar X-bar dW (attack states driven
@@ -432,6 +451,8 @@ def simulate_direct(setup: Setup, design: ObserverBasedDesign, models: Augmented
     taus : ndarray (steps, 2) of int
         (tau_1, tau_2) per step.
     dW : ndarray (steps,)
+    observer_rule : int, optional
+        The observer's model rule (default ``rule``: plant and observer on the same model).
 
     Returns
     -------
@@ -441,6 +462,8 @@ def simulate_direct(setup: Setup, design: ObserverBasedDesign, models: Augmented
     K2 = design.K2[0]
     L = design.L[0]
     A, B, C, G, E = models.A[rule], models.B[rule], models.C[rule], models.G, models.E
+    orule = rule if observer_rule is None else int(observer_rule)
+    Ao, Bo = models.A[orule], models.B[orule]
     Ar = np.array(setup.reference.reference_model_matrix)
     sec = design.attack_states
     nb = models.n_states
@@ -475,7 +498,7 @@ def simulate_direct(setup: Setup, design: ObserverBasedDesign, models: Augmented
             Xn = A @ X + B @ up + G @ vbar + (E @ X) * dW[k]
         else:
             Xn = A @ X + B @ (up + fa_or_da) + setup.h * v + (E @ X) * dW[k]
-        Xhn = A @ Xh + B @ u + L @ (yp - C @ Xh)
+        Xhn = Ao @ Xh + Bo @ u + L @ (yp - C @ Xh)
         xr = Ar @ xr + (np.eye(12) - Ar) @ r
         X, Xh = Xn, Xhn
     e = X - Xh if sec else X[:12] - Xh
@@ -591,50 +614,140 @@ class _Stein:
         return 0.5 * (X + X.T)
 
 
-def stochastic_lyapunov(As, probs, Q, Ws=(), tol=1e-13, max_iter=2000):
+class SecondMomentOperator:
+    """The second-moment operator of the lifted loop and its regular splitting.
+
+    L(P) = sum_t p_t A_t^T P A_t + sum_W W^T P W is split around the mean mode A-mean:
+    P - L(P) = S(P) - T'(P) with the Stein map S(P) = P - A-mean^T P A-mean and the positive
+    map T'(P) = sum_t p_t D_t^T P D_t + sum_W W^T P W (D_t = A_t - A-mean, exact since
+    sum_t p_t D_t = 0). With A-mean Schur, T = S^{-1} T' is a positive operator and the loop is
+    mean-square stable iff its spectral radius is below 1 (regular splitting).
+    """
+
+    def __init__(self, As, probs, Ws=()):
+        self.As = np.asarray(As, dtype=float)
+        self.probs = np.asarray(probs, dtype=float)
+        self.N = self.As.shape[-1]
+        Am = np.einsum("t,tij->ij", self.probs, self.As)
+        self.mean_radius = float(np.max(np.abs(np.linalg.eigvals(Am))))
+        Ds = self.As - Am[None]
+        self.rows = np.flatnonzero(np.abs(Ds).max(axis=(0, 2)) > 0)
+        self.Gs = [(self.probs[t], Ds[t][self.rows]) for t in range(len(self.probs))
+                   if np.any(Ds[t])]
+        self.Wr = []
+        for W in Ws:
+            wr = np.flatnonzero(np.abs(W).max(axis=1) > 0)
+            self.Wr.append((wr, W[wr]))
+        self.stein = _Stein(Am.T) if self.mean_radius < 1.0 else None
+
+    def positive_part(self, P):
+        """T'(P) = sum_t p_t D_t^T P D_t + sum_W W^T P W."""
+        out = np.zeros((self.N, self.N))
+        Pr = P[np.ix_(self.rows, self.rows)]
+        for p, G in self.Gs:
+            out += p * G.T @ Pr @ G
+        for wr, Wm in self.Wr:
+            out += Wm.T @ P[np.ix_(wr, wr)] @ Wm
+        return out
+
+    def solve(self, Q, tol: float = 1e-12, max_iter: int = 400):
+        """P with P = L(P) + Q by GMRES on (I - T) P = S^{-1} Q (Krylov, restarted).
+
+        Returns
+        -------
+        (P, relative_residual) or (None, inf) when the mean mode is not Schur or GMRES fails.
+        The residual is that of the original equation, |P - L(P) - Q| / |P|.
+        """
+        from scipy.sparse.linalg import LinearOperator, gmres
+        if self.stein is None:
+            return None, np.inf
+        N = self.N
+
+        def matvec(x):
+            P = x.reshape(N, N)
+            P = 0.5 * (P + P.T)
+            return (P - self.stein(self.positive_part(P))).ravel()
+
+        op = LinearOperator((N * N, N * N), matvec=matvec, dtype=float)
+        rhs = self.stein(0.5 * (Q + Q.T)).ravel()
+        try:
+            x, info = gmres(op, rhs, rtol=tol, atol=0.0, restart=120, maxiter=max_iter)
+        except (ValueError, np.linalg.LinAlgError):
+            return None, np.inf
+        P = x.reshape(N, N)
+        P = 0.5 * (P + P.T)
+        res = self.residual(P, Q)
+        if not np.isfinite(res):
+            return None, np.inf
+        return P, res
+
+    def residual(self, P, Q):
+        """|P - L(P) - Q|_F / |P|_F, with L assembled directly from the modes (not the splitting)."""
+        LP = np.einsum("t,tji,jk,tkl->il", self.probs, self.As, P, self.As)
+        for wr, Wm in self.Wr:
+            LP += Wm.T @ P[np.ix_(wr, wr)] @ Wm
+        R = P - LP - Q
+        return float(np.linalg.norm(R) / max(np.linalg.norm(P), 1e-300))
+
+    def is_mean_square_stable(self, tol: float = 1e-10):
+        """Decide mean-square stability: solve P = L(P) + I and test P > 0 (Cholesky).
+
+        For the positive operator T, (I - T)^{-1} S^{-1}(I) is positive definite iff the
+        spectral radius of T is below 1 (if it is >= 1, the Perron eigenvector Y >= 0 of the
+        adjoint gives <Y, (I - T) P> <= 0 < <Y, S^{-1}(I)>, so P cannot be >= 0).
+
+        Returns
+        -------
+        (bool, P or None, relative residual)
+        """
+        if self.stein is None:
+            return False, None, np.inf
+        P, res = self.solve(np.eye(self.N), tol=min(tol, 1e-12))
+        if P is None or res > tol:
+            return False, P, res
+        try:
+            np.linalg.cholesky(P)
+        except np.linalg.LinAlgError:
+            return False, P, res
+        return True, P, res
+
+
+def stochastic_lyapunov(As, probs, Q, Ws=(), tol=1e-13, max_iter=2000, krylov=True):
     """Solve P = sum_t p_t A_t^T P A_t + sum_W W^T P W + Q (mean-square stable modes).
 
-    Fixed point around the mean mode: P_{j+1} = Stein(A-mean, Q + sum_t p_t D_t^T P_j D_t
-    + sum W^T P_j W), D_t = A_t - A-mean (exact since sum_t p_t D_t = 0). The map
-    P -> Stein(...) is a positive operator, so the iteration converges iff the loop is
-    mean-square stable (regular splitting); the D_t are low rank (only some rows vary).
+    First the fixed point of the regular splitting around the mean mode (P_{j+1} =
+    S^{-1}(Q + T'(P_j)), see :class:`SecondMomentOperator`): cheap, and its convergence
+    proves mean-square stability. When it has neither converged nor blown up after
+    ``max_iter`` steps (a slow mode: spectral radius of T near 1), a Krylov solve (GMRES)
+    and the positive-definiteness test of :meth:`SecondMomentOperator.is_mean_square_stable`
+    decide (``krylov=True``); before, such loops were reported 'not stable' wrongly.
 
     Returns
     -------
     P : ndarray or None
-        None when the iteration diverges or the mean mode is not Schur (not MS-stable).
+        None when the loop is not mean-square stable (the iterate blows up, or the decision
+        says so) or the solve does not reach ``tol``.
     """
-    Am = np.einsum("t,tij->ij", probs, As)
-    if np.max(np.abs(np.linalg.eigvals(Am))) >= 1.0:
+    op = SecondMomentOperator(As, probs, Ws)
+    if op.stein is None:
         return None
-    Ds = As - Am[None]
-    rows = np.flatnonzero(np.abs(Ds).max(axis=(0, 2)) > 0)
-    Gs = [(probs[t], Ds[t][rows]) for t in range(len(probs)) if np.any(Ds[t])]
-    Wr = []
-    for W in Ws:
-        wr = np.flatnonzero(np.abs(W).max(axis=1) > 0)
-        Wr.append((wr, W[wr]))
-    try:
-        stein = _Stein(Am.T)
-    except (np.linalg.LinAlgError, ValueError):
-        return None
-    P = stein(Q)
+    P = op.stein(Q)
     nrm0 = np.linalg.norm(P)
     for _ in range(max_iter):
-        rhs = Q.copy()
-        Pr = P[np.ix_(rows, rows)]
-        for p, G in Gs:
-            rhs += p * G.T @ Pr @ G
-        for wr, Wm in Wr:
-            rhs += Wm.T @ P[np.ix_(wr, wr)] @ Wm
-        Pn = stein(rhs)
+        Pn = op.stein(Q + op.positive_part(P))
         diff = np.linalg.norm(Pn - P)
         P = Pn
         if not np.isfinite(diff) or np.linalg.norm(P) > 1e12 * max(nrm0, 1.0):
             return None
         if diff <= tol * np.linalg.norm(P):
             return P
-    return None
+    if not krylov:
+        return None
+    stable, _, _ = op.is_mean_square_stable()
+    if not stable:
+        return None
+    P, res = op.solve(Q)
+    return P if P is not None and res <= max(tol, 1e-11) else None
 
 
 @dataclass

@@ -38,7 +38,7 @@ from .params import Setup
 __all__ = ["PREMISE_NAMES", "PREMISE_INDICES", "N_RULES", "rule_table", "premise_variables",
            "memberships", "FuzzyBases", "operating_points", "linearize", "local_linearizations",
            "hover_linearization", "local_models", "ApproximationErrors",
-           "approximation_errors", "PAPER_EPSILON"]
+           "approximation_errors", "approximation_errors_along", "PAPER_EPSILON"]
 
 PREMISE_NAMES = ("z_dot", "phi", "phi_dot", "theta", "theta_dot")
 PREMISE_INDICES = (5, 6, 7, 8, 9)
@@ -232,6 +232,26 @@ class ApproximationErrors:
                              "measured": self.measured, "paper": self.paper})
 
 
+def _approximation_ratios(X, setup: Setup):
+    """Per-sample ratios of Assumption 5 at states X (samples, 12): (Delta f ratio, ||Delta g||).
+
+    Delta f = (f~(X) - sum h_i A_i X) h / |X| with f~ = f + g U0 ('trim') or f ('paper');
+    Delta g = ||g(X) - sum h_i B_i||_2 h. Memberships h_i from the premises of X itself.
+    """
+    quad, h = setup.quadrotor, setup.h
+    A, B = local_linearizations(setup)
+    w = memberships(premise_variables(X), setup)
+    f_true = quadrotor.drift(X, quad)
+    if setup.fuzzy.linearization == "trim":
+        f_true = f_true + quadrotor.input_effect(X, quadrotor.hover_input(quad), quad)
+    f_model = np.einsum("si,ijk,sk->sj", w, A, X)
+    df = np.linalg.norm((f_true - f_model) * h, axis=1) / np.linalg.norm(X, axis=1)
+    g_true = quadrotor.input_matrix(X, quad)
+    g_model = np.einsum("si,ijk->sjk", w, B)
+    dg = np.linalg.norm((g_true - g_model) * h, ord=2, axis=(1, 2))
+    return df, dg
+
+
 def approximation_errors(setup: Setup, samples: int = 20000, seed: int = 0) -> ApproximationErrors:
     """Measure epsilon_1..epsilon_6 of Assumption 5 over the operating region.
 
@@ -244,7 +264,8 @@ def approximation_errors(setup: Setup, samples: int = 20000, seed: int = 0) -> A
     Region: premise variables uniform between their operating points; x2, y2 uniform in
     +-error_region_velocity; psi within +-error_region_yaw_halfwidth of local_model_yaw;
     psi2 within +-0.05 error_region_velocity; positions zero (f does not depend on them,
-    and nonzero positions only lower the ratios).
+    and nonzero positions only lower the ratios). :func:`approximation_errors_along` measures
+    the same ratios along flown trajectories.
 
     Returns
     -------
@@ -252,7 +273,6 @@ def approximation_errors(setup: Setup, samples: int = 20000, seed: int = 0) -> A
     """
     rng = np.random.default_rng(seed)
     fz = setup.fuzzy
-    quad, h = setup.quadrotor, setup.h
     X = np.zeros((samples, 12))
     for q, idx in enumerate(PREMISE_INDICES):
         lo, hi = fz.premise_points[q]
@@ -262,17 +282,47 @@ def approximation_errors(setup: Setup, samples: int = 20000, seed: int = 0) -> A
     X[:, 3] = rng.uniform(-vmax, vmax, samples)
     X[:, 10] = fz.local_model_yaw + rng.uniform(-1, 1, samples) * fz.error_region_yaw_halfwidth
     X[:, 11] = rng.uniform(-1, 1, samples) * 0.05 * vmax
-    A, B = local_linearizations(setup)
-    w = memberships(premise_variables(X), setup)
-    f_true = quadrotor.drift(X, quad)
-    if fz.linearization == "trim":
-        f_true = f_true + quadrotor.input_effect(X, quadrotor.hover_input(quad), quad)
-    f_model = np.einsum("si,ijk,sk->sj", w, A, X)
-    df = np.linalg.norm((f_true - f_model) * h, axis=1) / np.linalg.norm(X, axis=1)
-    g_true = quadrotor.input_matrix(X, quad)
-    g_model = np.einsum("si,ijk->sjk", w, B)
-    dg = np.linalg.norm((g_true - g_model) * h, ord=2, axis=(1, 2))
+    df, dg = _approximation_ratios(X, setup)
     eps = (float(df.max()), float(dg.max()), float(dg.max()), 0.0, 0.0, 0.0)
     region = {"velocity": vmax, "yaw_halfwidth": fz.error_region_yaw_halfwidth,
               "premise_points": [list(p) for p in fz.premise_points]}
     return ApproximationErrors(measured=eps, paper=PAPER_EPSILON, samples=samples, region=region)
+
+
+def approximation_errors_along(states, setup: Setup, quantile: float = 1.0,
+                               max_samples: int = 200000) -> ApproximationErrors:
+    """epsilon_1..epsilon_6 of Assumption 5 measured along flown trajectories.
+
+    The ratios of :func:`approximation_errors` evaluated at the visited states (positions
+    included: f does not depend on them, but |X| in the ratio does, as in (24)).
+
+    Parameters
+    ----------
+    states : array_like (..., 12)
+        Plant states of a simulation (NaN rows of diverged runs are dropped).
+    setup : Setup
+    quantile : float
+        1.0 (default) takes the largest ratio; below 1 a quantile (e.g. 0.99).
+    max_samples : int
+        Evenly thinned to at most this many states (deterministic).
+
+    Returns
+    -------
+    ApproximationErrors
+        ``region`` records 'flown', the number of states and the quantile.
+    """
+    if not 0.0 < quantile <= 1.0:
+        raise ValueError(f"quantile: must lie in (0, 1], got {quantile}")
+    X = np.asarray(states, dtype=float).reshape(-1, 12)
+    X = X[np.all(np.isfinite(X), axis=1)]
+    if X.shape[0] == 0:
+        raise ValueError("states: no finite state to measure")
+    if X.shape[0] > max_samples:
+        X = X[np.linspace(0, X.shape[0] - 1, max_samples).astype(int)]
+    df, dg = _approximation_ratios(X, setup)
+    q = (lambda a: float(a.max())) if quantile == 1.0 else (lambda a: float(np.quantile(a, quantile)))
+    eps = (q(df), q(dg), q(dg), 0.0, 0.0, 0.0)
+    region = {"flown": True, "states": int(X.shape[0]), "quantile": float(quantile),
+              "premise_points": [list(p) for p in setup.fuzzy.premise_points]}
+    return ApproximationErrors(measured=eps, paper=PAPER_EPSILON, samples=int(X.shape[0]),
+                               region=region)

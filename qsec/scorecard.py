@@ -1,0 +1,145 @@
+"""What Section V's figures show, measured on a simulation: the design scorecard (ours).
+
+The paper judges its design by figures: f_s "estimated quite well" (Fig. 3), the spiral tracked
+(Figs. 4-6), errors that settle (Figs. 7-8, 11-13). :func:`scenario_scorecard` turns those into
+numbers on a batched :class:`qsec.simulate.SimulationResult`, and :func:`premise_coverage`
+measures whether the flight stays inside the T-S model's operating-point box (the fuzzy model
+(23)-(24) describes the plant only there; outside, the memberships saturate and the
+approximation errors of Assumption 5 are not those measured over the box).
+
+Every statistic is over the runs that did not diverge; the count of diverged runs is reported.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import fuzzy
+from .params import Setup
+from .simulate import SimulationResult
+
+__all__ = ["premise_coverage", "scenario_scorecard", "SCORECARD_TARGETS"]
+
+SCORECARD_TARGETS = {
+    "diverged": 0,
+    "fs_error_ratio_after_10s": 0.25,
+    "fa1_error_rms_after_10s": 3.6,
+    "tracking_rms_after_10s_x": 0.15,
+    "tracking_rms_after_10s_y": 0.15,
+    "tracking_rms_after_10s_z": 0.15,
+    "mise_t_ratio_60_10": 2.0,
+    "mise_a_ratio_60_50": 1.05,
+    "premise_coverage_after_1s": 0.99,
+}
+"""Targets of issue 8 (ours, read off the paper's figures): upper bounds, except the coverage
+(a lower bound)."""
+
+
+def premise_coverage(setup: Setup, x, t, after: float = 1.0) -> dict:
+    """Share of samples whose premise variables lie inside the operating-point box.
+
+    Parameters
+    ----------
+    setup : Setup
+        Its ``fuzzy.premise_points`` define the box (Section V, or a widened box).
+    x : ndarray (runs, steps + 1, 12)
+        Plant states (diverged runs removed, or NaN after their divergence).
+    t : ndarray (steps + 1,)
+    after : float
+        Only samples with t > after count (the first second is the yaw-alignment transient).
+
+    Returns
+    -------
+    dict
+        'all' (every premise inside), per-premise shares under their names, and
+        'max_abs' (largest |premise| per premise) over the counted samples.
+    """
+    pts = np.asarray(setup.fuzzy.premise_points)
+    z = np.asarray(x)[:, np.asarray(t) > after][..., list(fuzzy.PREMISE_INDICES)]
+    z = z[np.all(np.isfinite(z), axis=-1)]
+    inside = (z >= pts[:, 0]) & (z <= pts[:, 1])
+    out = {"all": float(inside.all(axis=-1).mean())}
+    for q, name in enumerate(fuzzy.PREMISE_NAMES):
+        out[name] = float(inside[:, q].mean())
+    out["max_abs"] = {name: float(np.abs(z[:, q]).max())
+                      for q, name in enumerate(fuzzy.PREMISE_NAMES)}
+    return out
+
+
+def scenario_scorecard(result: SimulationResult) -> dict:
+    """The numbers behind Section V's claims for one batched simulation (with trajectories).
+
+    Parameters
+    ----------
+    result : SimulationResult
+        From :func:`qsec.simulate` with ``trajectories=True``.
+
+    Returns
+    -------
+    dict
+        'runs', 'diverged'; means over the flying runs of: 'fs_error_rms_after_10s',
+        'fs_rms_after_10s' (the signal itself: an estimate is worse than estimating zero
+        when the error exceeds it), 'fs_error_ratio_after_10s', 'fa1_error_rms_after_10s',
+        'tracking_rms_after_10s_x/y/z'; medians over runs of 'mise_t_ratio_60_10'
+        (MISE_T(T) / MISE_T(10 s)) and 'mise_a_ratio_60_50'; 'premise_coverage_after_1s'
+        (:func:`premise_coverage`, all premises) and the per-premise 'coverage'.
+        Attack entries are NaN for a design without attack states.
+
+    Examples
+    --------
+    >>> import qsec
+    >>> from qsec import standin
+    >>> s = qsec.paper_setup()
+    >>> res = qsec.simulate(s, standin.standin_security_design(s), runs=2, steps=1500)
+    >>> sorted(scenario_scorecard(res))[:3]
+    ['coverage', 'diverged', 'fa1_error_rms_after_10s']
+    """
+    if result.x is None:
+        raise ValueError("result: needs trajectories (simulate(..., trajectories=True))")
+    setup, t = result.setup, result.t
+    ok = ~result.diverged
+    out = {"runs": int(result.runs), "diverged": int(result.diverged.sum())}
+    nan_keys = ("fs_error_rms_after_10s", "fs_rms_after_10s", "fs_error_ratio_after_10s",
+                "fa1_error_rms_after_10s", "tracking_rms_after_10s_x", "tracking_rms_after_10s_y",
+                "tracking_rms_after_10s_z", "mise_t_ratio_60_10", "mise_a_ratio_60_50",
+                "premise_coverage_after_1s")
+    if not ok.any():
+        out.update({k: float("nan") for k in nan_keys})
+        out["coverage"] = {}
+        return out
+    x = result.x[ok]
+    late = t > 10.0
+    err = x[:, late][..., [0, 2, 4]] - result.xr[late][:, [0, 2, 4]]
+    rms = np.sqrt((err ** 2).mean(axis=1)).mean(axis=0)
+    out.update(tracking_rms_after_10s_x=float(rms[0]), tracking_rms_after_10s_y=float(rms[1]),
+               tracking_rms_after_10s_z=float(rms[2]))
+    sig_late = late[:-1]                      # signals exist for k < steps
+    fs = result.fs[:, 0]
+    fs_rms = float(np.sqrt(np.mean(fs[sig_late] ** 2))) if sig_late.any() else float("nan")
+    out["fs_rms_after_10s"] = fs_rms
+    if result.attack_states:
+        na = 4 * (setup.lag + 1)
+        fs_hat = result.xhat[ok][:, :-1, 12 + na]
+        fs_err = float(np.sqrt(((fs_hat[:, sig_late] - fs[sig_late]) ** 2).mean(axis=1)).mean())
+        fa_hat = result.xhat[ok][:, :-1, 12]
+        fa = result.fa[ok][:, :, 0]
+        fa_err = float(np.sqrt(((fa_hat[:, sig_late] - fa[:, sig_late]) ** 2).mean(axis=1)).mean())
+        out.update(fs_error_rms_after_10s=fs_err, fs_error_ratio_after_10s=fs_err / fs_rms,
+                   fa1_error_rms_after_10s=fa_err)
+    else:
+        out.update(fs_error_rms_after_10s=float("nan"), fs_error_ratio_after_10s=float("nan"),
+                   fa1_error_rms_after_10s=float("nan"))
+    k10 = int(round(10.0 / setup.h))
+    k50 = int(round(50.0 / setup.h))
+    mt = result.mise("tracking")[ok]
+    out["mise_t_ratio_60_10"] = (float(np.median(mt[:, -1] / mt[:, k10]))
+                                 if mt.shape[1] > k10 else float("nan"))
+    if result.attack_states and mt.shape[1] > k50:
+        ma = result.mise("attack")[ok]
+        out["mise_a_ratio_60_50"] = float(np.median(ma[:, -1] / ma[:, k50]))
+    else:
+        out["mise_a_ratio_60_50"] = float("nan")
+    cov = premise_coverage(setup, x, t, after=1.0)
+    out["premise_coverage_after_1s"] = cov["all"]
+    out["coverage"] = cov
+    return out
