@@ -74,7 +74,8 @@ from .quadrotor import sensor_attack_matrix
 __all__ = ["delay_modes", "LiftedLoop", "lifted_loop", "simulate_lifted", "simulate_direct",
            "vertex_matrix", "check_certificate", "CertificateCheck", "stochastic_lyapunov",
            "riccati_policy_iteration", "vertex_optimum", "mean_system_hinf", "common_certificate",
-           "CommonCertificate", "INPUT_NAMES_SECURITY", "INPUT_NAMES_CONVENTIONAL"]
+           "CommonCertificate", "INPUT_NAMES_SECURITY", "INPUT_NAMES_CONVENTIONAL",
+           "SecondMomentOperator", "perturbation_radius", "distinct_rules"]
 
 INPUT_NAMES_SECURITY = (tuple(f"v{i}" for i in range(12)) + tuple(f"n{i}" for i in range(6))
                         + tuple(f"delta_a{i + 1}" for i in range(4)) + ("delta_s",)
@@ -531,6 +532,8 @@ class CertificateCheck:
         Largest eigenvalue of Phi_v at the given P, rho.
     relative : ndarray (V,)
         The same divided by max(||P||_2, rho).
+    relative_to_norm : ndarray (V,)
+        The same divided by ||Phi_v||_2 (the margin relative to the assembled matrix).
     cholesky_ok : ndarray of bool (V,)
         Whether -Phi_v - margin I has a Cholesky factor.
     min_eig_P : float
@@ -546,13 +549,16 @@ class CertificateCheck:
     margin: float
     passed: bool
     rho: float
+    relative_to_norm: np.ndarray | None = None
+    relative_margin: float = 0.0
 
     def worst(self) -> float:
         return float(np.max(self.max_eigenvalues))
 
 
-def check_certificate(loop: LiftedLoop, P, rho: float, margin: float = 0.0) -> CertificateCheck:
-    """Independent judge: max eigenvalue of every vertex matrix Phi_v(P, rho) <= -margin.
+def check_certificate(loop: LiftedLoop, P, rho: float, margin: float = 0.0,
+                      relative_margin: float = 0.0) -> CertificateCheck:
+    """Independent judge: max eigenvalue of every vertex matrix Phi_v(P, rho) <= -margin_v.
 
     Parameters
     ----------
@@ -561,6 +567,9 @@ def check_certificate(loop: LiftedLoop, P, rho: float, margin: float = 0.0) -> C
     rho : float
     margin : float
         Absolute margin demanded of the eigenvalues (>= 0).
+    relative_margin : float
+        Margin relative to the assembled matrix: margin_v = max(margin,
+        relative_margin * ||Phi_v||_2).
 
     Returns
     -------
@@ -576,18 +585,70 @@ def check_certificate(loop: LiftedLoop, P, rho: float, margin: float = 0.0) -> C
     scale = max(eP[-1], rho)
     lam = np.empty(loop.n_vertices)
     chol = np.zeros(loop.n_vertices, dtype=bool)
+    norms = np.empty(loop.n_vertices)
+    need = np.empty(loop.n_vertices)
     for v in range(loop.n_vertices):
         Phi = vertex_matrix(loop, v, P, rho)
-        lam[v] = np.linalg.eigvalsh(Phi)[-1]
+        ev = np.linalg.eigvalsh(Phi)
+        lam[v] = ev[-1]
+        norms[v] = max(abs(ev[0]), abs(ev[-1]))
+        need[v] = max(margin, relative_margin * norms[v])
         try:
-            np.linalg.cholesky(-Phi - margin * np.eye(Phi.shape[0]))
+            np.linalg.cholesky(-Phi - need[v] * np.eye(Phi.shape[0]))
             chol[v] = True
         except np.linalg.LinAlgError:
             chol[v] = False
-    passed = bool(eP[0] > 0 and np.all(lam <= -margin) and np.all(chol))
+    passed = bool(eP[0] > 0 and np.all(lam <= -need) and np.all(chol))
     return CertificateCheck(max_eigenvalues=lam, relative=lam / scale, cholesky_ok=chol,
                             min_eig_P=float(eP[0]), margin=float(margin), passed=passed,
-                            rho=float(rho))
+                            rho=float(rho), relative_to_norm=lam / norms,
+                            relative_margin=float(relative_margin))
+
+
+def perturbation_radius(loop: LiftedLoop, P, rho: float) -> dict:
+    """Largest normwise perturbation of P that a certificate provably survives.
+
+    Phi_v is affine in P: Phi_v(P + D) = Phi_v(P) + L_v(D) with
+    ||L_v(D)||_2 <= c_v ||D||_2, c_v = sum_t p_t ||[A_t B_t]||_2^2 + h ||W||_2^2 + 1. So every
+    symmetric D with ||D||_2 < r = min(min_v (-lambda_max(Phi_v)) / c_v, lambda_min(P)) keeps
+    P + D > 0 and every Phi_v(P + D) < 0 (a sufficient, rigorous bound: r is not the largest
+    such radius, only one that is guaranteed).
+
+    Returns
+    -------
+    dict
+        'radius' (absolute, spectral norm), 'relative' (radius / ||P||_2), 'limited_by'
+        ('vertex v' or 'P > 0'), 'cond_P'.
+    """
+    P = 0.5 * (np.asarray(P, dtype=float) + np.asarray(P, dtype=float).T)
+    eP = np.linalg.eigvalsh(P)
+    wn = loop.h * np.linalg.norm(loop.W, 2) ** 2
+    best, why = float(eP[0]), "P > 0"
+    for v in range(loop.n_vertices):
+        lam = np.linalg.eigvalsh(vertex_matrix(loop, v, P, rho))[-1]
+        c = sum(p * np.linalg.norm(np.hstack([loop.A[v, t], loop.B[v, t]]), 2) ** 2
+                for t, p in enumerate(loop.probabilities)) + wn + 1.0
+        r = max(-lam, 0.0) / c
+        if r < best:
+            best, why = float(r), f"vertex {v}"
+    return {"radius": best, "relative": best / float(eP[-1]), "limited_by": why,
+            "cond_P": float(eP[-1] / eP[0]) if eP[0] > 0 else float("inf")}
+
+
+def distinct_rules(loop: LiftedLoop) -> tuple:
+    """Indices (into loop.vertices) of the distinct vertex matrices, and the map rule -> index.
+
+    Rules whose lifted matrices are bitwise equal (z2 enters the model only through linear
+    drag: 16 distinct of 32) need to be certified once.
+    """
+    keys, first, mapping = {}, [], []
+    for v in range(loop.n_vertices):
+        k = loop.A[v].tobytes() + loop.B[v].tobytes()
+        if k not in keys:
+            keys[k] = len(first)
+            first.append(v)
+        mapping.append(keys[k])
+    return first, mapping
 
 
 # ----------------------------------------------------------------------------- Riccati
@@ -651,7 +712,12 @@ class SecondMomentOperator:
         return out
 
     def solve(self, Q, tol: float = 1e-12, max_iter: int = 400):
-        """P with P = L(P) + Q by GMRES on (I - T) P = S^{-1} Q (Krylov, restarted).
+        """P with P = L(P) + Q by a Krylov solve on the rows the modes and W touch.
+
+        T'(P) depends on P only through its block on the rows R that vary between modes or
+        carry W (self.rows and the W rows), so with X = P[R, R] the equation reduces to
+        X - [S^{-1} T'(X)]_RR = [S^{-1} Q]_RR (|R|^2 unknowns instead of N^2), solved by
+        restarted GMRES; then P = S^{-1}(Q + T'(X)).
 
         Returns
         -------
@@ -662,20 +728,32 @@ class SecondMomentOperator:
         if self.stein is None:
             return None, np.inf
         N = self.N
+        Q = 0.5 * (Q + Q.T)
+        R = np.union1d(self.rows, np.concatenate([wr for wr, _ in self.Wr]) if self.Wr
+                       else np.zeros(0, dtype=int)).astype(int)
+        m = R.size
+        if m == 0:
+            P = self.stein(Q)
+            return P, self.residual(P, Q)
+        ix = np.ix_(R, R)
+
+        def embed(X):
+            P = np.zeros((N, N))
+            P[ix] = 0.5 * (X + X.T)
+            return P
 
         def matvec(x):
-            P = x.reshape(N, N)
-            P = 0.5 * (P + P.T)
-            return (P - self.stein(self.positive_part(P))).ravel()
+            X = x.reshape(m, m)
+            return (X - self.stein(self.positive_part(embed(X)))[ix]).ravel()
 
-        op = LinearOperator((N * N, N * N), matvec=matvec, dtype=float)
-        rhs = self.stein(0.5 * (Q + Q.T)).ravel()
+        op = LinearOperator((m * m, m * m), matvec=matvec, dtype=float)
+        rhs = self.stein(Q)[ix].ravel()
         try:
-            x, info = gmres(op, rhs, rtol=tol, atol=0.0, restart=120, maxiter=max_iter)
+            x, info = gmres(op, rhs, rtol=tol, atol=0.0, restart=min(200, m * m),
+                            maxiter=max_iter)
         except (ValueError, np.linalg.LinAlgError):
             return None, np.inf
-        P = x.reshape(N, N)
-        P = 0.5 * (P + P.T)
+        P = self.stein(Q + self.positive_part(embed(x.reshape(m, m))))
         res = self.residual(P, Q)
         if not np.isfinite(res):
             return None, np.inf
@@ -712,7 +790,7 @@ class SecondMomentOperator:
         return True, P, res
 
 
-def stochastic_lyapunov(As, probs, Q, Ws=(), tol=1e-13, max_iter=2000, krylov=True):
+def stochastic_lyapunov(As, probs, Q, Ws=(), tol=1e-13, max_iter=300, krylov=True):
     """Solve P = sum_t p_t A_t^T P A_t + sum_W W^T P W + Q (mean-square stable modes).
 
     First the fixed point of the regular splitting around the mean mode (P_{j+1} =

@@ -17,7 +17,8 @@ Synthesis
    :func:`qsec.standin.lqr_tracking_gain`; they agree to 1e-2).
 2. Observer, ``observer='kalman'`` (default, stored as ``ours_security``): the steady-state
    Kalman gain (``control.dlqe``) of the hover augmented model with
-   :data:`KALMAN_OBSERVER_WEIGHTS`, chosen by a screen on the *nonlinear* plant: the gains must
+   :data:`SECURITY_OBSERVER_WEIGHTS` and :data:`TRACKING_WEIGHTS`, chosen by a screen on the
+   *nonlinear* plant: the gains must
    fly the paper's scenario.
 3. Observer, ``observer='hinf'`` (stored as ``ours_security_hinf``): the central discrete
    H-infinity filter (:func:`hinf_filter_gain`) of the centre model for
@@ -65,9 +66,10 @@ from .gains import ObserverBasedDesign, save_design
 from .params import Setup, paper_setup
 
 __all__ = ["DesignResult", "DesignFailure", "model_spread", "design_vertices",
-           "observer_lmi", "certify_design", "security_design", "conventional_design",
+           "observer_lmi", "certify_design", "filter_level_bracket", "architecture_lower_bound", "security_design", "conventional_design",
            "standin_certificate", "design_cli",
-           "KALMAN_OBSERVER_WEIGHTS"]
+           "TRACKING_WEIGHTS", "SECURITY_OBSERVER_WEIGHTS", "PREVIOUS_OBSERVER_WEIGHTS",
+           "tracking_weights"]
 
 
 @dataclass
@@ -305,6 +307,77 @@ def optimal_filter_level(A, B, C, D, Cz, lo=1e-3, hi=1e8, rel_tol=1e-3):
     return hi
 
 
+def filter_level_bracket(A, B, C, D, Cz, lo=1e-3, hi=1e8, rel_tol=1e-4):
+    """(infeasible, feasible) bracket of the optimal a priori H-infinity filter level.
+
+    The level rho is achievable by some strictly causal linear estimator of Cz x(k) from
+    y(0..k-1) iff the game Riccati equation of :func:`hinf_filter_gain` has its stabilizing
+    solution (the a priori H-infinity filtering theorem; the central filter has the observer
+    form (32)). Bisection in log scale; the lower end is a level the Riccati test rejects.
+
+    Returns
+    -------
+    (rho_lo, rho_hi) : floats; (inf, inf) when even ``hi`` is not achieved.
+    """
+    if hinf_filter_gain(A, B, C, D, Cz, hi)[0] is None:
+        return np.inf, np.inf
+    if hinf_filter_gain(A, B, C, D, Cz, lo)[0] is not None:
+        return 0.0, lo
+    while hi / lo > 1 + rel_tol:
+        mid = np.sqrt(lo * hi)
+        if hinf_filter_gain(A, B, C, D, Cz, mid)[0] is None:
+            lo = mid
+        else:
+            hi = mid
+    return float(lo), float(hi)
+
+
+def architecture_lower_bound(setup: Setup, rules=None) -> dict:
+    """A lower bound on rho valid for every choice of gains of the architecture (ours).
+
+    Whatever K1, K2 and L are, the performance output z of the certificate contains
+    Q1^{1/2} e with e = X-bar - X-hat, and without delays the error of observer (32) obeys
+    e(k+1) = (A-bar_i - L C-bar) e + (G-bar - L D-bar) w: it does not depend on the controller
+    (the observer knows u). X-hat(k) is a strictly causal estimate of X-bar(k) from y(0..k-1),
+    so sum |Q1^{1/2} e|^2 / sum |w|^2 can be no smaller than the optimal a priori H-infinity
+    filtering level of (A-bar_i, G-bar, C-bar, D-bar, Q1^{1/2}) over *all* strictly causal
+    estimators, at every rule i the certificate covers. We take w = [v, n, delta_a, delta_s]
+    (the reference channel only adds).
+
+    Scope: exact (up to the Riccati test) for the loop without network delays; with the
+    Bernoulli delays the error also depends on u - u_p and on older measurements, and the
+    bound is not proven there (the observer's information can only shrink with delays, but
+    the controller then enters the error).
+
+    Parameters
+    ----------
+    setup : Setup
+    rules : sequence of int, optional
+        Default all 32 (16 distinct models are evaluated once each).
+
+    Returns
+    -------
+    dict
+        'per_rule' {rule: [rho_lo, rho_hi]}, 'lower_bound' (max over rules of rho_lo),
+        'argmax_rule', 'scope'.
+    """
+    m = augmented_models(setup, attack_states=True, rules="fuzzy")
+    q1, _ = certify._weights(setup, m.n_states)
+    G, D = m.G[:, :23], m.D[:, :23]
+    Cz = np.diag(np.sqrt(q1))
+    rules = range(m.n_rules) if rules is None else [int(r) for r in rules]
+    per_rule, seen = {}, {}
+    for r in rules:
+        key = m.A[r].tobytes()
+        if key not in seen:
+            seen[key] = filter_level_bracket(m.A[r], G, m.C[0], D, Cz)
+        per_rule[r] = list(seen[key])
+    arg = max(per_rule, key=lambda r: per_rule[r][0])
+    return {"per_rule": per_rule, "lower_bound": float(per_rule[arg][0]), "argmax_rule": int(arg),
+            "scope": "every gain of the architecture, loop without network delays "
+                     "(a priori H-infinity filtering level of the estimation channel)"}
+
+
 def _filter_data(setup: Setup, attack_states: bool):
     """Centre model and disturbance maps of the observer-error system (no delays)."""
     from .quadrotor import sensor_attack_matrix
@@ -439,68 +512,83 @@ def synthesize(setup: Setup, attack_states: bool = True, grid=None, vertices=Non
 
 def certify_design(setup: Setup, design: ObserverBasedDesign, vertices=None,
                    target_factor: float = 1.25, max_eval: int = 3000, margin: float = 1e-9,
-                   steps: int = 1, progress=None) -> dict:
-    """Joint analysis (step 3): lower bounds, per-vertex certificates, one common P, re-check.
+                   relative_margin: float = 1e-10, steps: int = 1, pairs: bool = True,
+                   n_freq: int = 120, vertex_bisection: bool = False, progress=None) -> dict:
+    """Joint analysis (step 3): lower bounds, per-vertex optimum, one common P, re-checks.
 
-    1. mean-system bound at every vertex (:func:`qsec.certify.mean_system_hinf`);
-    2. per-vertex optimum rho_v and its P_v (Riccati bisection) at the four design vertices and
-       at the vertex of the largest mean-system bound, each re-checked by eigenvalues at its
-       own vertex; the largest infeasible level of these bisections is the lower bound no
-       common P can beat (exact up to the Riccati's accuracy: the stochastic bounded-real
-       lemma), the mean-system bound is the rigorous one;
-    3. one common P: first-order search (:func:`qsec.certify.first_order_common_P`) from the
-       Riccati solution of the vertex-averaged loop, at rho = target_factor * rho_vw, then
-       stepping rho down while it succeeds; judged by :func:`qsec.certify.check_certificate`
-       at every vertex with ``margin``.
+    1. The rules whose lifted matrices coincide are certified once (16 distinct of 32:
+       z2 enters only through linear drag; :func:`qsec.certify.distinct_rules`).
+    2. Rigorous lower bound: the mean-system bound (:func:`qsec.certify.mean_system_hinf`,
+       a frequency grid; any frequency gives a valid bound) at every distinct vertex.
+    3. With ``vertex_bisection``, the per-vertex optimum rho_v at the vertex of the largest
+       mean-system bound (Riccati bisection; its feasible end re-checked by eigenvalues, its
+       infeasible end a level the Riccati rejects: reported, not claimed as a proof). By
+       default rho_v is replaced by the mean-system bound (measured within 0.1 % of rho_v).
+    4. One common P: first-order search (:func:`qsec.certify.first_order_common_P`) at
+       rho = target_factor * rho_v over the distinct vertices, started from the Riccati
+       solution of the vertex-averaged loop.
+    5. Independent re-checks of that (P, rho) by eigenvalues and Cholesky, with the margin
+       max(margin, relative_margin * ||Phi_v||): at all requested rules, and (``pairs``) at
+       every ordered pair (plant rule i, observer rule j) of distinct rules, the vertices of
+       the double sum that covers plant memberships from X and observer memberships from
+       X-hat; the largest perturbation of P the certificate survives
+       (:func:`qsec.certify.perturbation_radius`).
 
     Returns
     -------
     dict
-        'ok' (a common P passed), 'P', 'rho', 'check', 'lower_bound', 'vertexwise'
-        (per-vertex rho_v and re-check eigenvalues), 'size', timings.
+        'ok' (a common P passed at all rules), 'P', 'rho', 'check', 'lower_bound' (rigorous,
+        mean system), 'vertexwise', 'pairs' (the double-sum check), 'perturbation', 'size',
+        timings.
     """
     t0 = time.perf_counter()
-    loop = certify.lifted_loop(setup, design, vertices=vertices)
-    size = loop.size()
+    full = certify.lifted_loop(setup, design, vertices=vertices)
+    first, _ = certify.distinct_rules(full)
+    rules = [int(full.vertices[v]) for v in first]
+    loop = certify.lifted_loop(setup, design, vertices=rules)
+    size = full.size()
+    size["distinct_vertices"] = loop.n_vertices
     _progress(progress, f"analysis: lifted loop {size}")
-    lbs = np.array([certify.mean_system_hinf(loop, v, 300)[0] for v in range(loop.n_vertices)])
-    out = {"size": size, "lower_bounds_mean_system": lbs.tolist(),
-           "vertices": loop.vertices.tolist(), "modes": [list(m) for m in loop.modes],
-           "probabilities": loop.probabilities.tolist(), "margin": float(margin)}
+    lbs = np.array([certify.mean_system_hinf(loop, v, n_freq)[0] for v in range(loop.n_vertices)])
+    out = {"size": size, "lower_bounds_mean_system": lbs.tolist(), "distinct_rules": rules,
+           "vertices": full.vertices.tolist(), "modes": [list(m) for m in loop.modes],
+           "probabilities": loop.probabilities.tolist(), "margin": float(margin),
+           "relative_margin": float(relative_margin),
+           "seconds_lower_bound": time.perf_counter() - t0}
     if not np.all(np.isfinite(lbs)):
         out.update(ok=False, reason="the delay-mean loop is unstable at some vertex",
                    seconds=time.perf_counter() - t0)
         return out
+    _progress(progress, f"analysis: mean-system bound {lbs.max():.6g} (rule "
+                        f"{rules[int(np.argmax(lbs))]}, rigorous)")
     t1 = time.perf_counter()
-    rv, rinf, eig_v = [], [], []
-    reps = [i for i, r in enumerate(loop.vertices) if int(r) in set(design_vertices(setup))]
-    reps = sorted(set(reps) | {int(np.argmax(lbs))})
-    for v in reps:
-        vo = certify.vertex_optimum(loop, v, rel_tol=1e-2)
+    v_star = int(np.argmax(lbs))
+    out["lower_bound_mean_system"] = float(lbs.max())
+    out["lower_bound"] = float(lbs.max())
+    out["lower_bound_kind"] = "rigorous: H-infinity norm of the delay-mean system (E z follows it)"
+    rho_base = float(lbs.max())
+    if vertex_bisection:
+        vo = certify.vertex_optimum(loop, v_star, rel_tol=1e-2)
         if not np.isfinite(vo["rho"]):
-            out.update(ok=False, reason=f"no level found at rule {int(loop.vertices[v])}",
+            out.update(ok=False, reason=f"no level found at rule {rules[v_star]}",
                        seconds=time.perf_counter() - t0)
             return out
-        sub = certify.lifted_loop(setup, design, vertices=[int(loop.vertices[v])])
-        chk = certify.check_certificate(sub, vo["P"], vo["rho"], margin)
-        rv.append(vo["rho"])
-        rinf.append(vo["rho_infeasible"])
-        eig_v.append(float(chk.max_eigenvalues[0]) if chk.passed else np.inf)
-        _progress(progress, f"analysis: rule {int(loop.vertices[v])}: rho_v = {vo['rho']:.5g} "
-                            f"(re-check {chk.max_eigenvalues[0]:.2e})")
-    rv, rinf, eig_v = np.array(rv), np.array(rinf), np.array(eig_v)
-    lower = float(max(rinf.max(), lbs.max()))
-    out["lower_bound_mean_system"] = float(lbs.max())
-    out["vertexwise"] = {"rules": [int(loop.vertices[v]) for v in reps],
-                         "rho": rv.tolist(), "rho_infeasible": rinf.tolist(),
-                         "max_eigenvalues": eig_v.tolist(), "passed": bool(np.all(eig_v <= -margin)),
-                         "rho_max": float(rv.max()), "seconds": time.perf_counter() - t1}
-    out["lower_bound"] = lower
+        sub = certify.lifted_loop(setup, design, vertices=[rules[v_star]])
+        chk_v = certify.check_certificate(sub, vo["P"], vo["rho"], margin)
+        out["vertexwise"] = {"rules": [rules[v_star]], "rho": [vo["rho"]],
+                             "rho_riccati_rejected": [vo["rho_infeasible"]],
+                             "max_eigenvalues": [float(chk_v.max_eigenvalues[0])],
+                             "passed": bool(chk_v.passed), "rho_max": float(vo["rho"]),
+                             "seconds": time.perf_counter() - t1}
+        _progress(progress, f"analysis: rule {rules[v_star]}: rho_v = {vo['rho']:.6g} (re-check "
+                            f"{chk_v.max_eigenvalues[0]:.2e}); Riccati rejects "
+                            f"{vo['rho_infeasible']:.6g}")
+        rho_base = float(vo["rho"])
     t2 = time.perf_counter()
     A, B, Q, Ws, pr = certify._vertex_data(loop, None, 1e-6)
     best = None
     history = []
-    rho = target_factor * float(rv.max())
+    rho = target_factor * rho_base
     for step in range(steps):
         r = certify.riccati_policy_iteration(A, B, pr, Q, rho * np.eye(loop.n_inputs), Ws)
         if not r.feasible:
@@ -510,14 +598,14 @@ def certify_design(setup: Setup, design: ObserverBasedDesign, vertices=None,
         entry = {"rho": rho, "max_scaled_eigenvalue": res["max_scaled_eigenvalue"],
                  "evaluations": res["evaluations"]}
         if res["P"] is not None:
-            chk = certify.check_certificate(loop, res["P"], rho, margin)
+            chk = certify.check_certificate(full, res["P"], rho, margin, relative_margin)
             entry["check_max_eigenvalue"] = float(chk.max_eigenvalues.max())
             if chk.passed:
                 best = (rho, res["P"], chk)
         history.append(entry)
         if best is None or best[0] != rho:
             break
-        nxt = 0.5 * (rho + lower)
+        nxt = 0.5 * (rho + float(lbs.max()))
         if rho - nxt < 0.01 * rho:
             break
         rho = nxt
@@ -529,11 +617,30 @@ def certify_design(setup: Setup, design: ObserverBasedDesign, vertices=None,
                                     f"re-check (tried rho = {history[0]['rho']:.5g})",
                    seconds=time.perf_counter() - t0)
         return out
-    chk = best[2]
-    out.update(ok=True, P=best[1], rho=float(best[0]), check=chk,
+    rho, P, chk = best
+    if pairs and len(rules) > 1:
+        t3 = time.perf_counter()
+        ij = [(i, j) for i in rules for j in rules if i != j]
+        pl = certify.lifted_loop(setup, design, vertices=[i for i, _ in ij],
+                                 observer_rules=[j for _, j in ij])
+        pc = certify.check_certificate(pl, P, rho, margin, relative_margin)
+        worst = int(np.argmax(pc.max_eigenvalues))
+        out["pairs"] = {"count": len(ij), "passed": bool(pc.passed),
+                        "max_eigenvalue": float(pc.max_eigenvalues.max()),
+                        "max_relative_to_norm": float(pc.relative_to_norm.max()),
+                        "failed": int(np.sum(pc.max_eigenvalues > -np.maximum(
+                            margin, 0.0))), "worst_pair": list(ij[worst]),
+                        "seconds": time.perf_counter() - t3}
+        _progress(progress, f"analysis: double-sum pairs ({len(ij)}): "
+                            f"{'passed' if pc.passed else 'FAILED'}, max eigenvalue "
+                            f"{pc.max_eigenvalues.max():.3e}")
+    pert = certify.perturbation_radius(full, P, rho)
+    out["perturbation"] = pert
+    out.update(ok=True, P=P, rho=float(rho), check=chk,
                max_eigenvalue=float(chk.max_eigenvalues.max()),
                max_relative_eigenvalue=float(chk.relative.max()),
-               min_eig_P=float(chk.min_eig_P), tightness=float(best[0] / lower),
+               max_eigenvalue_relative_to_norm=float(chk.relative_to_norm.max()),
+               min_eig_P=float(chk.min_eig_P), tightness=float(rho / lbs.max()),
                seconds=time.perf_counter() - t0)
     return out
 
@@ -555,17 +662,62 @@ def _result(setup, name, label, attack_states, K, L, cert, extra_info, t0):
     return DesignResult(design=design, P=cert["P"], rho=float(cert["rho"]), report=info)
 
 
-KALMAN_OBSERVER_WEIGHTS = {"thrust_increment_std": 2.0, "torque_increment_std": 0.1,
-                           "disturbance_std": 0.05, "sensor_increment_std": 0.05}
-"""Kalman weights of the default security observer (our choice, by a screen on the nonlinear
-plant): std of delta_a (thrust, torques), of v and of delta_s per sample. Faster torque-attack
-estimation (torque std <= 0.03) and the H-infinity filter gains of :func:`synthesize` give a lower
-mean-system bound but diverge in the paper's scenario (initial yaw error 1.57 rad, unknown initial
-velocity): see REPRODUCTION.md, 'Design'."""
+TRACKING_WEIGHTS = {"position": 6.34, "velocity": 28.4, "angle": 36.0, "rate": 5.14,
+                    "yaw": 15.8, "thrust_input": 0.0227, "torque_input": 1.5}
+"""LQR weights of the tracking controller K (ours; both shipped designs use the same K):
+diagonal state weights on positions, velocities, roll/pitch, angular rates and yaw, input
+weights on the thrust and the torques. Chosen, with :data:`SECURITY_OBSERVER_WEIGHTS`, by a
+screen on the *nonlinear* plant in the paper's scenario (REPRODUCTION.md, 'Design')."""
+
+SECURITY_OBSERVER_WEIGHTS = {"disturbance_std": 0.00624, "thrust_increment_std": 0.657,
+                             "torque_increment_std": 0.00088,
+                             "yaw_torque_increment_std": 0.000197,
+                             "sensor_increment_std": 0.00734,
+                             "position_noise_std": 0.0111, "angle_noise_std": 0.00911}
+"""Kalman weights of the security observer (ours): std per sample of v, of the thrust,
+roll/pitch-torque and yaw-torque increments delta_a, of delta_s, and the measurement-noise
+std assumed on positions and on angles. Slow torque-attack estimation keeps the measurement
+noise out of the cancelled torques; the price is a large certified rho (the worst case is a
+slow torque ramp): see REPRODUCTION.md, 'Design'."""
+
+PREVIOUS_OBSERVER_WEIGHTS = {"disturbance_std": 0.05, "thrust_increment_std": 2.0,
+                             "torque_increment_std": 0.1, "yaw_torque_increment_std": 0.1,
+                             "sensor_increment_std": 0.05,
+                             "position_noise_std": 0.01, "angle_noise_std": 0.01}
+"""The weights of the first shipped design (kept for the ablation table), with the stand-in's
+LQR weights :data:`qsec.standin.DEFAULT_STATE_WEIGHTS`."""
+
+
+def tracking_weights(weights=None):
+    """LQR (state, input) diagonals from a :data:`TRACKING_WEIGHTS`-like dict (overrides checked)."""
+    w = dict(TRACKING_WEIGHTS)
+    for key in (weights or {}):
+        if key not in w:
+            raise ValueError(f"tracking_weights.{key}: unknown; expected {sorted(w)}")
+    w.update(weights or {})
+    for key, val in w.items():
+        if not (np.isfinite(val) and val > 0):
+            raise ValueError(f"tracking_weights.{key}: must be finite and > 0, got {val}")
+    state = [w["position"], w["velocity"]] * 3 + [w["angle"], w["rate"]] * 2 + [w["yaw"], w["rate"]]
+    inputs = [w["thrust_input"]] + [w["torque_input"]] * 3
+    return tuple(state), tuple(inputs)
+
+
+def _observer_weights(kalman_weights, base=None):
+    w = dict(SECURITY_OBSERVER_WEIGHTS if base is None else base)
+    for key in (kalman_weights or {}):
+        if key not in w:
+            raise ValueError(f"kalman_weights.{key}: unknown; expected {sorted(w)}")
+    w.update(kalman_weights or {})
+    for key, val in w.items():
+        if not (np.isfinite(val) and val > 0):
+            raise ValueError(f"kalman_weights.{key}: must be finite and > 0, got {val}")
+    return w
 
 
 def security_design(setup: Setup | None = None, vertices=None, grid=None, max_eval: int = 3000,
-                    progress=None, observer: str = "kalman", kalman_weights=None):
+                    progress=None, observer: str = "kalman", kalman_weights=None,
+                    lqr_weights=None, name: str | None = None):
     """Our certified security design (module docstring): synthesis, analysis, re-check.
 
     Parameters
@@ -582,13 +734,17 @@ def security_design(setup: Setup | None = None, vertices=None, grid=None, max_ev
     progress : callable(str), optional
     observer : {'kalman', 'hinf'}
         'kalman' (default): the steady-state Kalman gain (``control.dlqe``) of the hover
-        augmented model with :data:`KALMAN_OBSERVER_WEIGHTS`, with the LQR gain of
-        :func:`qsec.standin.lqr_tracking_gain`: the gains that fly the nonlinear plant;
+        augmented model with :data:`SECURITY_OBSERVER_WEIGHTS`, with the LQR gain of
+        :data:`TRACKING_WEIGHTS`: the gains that fly the nonlinear plant;
         stored as 'ours_security'. 'hinf': the grid synthesis of :func:`synthesize` (central
         H-infinity filter x LQR, lowest mean-system bound), stored as 'ours_security_hinf';
         its gains diverge on the nonlinear plant in the paper's scenario.
     kalman_weights : dict, optional
-        Overrides of :data:`KALMAN_OBSERVER_WEIGHTS`.
+        Overrides of :data:`SECURITY_OBSERVER_WEIGHTS` (e.g. :data:`PREVIOUS_OBSERVER_WEIGHTS`).
+    lqr_weights : dict or 'standin', optional
+        Overrides of :data:`TRACKING_WEIGHTS`, or 'standin' for the stand-in's LQR weights.
+    name : str, optional
+        Stored name (default 'ours_security' / 'ours_security_hinf').
 
     Returns
     -------
@@ -604,26 +760,30 @@ def security_design(setup: Setup | None = None, vertices=None, grid=None, max_ev
     if observer not in ("kalman", "hinf"):
         raise ValueError(f"observer: must be 'kalman' or 'hinf', got {observer!r}")
     if observer == "kalman":
-        weights = dict(KALMAN_OBSERVER_WEIGHTS)
-        for key in (kalman_weights or {}):
-            if key not in weights:
-                raise ValueError(f"kalman_weights.{key}: unknown; expected {sorted(weights)}")
-        weights.update(kalman_weights or {})
+        weights = _observer_weights(kalman_weights)
+        state_w, input_w = (tracking_weights(lqr_weights) if lqr_weights != "standin" else
+                            (standin.DEFAULT_STATE_WEIGHTS, standin.DEFAULT_INPUT_WEIGHTS))
         _progress(progress, f"synthesis: Kalman observer (dlqe, hover augmented model) {weights}"
                             " x LQR (dlqr)")
         ts = time.perf_counter()
-        t_std = weights["torque_increment_std"]
+        t_std, y_std = weights["torque_increment_std"], weights["yaw_torque_increment_std"]
+        p_std, a_std = weights["position_noise_std"], weights["angle_noise_std"]
         base = standin.standin_security_design(
-            setup, actuator_increment_std=(weights["thrust_increment_std"], t_std, t_std, t_std),
+            setup, state_weights=state_w, input_weights=input_w,
+            actuator_increment_std=(weights["thrust_increment_std"], t_std, t_std, y_std),
             disturbance_std=weights["disturbance_std"],
-            sensor_increment_std=weights["sensor_increment_std"])
+            sensor_increment_std=weights["sensor_increment_std"],
+            measurement_std=(p_std,) * 3 + (a_std,) * 3)
         K, L = base.K2[0][:, :12].copy(), base.L[0].copy()
-        syn = {"theta": {"observer": "kalman", **weights}, "seconds": time.perf_counter() - ts,
+        syn = {"theta": {"observer": "kalman", **weights,
+                         "lqr": lqr_weights if lqr_weights == "standin" else
+                         dict(TRACKING_WEIGHTS, **(lqr_weights or {}))},
+               "seconds": time.perf_counter() - ts,
                "objective": synthesis_objective(setup, base, dv), "table": []}
-        name = "ours_security"
+        name = name or "ours_security"
         label = ("ours (not the paper's): Kalman observer on the augmented model (d attack lags),"
                  " LQR tracking, estimated actuator attack cancelled; common gains certified by"
-                 " one common P over all rules and delay modes")
+                 " one common P over all rules, plant/observer rule pairs and delay modes")
     else:
         _progress(progress, "synthesis: H-infinity filter x LQR grid (security, attack states)")
         syn = synthesize(setup, True, grid=grid, vertices=dv, progress=progress)
@@ -632,7 +792,7 @@ def security_design(setup: Setup | None = None, vertices=None, grid=None, max_ev
                                  reason="no grid point gave a mean-square stable loop",
                                  report={"synthesis": _jsonable(syn["table"])})
         K, L = syn["K"], syn["L"]
-        name = "ours_security_hinf"
+        name = name or "ours_security_hinf"
         label = ("ours (not the paper's): robust H-infinity filter on the augmented model "
                  "(d attack lags), LQR tracking, estimated actuator attack cancelled; "
                  "common gains certified by one common P over all rules and delay modes")
@@ -650,11 +810,11 @@ def security_design(setup: Setup | None = None, vertices=None, grid=None, max_ev
 
 def conventional_design(setup: Setup | None = None, vertices=None, level_factor: float = 1.5,
                         max_eval: int = 3000, progress=None, observer: str = "kalman",
-                        disturbance_std: float = 0.05):
+                        disturbance_std: float = 0.05, lqr_weights=None):
     """The conventional baseline ([43]): observer without attack states, delays ignored.
 
-    Synthesis on the delay-free 12-state plant, no cancellation (K1 = 0), the LQR gain of
-    :func:`qsec.standin.lqr_tracking_gain`, and an observer gain from
+    Synthesis on the delay-free 12-state plant, no cancellation (K1 = 0), the same LQR gain as
+    ours (:data:`TRACKING_WEIGHTS`, or ``lqr_weights``), and an observer gain from
 
     * ``observer='kalman'`` (default): the steady-state Kalman gain (``control.dlqe``) with
       process std ``disturbance_std`` on v (the stand-in conventional observer); or
@@ -677,7 +837,11 @@ def conventional_design(setup: Setup | None = None, vertices=None, level_factor:
         raise ValueError(f"observer: must be 'kalman' or 'hinf', got {observer!r}")
     if observer == "kalman":
         _progress(progress, "synthesis: Kalman observer (conventional, no attack states, no delays)")
-        base = standin.standin_conventional_design(setup, disturbance_std=disturbance_std)
+        state_w, input_w = (tracking_weights(lqr_weights) if lqr_weights != "standin" else
+                            (standin.DEFAULT_STATE_WEIGHTS, standin.DEFAULT_INPUT_WEIGHTS))
+        base = standin.standin_conventional_design(setup, state_weights=state_w,
+                                                   input_weights=input_w,
+                                                   disturbance_std=disturbance_std)
         K, L = base.K2[0].copy(), base.L[0].copy()
         syn = {"observer": "kalman", "disturbance_std": disturbance_std, "delays_in_design": False}
         label = ("conventional baseline after [43] (ours): Kalman observer without attack states, "

@@ -34,6 +34,7 @@ __all__ = [
     "WeightParams",
     "Setup",
     "paper_setup",
+    "PAPER_PREMISE_POINTS",
 ]
 
 
@@ -278,20 +279,31 @@ class NoiseParams:
             _fail(o, "measurement_noise_std", f"must be >= 0, got {self.measurement_noise_std}")
 
 
+PAPER_PREMISE_POINTS = ((0.499, 9.8), (-0.05, 0.05), (-0.015, 0.015), (-0.05, 0.05),
+                        (-0.015, 0.015))
+"""Operating points of (z2, phi1, phi2, theta1, theta2) as printed in Section V."""
+
+
 @dataclass(frozen=True)
 class FuzzyParams:
     """T-S fuzzy model, eqs. (23)-(24) and the Section V operating points."""
 
-    z_dot_points: tuple = (0.499, 9.8)
-    """z_op,2^1, z_op,2^2, Section V (premise z2 = vertical velocity)."""
-    phi_points: tuple = (-0.05, 0.05)
-    """phi_op,1^1, phi_op,1^2, Section V."""
-    phi_dot_points: tuple = (-0.015, 0.015)
-    """phi_op,2^1, phi_op,2^2, Section V."""
-    theta_points: tuple = (-0.05, 0.05)
-    """theta_op,1^1, theta_op,1^2, Section V."""
-    theta_dot_points: tuple = (-0.015, 0.015)
-    """theta_op,2^1, theta_op,2^2, Section V."""
+    z_dot_points: tuple = (-2.5, 9.8)
+    """Deviation (widened box): z_op,2^1, z_op,2^2. Section V prints (0.499, 9.8); the
+    reference climbs at exactly 0.5 m/s, so half of every flight lies below 0.499. We use
+    (-2.5, 9.8), which covers the flown envelope (REPRODUCTION.md, 'Design'). z2 enters f only
+    through the linear drag, so the local models do not change; only the grades do."""
+    phi_points: tuple = (-0.25, 0.25)
+    """Deviation (widened box): phi_op,1^1, phi_op,1^2. Section V prints (-0.05, 0.05), which
+    the attitude reference alone nearly fills (|phi_d| <= 0.046) and every flight leaves at
+    once; we use the flown envelope of the shipped design, rounded up (REPRODUCTION.md)."""
+    phi_dot_points: tuple = (-0.6, 0.6)
+    """Deviation (widened box): phi_op,2^1, phi_op,2^2. Section V prints (-0.015, 0.015)
+    (below the rate noise of any observer at n = 0.01); flown envelope, rounded up."""
+    theta_points: tuple = (-0.25, 0.25)
+    """Deviation (widened box): theta_op,1^1, theta_op,1^2. Section V prints (-0.05, 0.05)."""
+    theta_dot_points: tuple = (-0.6, 0.6)
+    """Deviation (widened box): theta_op,2^1, theta_op,2^2. Section V prints (-0.015, 0.015)."""
     membership: str = "linear"
     """Deviation (choice): membership functions are not printed. 'linear': G^1(z) =
     (z^2_op - z)/(z^2_op - z^1_op) clipped to [0, 1], G^2 = 1 - G^1 (triangular
@@ -327,6 +339,13 @@ class FuzzyParams:
         if self.linearization not in ("trim", "paper"):
             _fail(o, "linearization", f"must be 'trim' or 'paper', got {self.linearization!r}")
         _check_finite(o, "local_model_yaw", self.local_model_yaw)
+
+    @classmethod
+    def printed(cls, **changes) -> "FuzzyParams":
+        """The operating points exactly as Section V prints them (:data:`PAPER_PREMISE_POINTS`)."""
+        names = ("z_dot_points", "phi_points", "phi_dot_points", "theta_points",
+                 "theta_dot_points")
+        return cls(**dict(zip(names, PAPER_PREMISE_POINTS)), **changes)
 
     @property
     def premise_points(self) -> tuple:

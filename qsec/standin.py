@@ -47,6 +47,16 @@ def _observer_gain(A, G, C, QN, RN):
     return np.asarray(L)
 
 
+def _measurement_std(setup: Setup, measurement_std):
+    """Kalman measurement-noise std per output (6,), floored at 1e-3 (well-posed Riccati)."""
+    if measurement_std is None:
+        measurement_std = setup.noise.measurement_noise_std
+    mstd = np.broadcast_to(np.asarray(measurement_std, dtype=float), (6,)).copy()
+    if not np.all(np.isfinite(mstd)) or mstd.min() < 0:
+        raise ValueError(f"measurement_std: must be finite and >= 0 (one value or 6), got {measurement_std}")
+    return np.maximum(mstd, 1e-3)
+
+
 def standin_security_design(setup: Setup, state_weights=DEFAULT_STATE_WEIGHTS,
                             input_weights=DEFAULT_INPUT_WEIGHTS, disturbance_std: float = 0.05,
                             actuator_increment_std=(0.5, 1e-3, 1e-3, 1e-3),
@@ -65,9 +75,10 @@ def standin_security_design(setup: Setup, state_weights=DEFAULT_STATE_WEIGHTS,
         Kalman std of the extrapolation error delta_a (how fast f_a may change per sample).
     sensor_increment_std : float
         Kalman std of delta_s.
-    measurement_std : float, optional
-        Kalman measurement-noise std; default the setup's ``measurement_noise_std``
-        (floored at 1e-3 so the Riccati equation stays well posed).
+    measurement_std : float or sequence of 6 floats, optional
+        Kalman measurement-noise std (one for all outputs, or per output x, y, z, phi,
+        theta, psi); default the setup's ``measurement_noise_std`` (floored at 1e-3 so the
+        Riccati equation stays well posed).
 
     Returns
     -------
@@ -81,12 +92,11 @@ def standin_security_design(setup: Setup, state_weights=DEFAULT_STATE_WEIGHTS,
     K1[:, 12:16] = -np.eye(4)          # cancel f-hat_a(k) = C_fa F-hat_a(k)
     K2 = np.zeros((4, n))
     K2[:, :12] = -K
-    mstd = setup.noise.measurement_noise_std if measurement_std is None else measurement_std
-    mstd = max(mstd, 1e-3)
+    mstd = _measurement_std(setup, measurement_std)
     QN = np.diag([disturbance_std**2] * 12 + list(np.square(actuator_increment_std))
                  + [sensor_increment_std**2])
     G = np.hstack([m.G[:, :12], m.G[:, 18:23]])
-    L = _observer_gain(m.A[0], G, m.C[0], QN, mstd**2 * np.eye(6))
+    L = _observer_gain(m.A[0], G, m.C[0], QN, np.diag(np.square(mstd)))
     return ObserverBasedDesign(
         name="standin_security", K1=K1, K2=K2, L=L, attack_states=True, lag=setup.lag,
         status="uncertified", label="stand-in (ours): dlqr/dlqe at hover, attack states, "
@@ -94,7 +104,7 @@ def standin_security_design(setup: Setup, state_weights=DEFAULT_STATE_WEIGHTS,
         info={"state_weights": list(state_weights), "input_weights": list(input_weights),
               "disturbance_std": disturbance_std,
               "actuator_increment_std": list(actuator_increment_std),
-              "sensor_increment_std": sensor_increment_std, "measurement_std": mstd})
+              "sensor_increment_std": sensor_increment_std, "measurement_std": mstd.tolist()})
 
 
 def standin_conventional_design(setup: Setup, state_weights=DEFAULT_STATE_WEIGHTS,
@@ -109,13 +119,12 @@ def standin_conventional_design(setup: Setup, state_weights=DEFAULT_STATE_WEIGHT
     """
     m = augmented_models(setup, attack_states=False, rules="hover")
     K = lqr_tracking_gain(setup, state_weights, input_weights)
-    mstd = setup.noise.measurement_noise_std if measurement_std is None else measurement_std
-    mstd = max(mstd, 1e-3)
+    mstd = _measurement_std(setup, measurement_std)
     L = _observer_gain(m.A[0], m.G[:, :12], m.C[0], disturbance_std**2 * np.eye(12),
-                       mstd**2 * np.eye(6))
+                       np.diag(np.square(mstd)))
     return ObserverBasedDesign(
         name="standin_conventional", K1=np.zeros((4, 12)), K2=-K, L=L, attack_states=False,
         lag=setup.lag, status="uncertified",
         label="stand-in conventional (ours): dlqr/dlqe at hover, no attack states",
         info={"state_weights": list(state_weights), "input_weights": list(input_weights),
-              "disturbance_std": disturbance_std, "measurement_std": mstd})
+              "disturbance_std": disturbance_std, "measurement_std": mstd.tolist()})
