@@ -52,7 +52,8 @@ __all__ = [
     "attitude_rate_figure", "position_velocity_estimation_figure",
     "attitude_rate_estimation_figure", "control_input_figure", "network_figure",
     "tracking_mise_figure", "estimation_mise_figure", "attack_mise_figure",
-    "metric_curves", "paper_figures", "FIGURE_FILE_NAMES", "METRIC_COLUMNS",
+    "metric_curves", "metric_bands", "paper_figures", "FIGURE_FILE_NAMES", "METRIC_COLUMNS",
+    "BAND_PERCENTILES",
 ]
 
 FIGURE_FILE_NAMES = {
@@ -68,6 +69,9 @@ METRIC_COLUMNS = ("MISE_T", "MITSE_T", "MISE_O", "MITSE_O", "MISE_a", "MITSE_a")
 """Columns of :func:`metric_curves` (T: tracking, O: state estimation, a: attack)."""
 
 _KIND_SUFFIX = {"tracking": "T", "estimation": "O", "attack": "a"}
+
+BAND_PERCENTILES = (5, 50, 95)
+"""Percentiles of :func:`metric_bands`: the 5-95 % band of a Monte Carlo and its median."""
 
 _TEX_STATE = {
     "x": "$x$ (m)", "x_dot": r"$\dot x$ (m/s)", "y": "$y$ (m)", "y_dot": r"$\dot y$ (m/s)",
@@ -88,6 +92,7 @@ _STYLE = {  # reference on top, then the security design over the conventional o
     "true": dict(color="black", linewidth=1.0),
     "estimate": dict(color="tab:blue", linewidth=0.9, alpha=0.9),
 }
+_BAND_ALPHA = 0.2
 
 
 # ----------------------------------------------------------------------------- data checks
@@ -484,6 +489,66 @@ def metric_curves(result: SimulationResult, run: int = 0) -> pd.DataFrame:
     return pd.DataFrame(cols)
 
 
+def metric_bands(result: SimulationResult, percentiles=BAND_PERCENTILES) -> pd.DataFrame:
+    """Percentile curves of the running MISE/MITSE over the converged Monte Carlo runs.
+
+    Beyond the paper, which shows one run: Figs. 11-13 draw the 5-95 % band of the runs
+    beside the single-run curve.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        A Monte Carlo (trajectories are not needed: the per-step squared errors are kept).
+    percentiles : sequence of float
+        Percentiles to compute, in [0, 100].
+
+    Returns
+    -------
+    pandas.DataFrame
+        Column ``t`` and, for each metric of :data:`METRIC_COLUMNS` and percentile p,
+        ``<metric>_p<p>`` (e.g. ``MISE_T_p05``); attack columns are NaN without attack
+        states. The number of converged runs used is in ``frame.attrs["runs"]``.
+
+    Raises
+    ------
+    ValueError
+        If no run converged or a percentile lies outside [0, 100].
+    """
+    if not isinstance(result, SimulationResult):
+        raise ValueError(f"result: must be a SimulationResult, got {type(result).__name__}")
+    pct = [float(p) for p in percentiles]
+    if not pct or not all(0.0 <= p <= 100.0 for p in pct):
+        raise ValueError(f"percentiles: must lie in [0, 100], got {percentiles}")
+    ok = ~np.asarray(result.diverged, dtype=bool)
+    if not ok.any():
+        raise ValueError(f"result: all {result.runs} runs of '{result.design_name}' diverged; "
+                         "no band to draw")
+    cols = {"t": result.t}
+    for kind, suffix in _KIND_SUFFIX.items():
+        for metric, running in ((f"MISE_{suffix}", result.mise), (f"MITSE_{suffix}", result.mitse)):
+            if kind == "attack" and not result.attack_states:
+                values = np.full((len(pct), result.t.size), np.nan)
+            else:
+                values = np.percentile(running(kind)[ok], pct, axis=0)
+            for p, row in zip(pct, values):
+                cols[f"{metric}_p{p:02.0f}"] = row
+    frame = pd.DataFrame(cols)
+    frame.attrs["runs"] = int(ok.sum())
+    return frame
+
+
+def _draw_band(ax, band, metric, style):
+    """Shade the 5-95 % band of ``band`` (a :func:`metric_bands` frame) under a curve."""
+    lo, hi = f"{metric}_p05", f"{metric}_p95"
+    if band is None:
+        return None
+    if not isinstance(band, pd.DataFrame) or lo not in band.columns or hi not in band.columns:
+        raise ValueError(f"bands: need a DataFrame from metric_bands with {lo} and {hi}")
+    values = _columns(band, ["t", lo, hi], "bands")
+    return ax.fill_between(values[:, 0], values[:, 1], values[:, 2], color=style["color"],
+                           alpha=_BAND_ALPHA, linewidth=0)
+
+
 def _curves(data, run: int, field: str) -> tuple[pd.DataFrame, str]:
     if isinstance(data, SimulationResult):
         return metric_curves(data, run), data.design_name
@@ -496,38 +561,47 @@ def _curves(data, run: int, field: str) -> tuple[pd.DataFrame, str]:
                      f"got {type(data).__name__}")
 
 
-def _mise_axes(frames, labels, styles, suffix, title, yscale):
+def _mise_axes(frames, labels, styles, suffix, title, yscale, bands=None):
     if yscale not in ("linear", "log"):
         raise ValueError(f"yscale: must be 'linear' or 'log', got {yscale!r}")
+    bands = [None] * len(frames) if bands is None else list(bands)
+    if len(bands) != len(frames):
+        raise ValueError(f"bands: need {len(frames)} entries (one per design, None to skip)")
     fig, axes = _grid(2, 1, (7.5, 6.5))
-    handles = []
+    handles, legend = [], list(labels)
     for j, (metric, panel) in enumerate(((f"MISE_{suffix}", "(a) MISE"),
                                          (f"MITSE_{suffix}", "(b) MITSE"))):
         ax = axes[j, 0]
-        for (frame, field), style in zip(frames, styles):
+        for (frame, field), style, band, label in zip(frames, styles, bands, labels):
             t = _time(frame, field)
             h, = ax.plot(t, _columns(frame, [metric], field)[:, 0], **style)
+            shade = _draw_band(ax, band, metric, style)
             if j == 0:
                 handles.append(h)
+                if shade is not None:
+                    handles.append(shade)
+                    runs = band.attrs.get("runs", "the")
+                    legend.insert(legend.index(label) + 1,
+                                  f"5-95 % band of {runs} Monte Carlo runs")
         ax.set_ylabel(f"{panel}$_{{{suffix}}}$")
         ax.set_yscale(yscale)
         ax.grid(True, alpha=0.3, which="both")
     axes[-1, 0].set_xlabel("time (s)")
-    return _finish(fig, title, handles, list(labels))
+    return _finish(fig, title, handles, legend)
 
 
-def _mise_pair(security, conventional, run, labels, suffix, title, yscale):
+def _mise_pair(security, conventional, run, labels, suffix, title, yscale, bands=None):
     cs, ls = _curves(security, run, "security")
     cc, lc = _curves(conventional, run, "conventional")
     _check_same_realization(security, conventional, run)
     _check_same_grid(_time(cs, "security"), _time(cc, "conventional"))
     labels = _labels(labels, (ls, lc))
     return _mise_axes([(cs, "security"), (cc, "conventional")], labels,
-                      [_STYLE["security"], _STYLE["conventional"]], suffix, title, yscale)
+                      [_STYLE["security"], _STYLE["conventional"]], suffix, title, yscale, bands)
 
 
 def tracking_mise_figure(security, conventional, run: int = 0, labels=None,
-                         yscale: str = "linear") -> Figure:
+                         yscale: str = "linear", bands=None) -> Figure:
     """Fig. 11: running MISE_T (a) and MITSE_T (b) of the tracking error X - X_r, both designs.
 
     Parameters
@@ -537,6 +611,9 @@ def tracking_mise_figure(security, conventional, run: int = 0, labels=None,
     run : int
     labels : (str, str), optional
     yscale : {'linear', 'log'}
+    bands : (DataFrame or None, DataFrame or None), optional
+        :func:`metric_bands` of a Monte Carlo of each design, drawn as a shaded 5-95 % band
+        (beyond the paper, which shows one run).
 
     Returns
     -------
@@ -544,14 +621,15 @@ def tracking_mise_figure(security, conventional, run: int = 0, labels=None,
         Two axes: (a) MISE, (b) MITSE.
     """
     return _mise_pair(security, conventional, run, labels, "T",
-                      "Fig. 11: tracking performance, e = X - X_r", yscale)
+                      "Fig. 11: tracking performance, e = X - X_r", yscale, bands)
 
 
 def estimation_mise_figure(security, conventional, run: int = 0, labels=None,
-                           yscale: str = "linear") -> Figure:
+                           yscale: str = "linear", bands=None) -> Figure:
     """Fig. 12: running MISE_O (a) and MITSE_O (b) of the state-estimation error, both designs.
 
     The error is X - X-hat over the 12 plant states only, so both designs compare alike.
+    Parameters as :func:`tracking_mise_figure` (``bands``: the 5-95 % Monte Carlo bands).
 
     Returns
     -------
@@ -559,11 +637,11 @@ def estimation_mise_figure(security, conventional, run: int = 0, labels=None,
         Two axes: (a) MISE, (b) MITSE.
     """
     return _mise_pair(security, conventional, run, labels, "O",
-                      "Fig. 12: state-estimation performance, e = X - X-hat", yscale)
+                      "Fig. 12: state-estimation performance, e = X - X-hat", yscale, bands)
 
 
 def attack_mise_figure(result, run: int = 0, label: str | None = None,
-                       yscale: str = "linear") -> Figure:
+                       yscale: str = "linear", band=None) -> Figure:
     """Fig. 13: running MISE_a (a) and MITSE_a (b) of the attack-estimation error F_att - F-hat_att.
 
     Parameters
@@ -573,6 +651,8 @@ def attack_mise_figure(result, run: int = 0, label: str | None = None,
     run : int
     label : str, optional
     yscale : {'linear', 'log'}
+    band : pandas.DataFrame, optional
+        :func:`metric_bands` of a Monte Carlo of the design: its 5-95 % band is shaded.
 
     Returns
     -------
@@ -590,7 +670,8 @@ def attack_mise_figure(result, run: int = 0, label: str | None = None,
     frame, default = _curves(result, run, "result")
     label = _single_label(label, default)
     return _mise_axes([(frame, "result")], [label], [_STYLE["security"]], "a",
-                      "Fig. 13: attack-estimation performance, e = F_att - F-hat_att", yscale)
+                      "Fig. 13: attack-estimation performance, e = F_att - F-hat_att", yscale,
+                      [band])
 
 
 # ------------------------------------------------------------------------------ all

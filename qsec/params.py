@@ -19,6 +19,7 @@ import hashlib
 import json
 import math
 from dataclasses import dataclass, field, fields
+from typing import ClassVar
 
 import numpy as np
 
@@ -76,6 +77,13 @@ class QuadrotorParams:
     """Deviation (reading): sigma(X) = wiener_gain * [0, x2, 0, x4, 0, x6, 0, ..., 0]
     (the three velocities, one scalar Wiener process). The paper prints an
     11-entry vector 0.05[0 x2 0 x4 0 x6 0 0 0 0 0]^T on p. 12 (Section V)."""
+    euler_step: ClassVar[str] = "X + h (f(X) + g(X) (U_p + f_a) + v) + sigma(X) dW"
+    """Deviation (reading): the plant step of (6) as implemented (``quadrotor.euler_maruyama_step``),
+    X((k+1)h) = X(kh) + h (f(X) + g(X) (U_p + f_a) + v) + sigma(X) dW, as in (3), (4) and (11).
+    The paper prints (6) as X(kh) + h f(X) + g(X) (U_p + f_a) + v + sigma(X) dW (h on f only):
+    a misplaced bracket, since (3)-(4) scale g U and v by h. A reading, not a switch (no other
+    is implemented): a class constant, so it stays out of Setup.hash() and the stored
+    designs keep their setup hash."""
 
     def __post_init__(self):
         o = "QuadrotorParams"

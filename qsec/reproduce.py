@@ -1,55 +1,70 @@
-"""One-command reproduction of Section V: Figs. 3-13, the numbers behind them, a Monte Carlo.
+"""One-command reproduction of Section V: Figs. 3-13 and the stored tables behind them.
 
-:func:`reproduce` loads the two stored designs (``data/gains/ours_security`` and
-``data/gains/conventional``, checked against the setup by :func:`qsec.gains.load_design`),
-falls back -- loudly -- to the stand-in designs of :mod:`qsec.standin` for a design that is
-not stored, simulates both on the *same* seeded realization of the paper's scenario,
-writes the eleven figures as PNG, the numbers behind them as CSV in
-``data/reproduction/`` with a JSON manifest (setup hash, design provenance, sha256 of
-every CSV), and a Monte Carlo summary of both designs on the same realizations.
+:func:`reproduce` flies both designs (:mod:`qsec.section5`), writes the eleven figures as PNG
+and the numbers behind them as CSV in ``data/reproduction/`` with a JSON manifest (setup
+hash, design provenance, sha256 of every CSV). A stored table is rewritten only when its
+values differ from the new ones beyond :data:`REFERENCE_RTOL` (the change is reported), so a
+run that reproduces the stored numbers leaves ``data/`` untouched, whatever the last digits
+of the floating point do on this machine.
 
-Stored tables are read back only through :func:`load_table`, which checks the
-manifest's sha256 (CSV and JSON only, no pickle). Outputs contain no timings, so the
-same inputs give byte-identical CSVs on the same machine and library versions.
+:func:`compare_with_reference` sets tables computed now (in a notebook, a test) against the
+stored ones, by value, as a verdict table. :func:`refresh_ledger` rewrites the generated
+block of the ledger from the stored claims table; :func:`execute_notebooks` re-executes the
+Section V notebooks. Stored tables are read back only through :func:`load_table`, which
+checks the manifest's sha256 (CSV and JSON only, no pickle). Outputs contain no timings.
 """
 
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import platform
+import re
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from . import __version__, figures
-from .gains import ObserverBasedDesign, load_design
 from .params import Setup, paper_setup
-from .quadrotor import INPUT_NAMES, STATE_NAMES
-from .simulate import draw_realization, simulate
+from .section5 import (DESIGN_FILES, PAPER_MISE_RATIO, SETTLING_TIME_S, _check_int, _quiet,
+                       claims_table, flight_tables, fly_section5, monte_carlo,
+                       monte_carlo_tables)
 
-__all__ = ["reproduce", "load_table", "verify_reproduction", "DESIGN_FILES",
-           "SETTLING_TIME_S", "PAPER_MISE_RATIO", "MANIFEST_NAME", "TABLE_NAMES"]
-
-DESIGN_FILES = {"security": "ours_security", "conventional": "conventional"}
-"""Role -> stem of the stored design in ``<data_dir>/gains/``."""
-
-SETTLING_TIME_S = 10.0
-"""Start of the 'after the transient' window of the error statistics: the paper says the
-MISE of its design 'almost converges to a constant at 10 s' (Sec. V, Fig. 11)."""
-
-PAPER_MISE_RATIO = 10.0
-"""Sec. V, Fig. 11(a): the conventional final MISE_T is 'about the ten times' the proposed one."""
+__all__ = ["reproduce", "load_table", "verify_reproduction", "compare_with_reference",
+           "tables_agree", "claims_markdown", "refresh_ledger", "execute_notebooks",
+           "DESIGN_FILES", "SETTLING_TIME_S", "PAPER_MISE_RATIO", "MANIFEST_NAME",
+           "TABLE_NAMES", "REFERENCE_RTOL", "REFERENCE_ATOL", "SECTION5_NOTEBOOKS",
+           "LEDGER_FRAGMENT"]
 
 MANIFEST_NAME = "manifest.json"
 TABLE_NAMES = ("designs", "final_metrics", "comparison", "errors", "attack_estimation",
                "control_inputs", "network", "metric_curves", "monte_carlo_runs",
-               "monte_carlo_summary")
+               "monte_carlo_summary", "metric_bands", "claims")
 """Stems of the CSV files written to ``<data_dir>/reproduction/``."""
 
+REFERENCE_RTOL = 1e-6
+"""Relative tolerance of a comparison with the stored tables. The closed loop is stable, so
+rounding differences between BLAS builds stay near 1e-12 relative; the CSVs keep 10 digits
+(5e-11). 1e-6 sits far above both and far below any change of the scenario or the design
+(doubling the thrust attack moves the numbers by tens of per cent)."""
+
+REFERENCE_ATOL = 1e-9
+"""Absolute floor of the comparison, for values that are zero up to rounding."""
+
+SECTION5_NOTEBOOKS = ("04_attacks.ipynb", "05_flight.ipynb", "06_estimation.ipynb",
+                      "07_inputs_network.ipynb", "08_performance.ipynb")
+"""The Section V notebooks (``notebooks/``), re-executed by :func:`execute_notebooks`."""
+
+LEDGER_FRAGMENT = Path("docs") / "reproduction" / "40_figures.md"
+"""The ledger fragment whose generated block :func:`refresh_ledger` rewrites."""
+
 _CSV_FORMAT = "%.10g"
-_CURVE_STRIDE = 10          # metric curves stored every 10 samples (0.1 s at h = 0.01)
+_BLOCK_BEGIN = "<!-- generated by qsec reproduce --ledger: claims -->"
+_BLOCK_END = "<!-- end of generated block -->"
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -58,9 +73,8 @@ def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def _write_csv(frame: pd.DataFrame, path: Path) -> str:
-    frame.to_csv(path, index=False, float_format=_CSV_FORMAT, lineterminator="\n")
-    return _sha256(path)
+def _csv_text(frame: pd.DataFrame) -> str:
+    return frame.to_csv(index=False, float_format=_CSV_FORMAT, lineterminator="\n")
 
 
 def _versions() -> dict:
@@ -71,228 +85,142 @@ def _versions() -> dict:
             "matplotlib": matplotlib.__version__, "qsec": __version__}
 
 
-def _check_int(value, field: str, minimum: int):
-    if isinstance(value, bool) or int(value) != value or value < minimum:
-        raise ValueError(f"{field}: must be an integer >= {minimum}, got {value!r}")
-    return int(value)
+# -------------------------------------------------------------------------- comparison
+
+def _round_trip(frame: pd.DataFrame) -> pd.DataFrame:
+    """The frame as it reads back from its CSV (same dtypes as a stored table)."""
+    return pd.read_csv(io.StringIO(_csv_text(frame)))
 
 
-def _load_designs(setup: Setup, data_dir: Path, recompute: bool, say) -> dict:
-    """Role -> (design, provenance dict). Stored designs first, stand-ins otherwise."""
-    from . import standin
-    if recompute:
-        return _recompute_designs(setup, say)
-    fallbacks = {"security": standin.standin_security_design,
-                 "conventional": standin.standin_conventional_design}
-    out = {}
-    for role, stem in DESIGN_FILES.items():
-        path = data_dir / "gains" / stem
-        if path.with_suffix(".json").exists() or path.with_suffix(".npz").exists():
-            design = load_design(path, setup)
-            manifest = json.loads(path.with_suffix(".json").read_text())
-            prov = {"source": "stored", "path": str(path), "npz_sha256": manifest["npz_sha256"]}
-            say(f"[reproduce] {role}: stored design {path} ({design.name}, {design.status})")
-        else:
-            design = fallbacks[role](setup)
-            prov = {"source": "stand-in", "path": "", "npz_sha256": ""}
-            say(f"[reproduce] STAND-IN USED for the {role} design: {path}.npz/.json not found; "
-                f"using qsec.standin.{fallbacks[role].__name__} ({design.label})")
-        if role == "security" and not design.attack_states:
-            raise ValueError(f"{path}: the security design must have attack states")
-        out[role] = (design, prov)
-    return out
+def tables_agree(new: pd.DataFrame, stored: pd.DataFrame, rtol: float = REFERENCE_RTOL,
+                 atol: float = REFERENCE_ATOL) -> tuple[bool, str, float]:
+    """Compare a table with a stored one by value: numbers within tolerance, text exactly.
 
+    Parameters
+    ----------
+    new : pandas.DataFrame
+        Freshly computed (it is passed through its CSV form first, as the stored one was).
+    stored : pandas.DataFrame
+        As read from ``data/reproduction/``.
+    rtol, atol : float
+        Numbers agree when |new - stored| <= atol + rtol |stored| (NaN matches NaN).
 
-def _recompute_designs(setup: Setup, say) -> dict:
-    """Run :func:`qsec.design.security_design` and :func:`qsec.design.conventional_design`.
-
-    Nothing is written to ``data/gains``; a failed design raises ``RuntimeError`` (no
-    stand-in is substituted for a design that was asked to be recomputed).
+    Returns
+    -------
+    (bool, str, float)
+        Whether they agree, the first difference found ('' when they agree), and the largest
+        relative difference |new - stored| / max(|stored|, atol / rtol) over all numbers.
     """
-    try:
-        from . import design as design_step
-    except ImportError as exc:  # pragma: no cover - depends on the design floor
-        raise NotImplementedError(f"recompute_designs: qsec.design is not importable ({exc})")
-    out = {}
-    for role, func_name in (("security", "security_design"),
-                            ("conventional", "conventional_design")):
-        func = getattr(design_step, func_name, None)
-        if func is None:
-            raise NotImplementedError(f"recompute_designs: qsec.design.{func_name} does not exist "
-                                      "yet; store the designs in data/gains and load them")
-        say(f"[reproduce] recomputing the {role} design (qsec.design.{func_name}); minutes")
-        result = func(setup)
-        if not getattr(result, "ok", False):
-            raise RuntimeError(f"recompute_designs: the {role} design failed at stage "
-                               f"{getattr(result, 'stage', '?')}: {getattr(result, 'reason', '?')}")
-        out[role] = (result.design, {"source": "recomputed", "path": "", "npz_sha256": ""})
-    return out
+    new = _round_trip(new)
+    if list(new.columns) != list(stored.columns):
+        return False, (f"columns differ: {sorted(set(new.columns) ^ set(stored.columns))} "
+                       f"(or their order)"), np.inf
+    if len(new) != len(stored):
+        return False, f"{len(new)} rows against {len(stored)} stored", np.inf
+    worst = 0.0
+    for col in new.columns:
+        a, b = new[col], stored[col]
+        numeric = pd.api.types.is_numeric_dtype(a) and pd.api.types.is_numeric_dtype(b)
+        if not numeric:
+            sa, sb = a.fillna("").astype(str), b.fillna("").astype(str)
+            if not sa.equals(sb):
+                i = int(np.flatnonzero((sa != sb).to_numpy())[0])
+                return False, f"{col}, row {i}: {sa.iloc[i]!r} against {sb.iloc[i]!r}", np.inf
+            continue
+        x, y = a.to_numpy(dtype=float), b.to_numpy(dtype=float)
+        nan_x, nan_y = np.isnan(x), np.isnan(y)
+        if not np.array_equal(nan_x, nan_y):
+            i = int(np.flatnonzero(nan_x != nan_y)[0])
+            return False, f"{col}, row {i}: {x[i]!r} against {y[i]!r}", np.inf
+        ok = ~nan_x
+        diff = np.abs(x[ok] - y[ok])
+        if diff.size:
+            worst = max(worst, float(np.max(diff / np.maximum(np.abs(y[ok]), atol / rtol))))
+        bad = diff > atol + rtol * np.abs(y[ok])
+        if bad.any():
+            i = int(np.flatnonzero(ok)[np.flatnonzero(bad)[0]])
+            return False, f"{col}, row {i}: {x[i]:.10g} against {y[i]:.10g}", worst
+    return True, "", worst
 
 
-def _legend_label(role: str, design: ObserverBasedDesign) -> str:
-    text = design.label or design.name
-    return f"{role} design [{design.name}, {design.status}]: {text}"
+def compare_with_reference(tables: dict, data_dir="data", rtol: float = REFERENCE_RTOL,
+                           rows=None) -> pd.DataFrame:
+    """Set freshly computed tables against the stored ones of ``qsec reproduce``.
 
+    Parameters
+    ----------
+    tables : dict
+        Table stem (one of :data:`TABLE_NAMES`) -> DataFrame computed now.
+    data_dir : str or Path
+        Holds ``reproduction/`` (each stored table is read through :func:`load_table`, which
+        checks its sha256 against the manifest).
+    rtol : float
+        Relative tolerance (:func:`tables_agree`; absolute floor :data:`REFERENCE_ATOL`).
+    rows : callable, optional
+        ``rows(name, stored) -> stored subset`` to compare a part of a stored table (e.g. the
+        first 20 s of the metric curves against a shorter flight).
 
-def _window(t: np.ndarray, start: float) -> np.ndarray:
-    return t >= start - 1e-12
-
-
-# ---------------------------------------------------------------------------- tables
-
-def _final_metrics(results: dict, designs: dict, t_settle: float) -> pd.DataFrame:
-    rows = []
-    for role, res in results.items():
-        curves = figures.metric_curves(res, 0)
-        row = {"role": role, "design": designs[role][0].name}
-        for col in figures.METRIC_COLUMNS:
-            row[f"final_{col}"] = curves[col].iloc[-1]
-        at = np.flatnonzero(_window(res.t, t_settle))
-        row[f"MISE_T_at_{t_settle:g}s"] = curves["MISE_T"].iloc[at[0]] if at.size else np.nan
-        row[f"MISE_T_increase_after_{t_settle:g}s"] = (
-            curves["MISE_T"].iloc[-1] - curves["MISE_T"].iloc[at[0]] if at.size else np.nan)
-        rows.append(row)
-    return pd.DataFrame(rows)
-
-
-def _comparison(final: pd.DataFrame) -> pd.DataFrame:
-    sec = final.set_index("role").loc["security"]
-    conv = final.set_index("role").loc["conventional"]
-    rows = []
-    for col in ("MISE_T", "MITSE_T", "MISE_O", "MITSE_O"):
-        ours, theirs = sec[f"final_{col}"], conv[f"final_{col}"]
-        rows.append({"quantity": f"final_{col}", "security": ours, "conventional": theirs,
-                     "ratio_conventional_over_security": theirs / ours if ours > 0 else np.nan,
-                     "paper_ratio": PAPER_MISE_RATIO if col == "MISE_T" else np.nan})
-    return pd.DataFrame(rows)
-
-
-def _errors(frames: dict, t_settle: float) -> pd.DataFrame:
-    rows = []
-    for role, df in frames.items():
-        t = df["t"].to_numpy()
-        late = _window(t, t_settle)
-        for name in STATE_NAMES:
-            e_track = (df[name] - df[f"{name}_ref"]).to_numpy()
-            e_est = (df[name] - df[f"{name}_hat"]).to_numpy()
-            rows.append({
-                "role": role, "state": name,
-                "max_abs_tracking_error": np.max(np.abs(e_track)),
-                "max_abs_tracking_error_after_settling": (np.max(np.abs(e_track[late]))
-                                                          if late.any() else np.nan),
-                "rms_tracking_error_after_settling": (np.sqrt(np.mean(e_track[late]**2))
-                                                      if late.any() else np.nan),
-                "max_abs_estimation_error": np.max(np.abs(e_est)),
-                "max_abs_estimation_error_after_settling": (np.max(np.abs(e_est[late]))
-                                                            if late.any() else np.nan),
-                "rms_estimation_error_after_settling": (np.sqrt(np.mean(e_est[late]**2))
-                                                        if late.any() else np.nan),
-            })
-    out = pd.DataFrame(rows)
-    out.insert(2, "settling_time_s", t_settle)
-    return out
-
-
-def _attack_estimation(df: pd.DataFrame, t_settle: float) -> pd.DataFrame:
-    t = df["t"].to_numpy()[:-1]
-    late = _window(t, t_settle)
-    rows = []
-    for name in ("f_s", "f_a1", "f_a2", "f_a3", "f_a4"):
-        true = df[name].to_numpy()[:-1]
-        err = true - df[f"{name}_hat"].to_numpy()[:-1]
-        rows.append({"signal": name, "rms_signal": np.sqrt(np.mean(true**2)),
-                     "max_abs_error": np.max(np.abs(err)), "rms_error": np.sqrt(np.mean(err**2)),
-                     "settling_time_s": t_settle,
-                     "max_abs_error_after_settling": (np.max(np.abs(err[late]))
-                                                      if late.any() else np.nan),
-                     "rms_error_after_settling": (np.sqrt(np.mean(err[late]**2))
-                                                  if late.any() else np.nan)})
-    return pd.DataFrame(rows)
-
-
-def _control_inputs(frames: dict) -> pd.DataFrame:
-    rows = []
-    for role, df in frames.items():
-        for name in INPUT_NAMES:
-            u = df[name].to_numpy()[:-1]
-            rows.append({"role": role, "input": name, "min": u.min(), "max": u.max(),
-                         "mean": u.mean(), "std": u.std()})
-    return pd.DataFrame(rows)
-
-
-def _network(df: pd.DataFrame, seed: int) -> pd.DataFrame:
-    rows = []
-    for channel, on, tau in (("downlink (5): delta, tau_1", "delta", "tau1"),
-                             ("uplink (4): beta, tau_2", "beta", "tau2")):
-        flags = df[on].to_numpy()[:-1] > 0.5
-        delay = df[tau].to_numpy()[:-1]
-        rows.append({"channel": channel, "seed": seed, "samples": flags.size,
-                     "delayed_samples": int(flags.sum()), "delayed_fraction": flags.mean(),
-                     "mean_delay_when_delayed": delay[flags].mean() if flags.any() else np.nan,
-                     "max_delay": int(delay[flags].max()) if flags.any() else 0})
-    return pd.DataFrame(rows)
-
-
-def _metric_curves_table(results: dict) -> pd.DataFrame:
-    parts = []
-    for role, res in results.items():
-        curves = figures.metric_curves(res, 0)
-        keep = np.zeros(len(curves), dtype=bool)
-        keep[::_CURVE_STRIDE] = True
-        keep[-1] = True
-        part = curves[keep].copy()
-        part.insert(0, "role", role)
-        parts.append(part)
-    return pd.concat(parts, ignore_index=True)
-
-
-def _monte_carlo(setup, designs, runs, seed, steps, say):
-    rz = draw_realization(setup, runs=runs, seed=seed, steps=steps)
-    per_run, summary = [], []
-    finals = {}
-    for role, (design, _) in designs.items():
-        say(f"[reproduce] Monte Carlo: {runs} runs of the {role} design ({design.name})")
-        res = simulate(setup, design, realization=rz, trajectories=False)
-        table = res.summary()
-        div = res.diverged
-        for col in ("MISE_T", "MITSE_T", "MISE_O", "MITSE_O", "MISE_a", "MITSE_a"):
-            table.loc[div, col] = np.nan          # partial sums of diverged runs mean nothing
-        if not design.attack_states:
-            table[["MISE_a", "MITSE_a"]] = np.nan
-        table.insert(0, "role", role)
-        per_run.append(table[["role", "run", "diverged", "divergence_step", "MISE_T", "MITSE_T",
-                              "MISE_O", "MITSE_O", "MISE_a", "MITSE_a"]])
-        finals[role] = table.set_index("run")
-        ok = table.loc[~div]
-        row = {"role": role, "design": design.name, "runs": runs, "seed": seed,
-               "diverged_runs": int(div.sum())}
-        for col in ("MISE_T", "MISE_O"):
-            vals = ok[col].to_numpy()
-            row.update({f"{col}_mean": vals.mean() if vals.size else np.nan,
-                        f"{col}_p05": np.percentile(vals, 5) if vals.size else np.nan,
-                        f"{col}_median": np.median(vals) if vals.size else np.nan,
-                        f"{col}_p95": np.percentile(vals, 95) if vals.size else np.nan,
-                        f"{col}_max": vals.max() if vals.size else np.nan})
-        summary.append(row)
-    both = ~(finals["security"]["diverged"] | finals["conventional"]["diverged"])
-    ratio = (finals["conventional"].loc[both, "MISE_T"]
-             / finals["security"].loc[both, "MISE_T"]).to_numpy()
-    summary_frame = pd.DataFrame(summary)
-    summary_frame["paired_runs_both_converged"] = int(both.sum())
-    summary_frame["paired_MISE_T_ratio_median"] = np.median(ratio) if ratio.size else np.nan
-    summary_frame["paired_MISE_T_ratio_p05"] = np.percentile(ratio, 5) if ratio.size else np.nan
-    summary_frame["paired_MISE_T_ratio_p95"] = np.percentile(ratio, 95) if ratio.size else np.nan
-    summary_frame["paired_fraction_conventional_worse"] = (np.mean(ratio > 1.0) if ratio.size
-                                                           else np.nan)
-    return pd.concat(per_run, ignore_index=True), summary_frame
+    Returns
+    -------
+    pandas.DataFrame
+        One row per table: ``table``, ``rows``, ``rtol``, ``verdict`` ('agrees' or
+        'DIFFERS: <first difference>'). The largest relative differences (which do move
+        with the BLAS build, and so are not printed by the notebooks) are in
+        ``frame.attrs["max_rel_diff"]``.
+    """
+    out, worst = [], {}
+    for name, frame in tables.items():
+        stored = load_table(name, data_dir)
+        if rows is not None:
+            stored = rows(name, stored).reset_index(drop=True)
+        agrees, detail, rel = tables_agree(frame, stored, rtol)
+        worst[name] = rel
+        out.append({"table": name, "rows": len(frame), "rtol": rtol,
+                    "verdict": "agrees" if agrees else f"DIFFERS: {detail}"})
+    verdict = pd.DataFrame(out)
+    verdict.attrs["max_rel_diff"] = worst
+    return verdict
 
 
 # -------------------------------------------------------------------------- reproduce
 
+def _store_tables(tables: dict, rep_dir: Path, rtol: float, say) -> tuple[dict, list]:
+    """Write each table unless the stored one agrees by value; return hashes and changes."""
+    rep_dir.mkdir(parents=True, exist_ok=True)
+    hashes, changed = {}, []
+    for name, frame in tables.items():
+        path = rep_dir / f"{name}.csv"
+        if path.exists():
+            agrees, detail, _ = tables_agree(frame, pd.read_csv(path), rtol)
+        else:
+            agrees, detail = False, "new table"
+        if agrees:
+            say(f"[reproduce] {path.name}: agrees with the stored table (rtol {rtol:g}); kept")
+        else:
+            path.write_text(_csv_text(frame))
+            changed.append(name)
+            say(f"[reproduce] {path.name}: CHANGED ({detail}); rewritten")
+        hashes[f"{name}.csv"] = _sha256(path)
+    return hashes, changed
+
+
+def _store_manifest(manifest: dict, path: Path, say) -> bool:
+    """Write the manifest unless only the library versions differ from the stored one."""
+    if path.exists():
+        old = json.loads(path.read_text())
+        strip = lambda m: {k: v for k, v in m.items() if k != "versions"}  # noqa: E731
+        if strip(old) == strip(manifest):
+            say(f"[reproduce] {path.name}: unchanged; kept")
+            return False
+    path.write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
+    say(f"[reproduce] {path.name}: written")
+    return True
+
+
 def reproduce(out_dir="paper_figures", data_dir="data", seed: int = 0, runs_mc: int = 100,
               recompute_designs: bool = False, steps: int | None = None, progress=print,
-              dpi: int = 110) -> dict:
-    """Reproduce Figs. 3-13 of Section V and write the numbers behind them.
+              dpi: int = 110, rtol: float = REFERENCE_RTOL) -> dict:
+    """Reproduce Figs. 3-13 of Section V and store the numbers behind them.
 
     Parameters
     ----------
@@ -300,23 +228,26 @@ def reproduce(out_dir="paper_figures", data_dir="data", seed: int = 0, runs_mc: 
         Directory of the PNG figures (``fig03_attacks.png`` ... ``fig13_attack_mise_mitse.png``,
         see :data:`qsec.figures.FIGURE_FILE_NAMES`).
     data_dir : str or Path
-        Holds ``gains/`` (read: :data:`DESIGN_FILES`) and ``reproduction/`` (written: CSV
-        tables :data:`TABLE_NAMES` and ``manifest.json``).
+        Holds ``gains/`` (read: :data:`DESIGN_FILES`) and ``reproduction/`` (CSV tables
+        :data:`TABLE_NAMES` and ``manifest.json``).
     seed : int
         Seed of the realization; the figures show run 0, the Monte Carlo runs 0..runs_mc-1
         of the same seed (so its run 0 is the figures' run).
     runs_mc : int
-        Monte Carlo runs per design (same realizations for both); 0 skips the Monte Carlo.
+        Monte Carlo runs per design (same realizations for both); 0 skips the Monte Carlo
+        (and the tables built on it).
     recompute_designs : bool
-        Run :func:`qsec.design.security_design` and :func:`qsec.design.conventional_design`
-        (minutes) instead of loading ``data/gains``; nothing is stored, a failed design raises
-        ``RuntimeError``.
+        Recompute the designs (minutes) instead of loading ``data/gains`` (see
+        :func:`load_designs`).
     steps : int, optional
         Horizon in samples; default the paper's (6000, T = 60 s). Short horizons are for tests.
     progress : callable or None
         Receives one line of text per stage (``print`` by default; None for silence).
     dpi : int
         Resolution of the PNGs.
+    rtol : float
+        A stored table is rewritten only when a value differs by more than this (relative;
+        :func:`tables_agree`); the change is reported.
 
     Returns
     -------
@@ -324,7 +255,8 @@ def reproduce(out_dir="paper_figures", data_dir="data", seed: int = 0, runs_mc: 
         ``stand_ins_used`` (bool), ``designs`` (role -> name, status, source),
         ``final_MISE_T`` / ``final_MISE_O`` (role -> value), ``MISE_T_ratio``
         (conventional / security), ``paper_MISE_T_ratio``, ``monte_carlo`` (role ->
-        diverged runs, median final MISE_T) or None, ``figures`` (paths), ``manifest`` (path).
+        diverged runs, median final MISE_T) or None, ``tables_changed`` (stems rewritten),
+        ``manifest_written`` (bool), ``figures`` (paths), ``manifest`` (path).
 
     Raises
     ------
@@ -339,27 +271,16 @@ def reproduce(out_dir="paper_figures", data_dir="data", seed: int = 0, runs_mc: 
     dpi = _check_int(dpi, "dpi", 10)
     if steps is not None:
         steps = _check_int(steps, "steps", 2)
-    if progress is not None and not callable(progress):
-        raise ValueError("progress: must be callable (e.g. print) or None")
-    say = progress if progress is not None else (lambda _msg: None)
+    if not (isinstance(rtol, (int, float)) and 0 <= rtol < 1):
+        raise ValueError(f"rtol: must be a number in [0, 1), got {rtol!r}")
+    say = _quiet(progress)
     out_dir, data_dir = Path(out_dir), Path(data_dir)
-    setup = paper_setup()
-    designs = _load_designs(setup, data_dir, recompute_designs, say)
+    flight = fly_section5(data_dir, seed, steps, recompute_designs, say)
+    designs = flight.designs
     stand_ins = any(p["source"] == "stand-in" for _, p in designs.values())
 
-    rz = draw_realization(setup, runs=1, seed=seed, steps=steps)
-    say(f"[reproduce] simulating both designs on realization seed={seed}, {rz.steps} steps")
-    results = {role: simulate(setup, d, realization=rz, trajectories=True)
-               for role, (d, _) in designs.items()}
-    for role, res in results.items():
-        if res.diverged[0]:
-            raise ValueError(f"{role}: design '{res.design_name}' diverged at step "
-                             f"{int(res.divergence_step[0])} on realization seed={seed}; "
-                             "refusing to draw figures of a diverged run")
-    labels = tuple(_legend_label(role, designs[role][0]) for role in ("security", "conventional"))
-
     out_dir.mkdir(parents=True, exist_ok=True)
-    figs = figures.paper_figures(results["security"], results["conventional"], labels=labels)
+    figs = figures.paper_figures(flight.security, flight.conventional, labels=flight.labels)
     fig_paths = []
     for stem, fig in figs.items():
         path = out_dir / f"{stem}.png"
@@ -367,25 +288,12 @@ def reproduce(out_dir="paper_figures", data_dir="data", seed: int = 0, runs_mc: 
         fig_paths.append(str(path))
     say(f"[reproduce] wrote {len(fig_paths)} figures to {out_dir}")
 
-    frames = {role: res.to_pandas(0) for role, res in results.items()}
-    final = _final_metrics(results, designs, SETTLING_TIME_S)
-    tables = {
-        "designs": pd.DataFrame([{"role": role, "design": d.name, "status": d.status,
-                                  "attack_states": d.attack_states, "rules_K": d.K1.shape[0],
-                                  "rules_L": d.L.shape[0], "label": d.label, **prov}
-                                 for role, (d, prov) in designs.items()]),
-        "final_metrics": final,
-        "comparison": _comparison(final),
-        "errors": _errors(frames, SETTLING_TIME_S),
-        "attack_estimation": _attack_estimation(frames["security"], SETTLING_TIME_S),
-        "control_inputs": _control_inputs(frames),
-        "network": _network(frames["security"], seed),
-        "metric_curves": _metric_curves_table(results),
-    }
+    tables = flight_tables(flight)
     mc_summary = None
     if runs_mc > 0:
-        tables["monte_carlo_runs"], tables["monte_carlo_summary"] = _monte_carlo(
-            setup, designs, runs_mc, seed, steps, say)
+        mc = monte_carlo(flight, runs_mc, say)
+        tables.update(monte_carlo_tables(mc))
+        tables["claims"] = claims_table(mc)
         mc_summary = tables["monte_carlo_summary"]
 
     rep_dir = data_dir / "reproduction"
@@ -393,20 +301,22 @@ def reproduce(out_dir="paper_figures", data_dir="data", seed: int = 0, runs_mc: 
     for stale in TABLE_NAMES:                       # no leftovers from an earlier call
         if stale not in tables and (rep_dir / f"{stale}.csv").exists():
             (rep_dir / f"{stale}.csv").unlink()
-    hashes = {f"{name}.csv": _write_csv(frame, rep_dir / f"{name}.csv")
-              for name, frame in tables.items()}
+            say(f"[reproduce] {stale}.csv: removed (not produced by this call)")
+    hashes, changed = _store_tables(tables, rep_dir, rtol, say)
     manifest = {
-        "setup_hash": setup.hash(), "seed": seed, "steps": rz.steps, "runs_mc": runs_mc,
-        "settling_time_s": SETTLING_TIME_S, "stand_ins_used": stand_ins,
+        "setup_hash": flight.setup.hash(), "seed": seed, "steps": flight.security.t.size - 1,
+        "runs_mc": runs_mc, "settling_time_s": SETTLING_TIME_S, "stand_ins_used": stand_ins,
         "designs": {role: {"name": d.name, "label": d.label, "status": d.status, **prov}
                     for role, (d, prov) in designs.items()},
         "tables": hashes, "figures": sorted(Path(p).name for p in fig_paths),
-        "figures_dir": str(out_dir), "versions": _versions(),
+        "figures_dir": out_dir.as_posix(), "versions": _versions(),
     }
     manifest_path = rep_dir / MANIFEST_NAME
-    manifest_path.write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
-    say(f"[reproduce] wrote {len(hashes)} tables and {manifest_path}")
+    manifest_written = _store_manifest(manifest, manifest_path, say)
+    say(f"[reproduce] {len(changed)} of {len(hashes)} tables changed"
+        + (f": {', '.join(changed)}" if changed else ""))
 
+    final = tables["final_metrics"]
     cmp_ = tables["comparison"].set_index("quantity")
     summary = {
         "stand_ins_used": stand_ins,
@@ -420,12 +330,141 @@ def reproduce(out_dir="paper_figures", data_dir="data", seed: int = 0, runs_mc: 
             row.role: {"runs": int(row.runs), "diverged_runs": int(row.diverged_runs),
                        "MISE_T_median": float(row.MISE_T_median)}
             for row in mc_summary.itertuples()},
+        "tables_changed": changed,
+        "manifest_written": manifest_written,
         "figures": fig_paths,
         "manifest": str(manifest_path),
     }
     if stand_ins:
         say("[reproduce] NOTE: stand-in designs were used; these are not the stored designs")
     return summary
+
+
+# ------------------------------------------------------------------ ledger, notebooks
+
+def _number(value: float) -> str:
+    if not np.isfinite(value):
+        return "—"
+    if value != 0 and (abs(value) >= 1e5 or abs(value) < 1e-3):
+        return f"{value:.3g}"
+    return f"{value:,.4g}" if abs(value) >= 1000 else f"{value:.3g}"
+
+
+def claims_markdown(data_dir="data") -> str:
+    """The stored :func:`claims_table` as the markdown table of the ledger.
+
+    Parameters
+    ----------
+    data_dir : str or Path
+
+    Returns
+    -------
+    str
+        A markdown table (no trailing newline): figure, role, the paper, what is measured,
+        run 0 (seed 0), the Monte Carlo median and its 5-95 % band.
+    """
+    claims = load_table("claims", data_dir)
+    runs = int(claims["mc_runs"].max())
+    lines = [f"| Fig. | design | the paper | we measure | seed 0, run 0 | "
+             f"median over {runs} runs (5-95 %) |", "|---|---|---|---|---|---|"]
+    for row in claims.itertuples():
+        band = f"{_number(row.mc_median)} ({_number(row.mc_p05)} – {_number(row.mc_p95)})"
+        lines.append(f"| {row.figure} | {row.role} | {row.paper} | {row.measures} | "
+                     f"{_number(row.seed_run0)} | {band} |")
+    return "\n".join(lines)
+
+
+def _assemble_ledger(root: Path) -> str:
+    # the rule of docs/reproduction/README.md: REPRODUCTION.md is the fragments joined
+    parts = sorted((root / "docs" / "reproduction").glob("[0-9]*.md"))
+    return "\n".join(p.read_text() for p in parts)
+
+
+def refresh_ledger(root=".", data_dir=None, progress=print) -> bool:
+    """Rewrite the generated claims block of the ledger from the stored tables.
+
+    Replaces what lies between the markers ``<!-- generated by qsec reproduce --ledger:
+    claims -->`` and ``<!-- end of generated block -->`` in :data:`LEDGER_FRAGMENT` by
+    :func:`claims_markdown`, then assembles ``REPRODUCTION.md`` from the fragments
+    (``docs/reproduction/README.md``). Files are written only when their text changes.
+
+    Parameters
+    ----------
+    root : str or Path
+        Repository root.
+    data_dir : str or Path, optional
+        Default ``<root>/data``.
+    progress : callable or None
+
+    Returns
+    -------
+    bool
+        Whether a file was rewritten.
+    """
+    say = _quiet(progress)
+    root = Path(root)
+    data_dir = root / "data" if data_dir is None else Path(data_dir)
+    fragment = root / LEDGER_FRAGMENT
+    text = fragment.read_text()
+    pattern = re.compile(re.escape(_BLOCK_BEGIN) + r"\n.*?" + re.escape(_BLOCK_END), re.S)
+    if not pattern.search(text):
+        raise ValueError(f"{fragment}: no generated block (markers {_BLOCK_BEGIN!r} ... "
+                         f"{_BLOCK_END!r})")
+    block = f"{_BLOCK_BEGIN}\n{claims_markdown(data_dir)}\n{_BLOCK_END}"
+    new_text = pattern.sub(lambda _m: block, text)
+    written = False
+    if new_text != text:
+        fragment.write_text(new_text)
+        written = True
+        say(f"[reproduce] {fragment}: generated block rewritten")
+    ledger = root / "REPRODUCTION.md"
+    assembled = _assemble_ledger(root)
+    if not ledger.exists() or ledger.read_text() != assembled:
+        ledger.write_text(assembled)
+        written = True
+        say(f"[reproduce] {ledger}: assembled from docs/reproduction")
+    return written
+
+
+def execute_notebooks(root=".", names=SECTION5_NOTEBOOKS, progress=print,
+                      timeout: int = 600) -> list:
+    """Re-execute notebooks in place (``jupyter nbconvert --execute --inplace``).
+
+    Parameters
+    ----------
+    root : str or Path
+        Repository root (notebooks are in ``<root>/notebooks``).
+    names : sequence of str
+        Notebook file names; default :data:`SECTION5_NOTEBOOKS`.
+    progress : callable or None
+    timeout : int
+        Per-cell timeout in seconds.
+
+    Returns
+    -------
+    list of Path
+        The executed notebooks.
+
+    Raises
+    ------
+    RuntimeError
+        If jupyter is missing (install the ``test`` extra) or a notebook fails.
+    """
+    say = _quiet(progress)
+    paths = [Path(root) / "notebooks" / n for n in names]
+    missing = [str(p) for p in paths if not p.exists()]
+    if missing:
+        raise ValueError(f"names: no such notebooks {missing}")
+    for path in paths:
+        say(f"[reproduce] executing {path}")
+        cmd = [sys.executable, "-m", "jupyter", "nbconvert", "--to", "notebook", "--execute",
+               "--inplace", f"--ExecutePreprocessor.timeout={int(timeout)}", path.name]
+        done = subprocess.run(cmd, cwd=path.parent, capture_output=True, text=True)
+        if done.returncode != 0:
+            tail = (done.stderr or done.stdout).strip().splitlines()[-5:]
+            raise RuntimeError(f"{path}: execution failed ({' / '.join(tail)}); "
+                               "is the 'test' extra installed (pip install -e '.[test]')?")
+    return paths
 
 
 # ----------------------------------------------------------------------------- loading
