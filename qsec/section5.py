@@ -757,3 +757,95 @@ def significant(frame: pd.DataFrame, digits: int = 3) -> pd.DataFrame:
         if pd.api.types.is_float_dtype(out[col]):
             out[col] = [float(f"{v:.{digits}g}") if np.isfinite(v) else v for v in out[col]]
     return out
+
+
+# ------------------------------------------------------------------- notebook helpers
+
+def default_data_dir() -> Path:
+    """``data/`` of the repository seen from the working directory (root or ``notebooks/``).
+
+    Returns
+    -------
+    Path
+        ``./data`` if it holds ``gains/``, else ``../data``.
+    """
+    here = Path.cwd() / "data"
+    return here if (here / "gains").exists() else Path.cwd().parent / "data"
+
+
+def signal_samples(flight: Section5Flight, columns, times, role: str = "security") -> pd.DataFrame:
+    """Samples of run-0 columns (e.g. the attack signals) at given instants.
+
+    Parameters
+    ----------
+    flight : Section5Flight
+    columns : sequence of str
+        Columns of :meth:`SimulationResult.to_pandas` (``f_a1``, ``f_s``, ``x_ref`` ...).
+    times : sequence of float
+        Instants in seconds; each is taken at the sample k = round(t / h), so no
+        floating-point comparison of k h decides which sample is shown.
+    role : str
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``t``, ``k`` and ``columns``.
+    """
+    frame = flight.frame(role)
+    k = np.array([int(round(t / flight.setup.h)) for t in times])
+    if k.min() < 0 or k.max() >= len(frame):
+        raise ValueError(f"times: must lie in [0, {(len(frame) - 1) * flight.setup.h:g}] s")
+    out = frame.iloc[k][list(columns)].reset_index(drop=True)
+    out.insert(0, "k", k)
+    out.insert(0, "t", np.asarray(times, dtype=float))
+    return out
+
+
+def flight_monte_carlo(flight: Section5Flight) -> MonteCarlo:
+    """The flight itself as a one-run :class:`MonteCarlo` (no new simulation).
+
+    Lets :func:`claims_table` give the run-0 numbers of a flight.
+    """
+    tables = []
+    for role, res in flight.results.items():
+        table = res.summary()[["run", "diverged", "divergence_step", "MISE_T", "MITSE_T",
+                               "MISE_O", "MITSE_O", "MISE_a", "MITSE_a"]]
+        if not res.attack_states:
+            table[["MISE_a", "MITSE_a"]] = np.nan
+        table = table.merge(run_statistics(res), on="run")
+        table.insert(0, "role", role)
+        tables.append(table)
+    return MonteCarlo(runs=pd.concat(tables, ignore_index=True),
+                      bands={role: figures.metric_bands(res) for role, res in flight.results.items()},
+                      seed=flight.seed, n_runs=1,
+                      designs={r: d.name for r, (d, _) in flight.designs.items()})
+
+
+def claims_view(flight: Section5Flight, stored_claims: pd.DataFrame, figure) -> pd.DataFrame:
+    """The claims of one figure: run 0 of this flight beside the stored Monte Carlo band.
+
+    Parameters
+    ----------
+    flight : Section5Flight
+        Flown now (its run 0 is the Monte Carlo's run 0).
+    stored_claims : pandas.DataFrame
+        The ``claims`` table stored by ``qsec reproduce`` (:func:`qsec.reproduce.load_table`).
+    figure : str or int or sequence
+        Figure number(s) as in :func:`claims_table`.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns figure, role, paper, measures, run0_now, run0_stored, mc_runs, mc_p05,
+        mc_median, mc_p95.
+    """
+    wanted = {str(f) for f in (figure if isinstance(figure, (list, tuple)) else [figure])}
+    now = claims_table(flight_monte_carlo(flight))
+    now = now[now["figure"].astype(str).isin(wanted)]
+    stored = stored_claims.assign(figure=stored_claims["figure"].astype(str))
+    view = now[["figure", "role", "paper", "quantity", "measures", "seed_run0"]].merge(
+        stored[["figure", "role", "quantity", "seed_run0", "mc_runs", "mc_p05", "mc_median",
+                "mc_p95"]], on=["figure", "role", "quantity"], how="left",
+        suffixes=("_now", "_stored"))
+    view = view.rename(columns={"seed_run0_now": "run0_now", "seed_run0_stored": "run0_stored"})
+    return view.drop(columns="quantity").reset_index(drop=True)
