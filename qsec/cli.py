@@ -3,23 +3,55 @@
 
 ``qsec reproduce`` regenerates every figure of the paper (Figs. 3-13) into
 ``paper_figures/`` from the stored designs in ``data/gains/``, with the numbers behind
-them in ``data/reproduction/``.
+them in ``data/reproduction/`` (a table is rewritten only when its values change);
+``--ledger`` then rewrites the generated block of the ledger and ``--notebooks``
+re-executes the Section V notebooks 04-08 in place.
+
+``qsec simulate --design NAME`` flies a stored design (``data/gains/NAME``) or the
+stand-in (``standin``) on the paper's scenario.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line on stderr and exit status 2."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _int_at_least(minimum: int):
+    """argparse type: an integer >= minimum, with a message that names the bound."""
+    def convert(text):
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be an integer >= {minimum}, got {text!r}")
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be an integer >= {minimum}, got {text!r}")
+        return value
+    convert.__name__ = f"integer >= {minimum}"
+    return convert
 
 
 def _reproduce(args) -> int:
-    from .reproduce import reproduce
+    from .reproduce import execute_notebooks, refresh_ledger, reproduce
     summary = reproduce(out_dir=args.out, data_dir=args.data, seed=args.seed,
                         runs_mc=args.runs_mc, recompute_designs=args.recompute_designs,
                         steps=args.steps)
     print(f"figures written to {args.out}")
     for key, value in summary.items():
         print(f"  {key}: {value}")
+    root = Path(args.data).resolve().parent
+    if args.ledger:
+        refresh_ledger(root, data_dir=args.data)
+    if args.notebooks:
+        execute_notebooks(root)
     return 0
 
 
@@ -37,18 +69,43 @@ def _observability(args) -> int:
     return 0
 
 
+STANDIN_DESIGN = "standin"
+"""Name under which ``qsec simulate --design`` flies the stand-in of :mod:`qsec.standin`."""
+
+
 def _simulate(args) -> int:
     from . import simulate, standin
+    from .gains import load_design
     from .params import paper_setup
     setup = paper_setup()
-    design = standin.standin_security_design(setup)
-    res = simulate(setup, design, runs=args.runs, seed=args.seed)
+    gains = Path(args.data) / "gains"
+    if args.design == STANDIN_DESIGN:
+        design = standin.standin_security_design(setup)
+    else:
+        stem = gains / args.design
+        if not stem.with_suffix(".json").exists():
+            known = sorted(p.stem for p in gains.glob("*.json")) + [STANDIN_DESIGN]
+            print(f"qsec simulate: error: no design {args.design!r} in {gains} "
+                  f"(known: {', '.join(known)})", file=sys.stderr)
+            return 2
+        try:
+            design = load_design(stem, setup)
+        except ValueError as exc:
+            print(f"qsec simulate: error: {exc}", file=sys.stderr)
+            return 2
+    res = simulate(setup, design, runs=args.runs, seed=args.seed, steps=args.steps,
+                   trajectories=False)
     table = res.summary()
-    print(f"design: {design.label}")
-    print(f"runs: {res.runs}, diverged: {int(res.diverged.sum())}")
-    print(table[["MISE_T", "MISE_O", "MISE_a"]].describe().round(3).to_string())
+    print(f"design: {design.name} ({design.status}): {design.label}")
+    print(f"runs: {res.runs}, seed: {args.seed}, steps: {res.t.size - 1}, "
+          f"diverged: {int(res.diverged.sum())}")
+    # a design without attack states estimates no attack: no MISE_a to show
+    shown = ["MISE_T", "MISE_O"] + (["MISE_a"] if design.attack_states else [])
+    print(table[shown].describe().round(3).to_string())
     if args.csv:
+        table.insert(0, "design", design.name)
         table.to_csv(args.csv, index=False)
+        print(f"per-run table written to {args.csv}")
     return 0
 
 
@@ -60,7 +117,7 @@ def main(argv=None) -> int:
     if argv and argv[0] == "theorem3":
         from .theorem3 import main as theorem3_main
         return int(theorem3_main(argv[1:]) or 0)
-    parser = argparse.ArgumentParser(prog="qsec", description=__doc__,
+    parser = _Parser(prog="qsec", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("reproduce", help="regenerate every figure (Figs. 3-13) and their numbers")
@@ -71,15 +128,24 @@ def main(argv=None) -> int:
     p.add_argument("--steps", type=int, default=None, help="steps (default: the paper's 6000)")
     p.add_argument("--recompute-designs", action="store_true",
                    help="run the design (minutes) instead of loading data/gains")
+    p.add_argument("--ledger", action="store_true",
+                   help="then rewrite the ledger's generated block and assemble REPRODUCTION.md")
+    p.add_argument("--notebooks", action="store_true",
+                   help="then re-execute notebooks 04-08 in place (needs the test extra)")
     p.set_defaults(func=_reproduce)
     sub.add_parser("design", help="design and certify the gains (see qsec design --help)")
     sub.add_parser("theorem3", help="solve Theorem 3 as printed with SCS, M = 1 (see qsec theorem3 --help)")
     p = sub.add_parser("observability", help="Theorem 2 conditions and PBH test, all 32 rules")
     p.set_defaults(func=_observability)
-    p = sub.add_parser("simulate", help="Monte Carlo of the stand-in design")
-    p.add_argument("--runs", type=int, default=10)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--csv", default=None)
+    p = sub.add_parser("simulate", help="Monte Carlo of a stored design on the paper's scenario")
+    p.add_argument("--design", default="ours_security",
+                   help=f"stored design data/gains/NAME, or '{STANDIN_DESIGN}' (default ours_security)")
+    p.add_argument("--data", default="data", help="data directory (default data)")
+    p.add_argument("--runs", type=_int_at_least(1), default=10, help="Monte Carlo runs (default 10)")
+    p.add_argument("--seed", type=_int_at_least(0), default=0, help="seed (default 0)")
+    p.add_argument("--steps", type=_int_at_least(1), default=None,
+                   help="steps (default: the paper's 6000)")
+    p.add_argument("--csv", default=None, help="write the per-run table to this CSV file")
     p.set_defaults(func=_simulate)
     args = parser.parse_args(argv)
     return args.func(args)
