@@ -345,9 +345,15 @@ def reproduce(out_dir="paper_figures", data_dir="data", seed: int = 0, runs_mc: 
 def _number(value: float) -> str:
     if not np.isfinite(value):
         return "—"
-    if value != 0 and (abs(value) >= 1e5 or abs(value) < 1e-3):
-        return f"{value:.3g}"
-    return f"{value:,.4g}" if abs(value) >= 1000 else f"{value:.3g}"
+    if abs(value) >= 1000:
+        return f"{value:,.0f}"
+    if value != 0 and abs(value) < 1e-3:
+        return f"{value:.2e}"
+    return f"{value:.3g}"
+
+
+def _cell(text) -> str:
+    return str(text).replace("|", "\\|")          # a bare | would end the markdown cell
 
 
 def claims_markdown(data_dir="data") -> str:
@@ -369,7 +375,7 @@ def claims_markdown(data_dir="data") -> str:
              f"median over {runs} runs (5-95 %) |", "|---|---|---|---|---|---|"]
     for row in claims.itertuples():
         band = f"{_number(row.mc_median)} ({_number(row.mc_p05)} – {_number(row.mc_p95)})"
-        lines.append(f"| {row.figure} | {row.role} | {row.paper} | {row.measures} | "
+        lines.append(f"| {row.figure} | {row.role} | {_cell(row.paper)} | {_cell(row.measures)} | "
                      f"{_number(row.seed_run0)} | {band} |")
     return "\n".join(lines)
 
