@@ -31,7 +31,8 @@ from . import figures
 from .gains import ObserverBasedDesign, load_design
 from .params import Setup, paper_setup
 from .quadrotor import INPUT_NAMES, STATE_NAMES
-from .simulate import SimulationResult, draw_realization, simulate
+from .network import ChannelRealization
+from .simulate import Realization, SimulationResult, draw_realization, simulate
 
 __all__ = ["load_designs", "fly_section5", "Section5Flight", "flight_tables", "monte_carlo",
            "MonteCarlo", "monte_carlo_tables", "run_statistics", "claims_table", "significant",
@@ -135,6 +136,28 @@ def _recompute_designs(setup: Setup, say) -> dict:
     return out
 
 
+def _realization(setup: Setup, runs: int, seed: int, steps: int | None) -> Realization:
+    """Draws of the paper's horizon, cut to ``steps``: a short flight is a prefix of the long one.
+
+    (Drawing ``steps`` samples directly would give other noise: the generator fills arrays of
+    the horizon's length one after the other.)
+    """
+    full = draw_realization(setup, runs=runs, seed=seed)
+    if steps is None or steps == full.steps:
+        return full
+    if steps > full.steps:
+        return draw_realization(setup, runs=runs, seed=seed, steps=steps)
+    cut = slice(0, steps)
+    return Realization(seed=full.seed, runs=full.runs, steps=steps,
+                       measurement_noise=full.measurement_noise[:, cut],
+                       wiener=full.wiener[:, cut],
+                       torque_attack_noise=full.torque_attack_noise[:, cut],
+                       downlink=ChannelRealization(full.downlink.delayed[:, cut],
+                                                   full.downlink.delay[:, cut]),
+                       uplink=ChannelRealization(full.uplink.delayed[:, cut],
+                                                 full.uplink.delay[:, cut]))
+
+
 def _legend_label(role: str, design: ObserverBasedDesign) -> str:
     text = design.label or design.name
     return f"{role} design [{design.name}, {design.status}]: {text}"
@@ -204,7 +227,9 @@ def fly_section5(data_dir="data", seed: int = 0, steps: int | None = None,
     seed : int
         Seed of the realization (run 0 of ``SeedSequence(seed)``).
     steps : int, optional
-        Horizon in samples; default the paper's 6000 (T = 60 s).
+        Horizon in samples; default the paper's 6000 (T = 60 s). A shorter flight uses the
+        first ``steps`` draws of the paper-length realization, so it is the start of the
+        60 s flight.
     recompute_designs : bool
         Recompute the designs (minutes) instead of loading them.
     progress : callable or None
@@ -226,7 +251,7 @@ def fly_section5(data_dir="data", seed: int = 0, steps: int | None = None,
     say = _quiet(progress)
     setup = paper_setup() if setup is None else setup
     designs = load_designs(setup, data_dir, recompute_designs, say)
-    rz = draw_realization(setup, runs=1, seed=seed, steps=steps)
+    rz = _realization(setup, 1, seed, steps)
     say(f"[reproduce] simulating both designs on realization seed={seed}, {rz.steps} steps")
     results = {role: simulate(setup, d, realization=rz, trajectories=True)
                for role, (d, _) in designs.items()}
@@ -549,7 +574,7 @@ def monte_carlo(flight: Section5Flight, runs: int = 100, progress=None) -> Monte
     runs = _check_int(runs, "runs", 1)
     say = _quiet(progress)
     setup, steps = flight.setup, flight.security.t.size - 1
-    rz = draw_realization(setup, runs=runs, seed=flight.seed, steps=steps)
+    rz = _realization(setup, runs, flight.seed, steps)
     tables, bands = [], {}
     for role, (design, _) in flight.designs.items():
         say(f"[reproduce] Monte Carlo: {runs} runs of the {role} design ({design.name})")

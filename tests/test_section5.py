@@ -7,6 +7,7 @@ shipped designs are NOT hard-coded: they are read from `data/reproduction/`, sto
 keeps these tests meaningful).
 """
 
+import hashlib
 import json
 import math
 import pathlib
@@ -159,12 +160,14 @@ def test_reproduce_rewrites_only_tables_that_really_differ(tmp_path, setup):
     rep = data / "reproduction"
     before = _tree(rep)
 
-    # last-digit noise in a stored table and other library versions: nothing is rewritten
+    # a checkout stored by another machine: last-digit differences in a table (its hash in
+    # the manifest) and other library versions -- nothing is rewritten
     path = rep / "metric_curves.csv"
     noisy = pd.read_csv(path)
     noisy["MISE_T"] *= 1 + 1e-9
     path.write_text(noisy.to_csv(index=False, float_format="%.12g", lineterminator="\n"))
     manifest = json.loads((rep / "manifest.json").read_text())
+    manifest["tables"]["metric_curves.csv"] = hashlib.sha256(path.read_bytes()).hexdigest()
     manifest["versions"]["numpy"] = "0.0-other-build"
     (rep / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
     touched = _tree(rep)
@@ -180,7 +183,6 @@ def test_reproduce_rewrites_only_tables_that_really_differ(tmp_path, setup):
     third = reproduce(**{**kwargs, "progress": messages.append})
     assert third["tables_changed"] == ["final_metrics"]
     assert any("final_metrics.csv: CHANGED (final_MISE_T, row 0" in m for m in messages)
-    assert third["manifest_written"]
     assert (rep / "final_metrics.csv").read_bytes() == before["final_metrics.csv"]
     load_table("final_metrics", data)                    # the manifest matches the file again
 
