@@ -128,11 +128,16 @@ def tables_agree(new: pd.DataFrame, stored: pd.DataFrame, rtol: float = REFERENC
                 return False, f"{col}, row {i}: {sa.iloc[i]!r} against {sb.iloc[i]!r}", np.inf
             continue
         x, y = a.to_numpy(dtype=float), b.to_numpy(dtype=float)
-        nan_x, nan_y = np.isnan(x), np.isnan(y)
-        if not np.array_equal(nan_x, nan_y):
-            i = int(np.flatnonzero(nan_x != nan_y)[0])
-            return False, f"{col}, row {i}: {x[i]!r} against {y[i]!r}", np.inf
-        ok = ~nan_x
+        # NaN and +-inf must sit at the same places with the same values; finite ones within tol
+        odd_x, odd_y = ~np.isfinite(x), ~np.isfinite(y)
+        same_odd = np.array_equal(odd_x, odd_y) and np.array_equal(
+            np.nan_to_num(x[odd_x], nan=0.0), np.nan_to_num(y[odd_y], nan=0.0)) and np.array_equal(
+            np.isnan(x[odd_x]), np.isnan(y[odd_y]))
+        if not same_odd:
+            i = int(np.flatnonzero(odd_x != odd_y)[0]) if not np.array_equal(odd_x, odd_y) \
+                else int(np.flatnonzero(odd_x)[0])
+            return False, f"{col}, row {i}: {x[i]:.10g} against {y[i]:.10g}", np.inf
+        ok = ~odd_x
         diff = np.abs(x[ok] - y[ok])
         if diff.size:
             worst = max(worst, float(np.max(diff / np.maximum(np.abs(y[ok]), atol / rtol))))

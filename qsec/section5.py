@@ -49,7 +49,7 @@ PAPER_MISE_RATIO = 10.0
 """Sec. V, Fig. 11(a): the conventional final MISE_T is 'about the ten times' the proposed one."""
 
 _CURVE_STRIDE = 10          # metric curves stored every 10 samples (0.1 s at h = 0.01)
-_MC_CHUNK = 20              # runs simulated together with trajectories (about 65 MB a chunk)
+_MC_CHUNK = 50              # runs simulated together with trajectories (about 170 MB a chunk)
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -336,7 +336,8 @@ def _attack_estimation(df: pd.DataFrame, t_settle: float) -> pd.DataFrame:
                                                       if late.any() else np.nan),
                      "rms_error_after_settling": rms_late,
                      "rms_signal_after_settling": signal_late,
-                     "error_over_signal_rms_after_settling": rms_late / signal_late,
+                     "error_over_signal_rms_after_settling": (rms_late / signal_late
+                                                              if signal_late > 0 else np.nan),
                      "worse_than_estimating_zero": bool(rms_late > signal_late)})
     return pd.DataFrame(rows)
 
@@ -557,7 +558,7 @@ def monte_carlo(flight: Section5Flight, runs: int = 100, progress=None) -> Monte
     """Both designs of ``flight`` over ``runs`` realizations of the same seed.
 
     Runs are simulated in chunks with trajectories (for :func:`run_statistics`), so memory
-    stays near 65 MB whatever ``runs`` is.
+    stays near 170 MB whatever ``runs`` is.
 
     Parameters
     ----------

@@ -192,5 +192,9 @@ def test_tables_agree_by_value_not_by_bytes():
     assert tables_agree(stored.assign(value=[1.0 + 1e-12, np.nan]), stored)[0]
     assert not tables_agree(stored.assign(value=[1.001, np.nan]), stored)[0]
     assert not tables_agree(stored.assign(value=[1.0, 0.0]), stored)[0]
+    assert not tables_agree(stored.assign(value=[np.inf, np.nan]), stored)[0]
+    infinite = stored.assign(value=[np.inf, np.nan])
+    assert tables_agree(infinite, infinite)[0] and not tables_agree(
+        infinite.assign(value=[-np.inf, np.nan]), infinite)[0]
     assert not tables_agree(stored.assign(name=["a", "c"]), stored)[0]
     assert not tables_agree(stored.drop(columns="flag"), stored)[0]
