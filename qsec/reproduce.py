@@ -469,7 +469,9 @@ def execute_notebooks(root=".", names=SECTION5_NOTEBOOKS, progress=print,
     for path in paths:
         say(f"[reproduce] executing {path}")
         cmd = [sys.executable, "-m", "jupyter", "nbconvert", "--to", "notebook", "--execute",
-               "--inplace", f"--ExecutePreprocessor.timeout={int(timeout)}", path.name]
+               "--inplace", f"--ExecutePreprocessor.timeout={int(timeout)}",
+               # no per-cell timestamps: a re-run that prints the same leaves the file as it is
+               "--ExecutePreprocessor.record_timing=False", path.name]
         done = subprocess.run(cmd, cwd=path.parent, capture_output=True, text=True)
         if done.returncode != 0:
             tail = (done.stderr or done.stdout).strip().splitlines()[-5:]
