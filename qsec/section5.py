@@ -458,14 +458,11 @@ def run_statistics(result: SimulationResult, t_settle: float = SETTLING_TIME_S) 
         raise ValueError("result: run_statistics needs trajectories and the realization "
                          "(simulate(..., trajectories=True))")
     late = _window(result.t, t_settle)
-    if not late[:-1].any():
-        # a horizon that ends before the settling time: the 'after settling' numbers
-        # do not exist (NaN), the others do; the window then covers the whole flight
-        # only for the shapes, and its results are masked below
+    after = bool(late[:-1].any())
+    if not after:
+        # the flight ends before the settling time: its 'after settling' columns are set to
+        # NaN below; a full window meanwhile keeps every reduction well defined
         late = np.ones_like(late)
-        after = False
-    else:
-        after = True
     late_sig = late[:-1]
     pos_track = result.x[:, :, _POSITIONS] - result.xr[None, :, _POSITIONS]
     pos_est = result.x[:, :, _POSITIONS] - result.xhat[:, :, _POSITIONS]
