@@ -761,7 +761,9 @@ class SecondMomentOperator:
 
     def residual(self, P, Q):
         """|P - L(P) - Q|_F / |P|_F, with L assembled directly from the modes (not the splitting)."""
-        LP = np.einsum("t,tji,jk,tkl->il", self.probs, self.As, P, self.As)
+        LP = np.zeros_like(P)
+        for p, A in zip(self.probs, self.As):
+            LP += p * A.T @ P @ A
         for wr, Wm in self.Wr:
             LP += Wm.T @ P[np.ix_(wr, wr)] @ Wm
         R = P - LP - Q

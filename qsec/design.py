@@ -954,6 +954,9 @@ def design_cli(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default="data/gains")
     ap.add_argument("--quick", action="store_true", help="small grids")
     ap.add_argument("--no-save", action="store_true")
+    ap.add_argument("--tables-only", action="store_true",
+                    help="only recompute data/design (ablation, scorecard, bound) from the "
+                         "stored gains")
     ap.add_argument("--observer", choices=("kalman", "hinf"), default="kalman",
                     help="security observer: Kalman weights that fly the nonlinear plant "
                          "(default) or the H-infinity filter grid synthesis")
@@ -986,6 +989,13 @@ def design_cli(argv: list[str] | None = None) -> int:
     def progress(msg):
         print(f"[{time.perf_counter() - t0:7.1f} s] {msg}", flush=True)
 
+    if args.tables_only:
+        from .ablation import design_tables, save_design_tables
+        tables = design_tables(setup, data_dir=Path(args.out).parent, progress=progress)
+        if not args.no_save:
+            save_design_tables(tables, setup, Path(args.out).parent / "design")
+            print(f"  stored {Path(args.out).parent / 'design'}")
+        return 0
     grid = QUICK_GRID if args.quick else None
     max_eval = 300 if args.quick else 3000
     status = 0
@@ -1008,4 +1018,9 @@ def design_cli(argv: list[str] | None = None) -> int:
         if not args.no_save:
             path = save_result(res, setup, args.out)
             print(f"  stored {path}")
+    if status == 0 and not args.no_save and args.which == "both" and args.observer == "kalman":
+        from .ablation import design_tables, save_design_tables
+        tables = design_tables(setup, data_dir=Path(args.out).parent, progress=progress)
+        save_design_tables(tables, setup, Path(args.out).parent / "design")
+        print(f"  stored {Path(args.out).parent / 'design'} (ablation, scorecard, bound)")
     return status

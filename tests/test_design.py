@@ -24,8 +24,11 @@ def small_setup():
 
 @pytest.fixture(scope="module")
 def result(small_setup):
+    # the pipeline, not the shipped weights: the first design's faster observer keeps the
+    # reduced instance's Riccati solves short
     return design.security_design(small_setup, vertices=RULES, grid=design.QUICK_GRID,
-                                  max_eval=300)
+                                  max_eval=300, kalman_weights=design.PREVIOUS_OBSERVER_WEIGHTS,
+                                  lqr_weights="standin")
 
 
 def test_pipeline_certifies_reduced_instance(result, small_setup):
@@ -38,10 +41,17 @@ def test_pipeline_certifies_reduced_instance(result, small_setup):
     chk = certify.check_certificate(loop, result.P, result.rho, margin=1e-9)
     assert chk.passed and chk.max_eigenvalues.max() <= -1e-9
     cert = result.report["certificate"]
-    # tightness: certified rho against the bound no common P can beat
-    # target 1.25 x the largest per-rule optimum, bisected to 1 %: within 1.25 * 1.01 of the bound
-    assert cert["lower_bound"] <= result.rho <= 1.25 * 1.01 * cert["lower_bound"]
-    assert all(e <= -1e-9 for e in cert["vertexwise"]["max_eigenvalues"])
+    # tightness: certified rho against the rigorous (mean-system) lower bound; the target is
+    # 1.25 x that bound (one step)
+    assert cert["lower_bound"] <= result.rho <= 1.25 * (1 + 1e-9) * cert["lower_bound"]
+    assert cert["lower_bound_kind"].startswith("rigorous")
+    # the double-sum pairs (plant rule 10, observer rule 11 and back) are checked too
+    assert cert["pairs"]["count"] == 2
+    # a perturbation radius that the eigenvalue re-check confirms
+    r = cert["perturbation"]["radius"]
+    assert r > 0
+    P = result.P + 0.9 * r * np.eye(result.P.shape[0])
+    assert certify.check_certificate(loop, P, result.rho).passed
 
 
 def test_perturbed_P_fails_the_check(result, small_setup):
@@ -177,6 +187,21 @@ def test_hinf_filter_level_is_achieved():
 def test_cli_rejects_bad_options(capsys):
     assert design.design_cli(["--lag", "-1", "--no-save"]) == 2
     assert design.design_cli(["--rules", "a,b", "--no-save"]) == 2
+
+
+def test_architecture_lower_bound_brackets_a_filter_level():
+    # the a priori filter level: the central filter exists at the upper end, not at the lower
+    setup = paper_setup()
+    out = design.architecture_lower_bound(setup, rules=[0])
+    lo, hi = out["per_rule"][0]
+    assert 0 < lo < hi <= lo * (1 + 2e-4)
+    m, *_ = design._filter_data(setup, True)
+    from qsec import certify as cf
+    q1, _ = cf._weights(setup, m.n_states)
+    args = (m.A[0], m.G[:, :23], m.C[0], m.D[:, :23], np.diag(np.sqrt(q1)))
+    assert design.hinf_filter_gain(*args, hi)[0] is not None
+    assert design.hinf_filter_gain(*args, lo)[0] is None
+    assert out["lower_bound"] > setup.weights.prescribed_attenuation   # the paper's rho = 10
 
 
 def test_hinf_observer_variant_certifies_reduced_instance(small_setup):

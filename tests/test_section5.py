@@ -18,7 +18,7 @@ import pandas as pd
 import pytest
 
 import qsec
-from qsec import attacks, quadrotor, reference, section5
+from qsec import attacks, fuzzy, quadrotor, reference, section5
 from qsec.params import deviation_table
 from qsec.reproduce import (REFERENCE_RTOL, claims_markdown, compare_with_reference,
                             load_table, reproduce, tables_agree)
@@ -77,8 +77,19 @@ def test_spiral_is_eq_40(setup, t):
 
 def test_operating_points_are_the_printed_ones(setup):
     # Sec. V: z_op,2 = 0.499, 9.8; phi_op,1, theta_op,1 = -+0.05; phi_op,2, theta_op,2 = -+0.015
-    assert setup.fuzzy.premise_points == ((0.499, 9.8), (-0.05, 0.05), (-0.015, 0.015),
-                                          (-0.05, 0.05), (-0.015, 0.015))
+    from qsec.params import PAPER_PREMISE_POINTS, FuzzyParams
+    printed = ((0.499, 9.8), (-0.05, 0.05), (-0.015, 0.015), (-0.05, 0.05), (-0.015, 0.015))
+    assert PAPER_PREMISE_POINTS == printed
+    assert FuzzyParams.printed().premise_points == printed
+    # the shipped box is a named deviation (D18) that contains the printed one
+    rows = deviation_table().set_index("field")
+    for name, (lo, hi), (plo, phi) in zip(("z_dot_points", "phi_points", "phi_dot_points",
+                                           "theta_points", "theta_dot_points"),
+                                          setup.fuzzy.premise_points, printed):
+        assert "Section V prints" in rows.loc[name, "note"]
+        assert lo <= plo and hi >= phi
+    X = fuzzy.operating_points(setup.with_changes(fuzzy=FuzzyParams.printed()))
+    assert set(np.round(X[:, 6], 6)) == {-0.05, 0.05} and set(np.round(X[:, 9], 6)) == {-0.015, 0.015}
 
 
 def test_plant_step_scales_every_term_by_h_as_in_3_and_4(setup):

@@ -1,0 +1,266 @@
+"""The design ablation and the rho-versus-flight frontier (ours, beyond the paper).
+
+Each row of :func:`ablation_table` changes one thing on the way from the first shipped design
+to the present one and measures what Section V shows (:func:`qsec.scorecard.scenario_scorecard`
+over a Monte Carlo of the paper's scenario) beside a rigorous lower bound on the certified rho
+(the mean-system bound of :func:`qsec.certify.mean_system_hinf` at the four corner rules
+of :func:`qsec.design.design_vertices`: any certificate over all rules is at least this).
+Full certification (minutes) is done only for the shipped designs, by ``qsec design``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import certify, design, standin
+from .params import Setup
+from .params import FuzzyParams
+from .scorecard import premise_coverage, scenario_scorecard
+from .simulate import simulate
+
+__all__ = ["ablation_designs", "corner_lower_bound", "ablation_table", "design_tables",
+           "save_design_tables", "load_design_tables", "DESIGN_TABLES", "design_markdown"]
+
+
+def corner_lower_bound(setup: Setup, gains, n_freq: int = 60) -> float:
+    """Largest mean-system bound (squared H-infinity norm) over the four corner rules.
+
+    A valid lower bound on any common-P level over all rules (the corners are among them);
+    ``inf`` when the delay-mean loop is unstable at a corner.
+    """
+    loop = certify.lifted_loop(setup, gains, vertices=design.design_vertices(setup))
+    return float(max(certify.mean_system_hinf(loop, v, n_freq)[0] for v in range(loop.n_vertices)))
+
+
+def _security_gains(setup: Setup, observer_weights: dict, lqr: str):
+    sw, iw = ((standin.DEFAULT_STATE_WEIGHTS, standin.DEFAULT_INPUT_WEIGHTS) if lqr == "standin"
+              else design.tracking_weights())
+    w = observer_weights
+    t, y = w["torque_increment_std"], w["yaw_torque_increment_std"]
+    return standin.standin_security_design(
+        setup, state_weights=sw, input_weights=iw, disturbance_std=w["disturbance_std"],
+        actuator_increment_std=(w["thrust_increment_std"], t, t, y),
+        sensor_increment_std=w["sensor_increment_std"],
+        measurement_std=(w["position_noise_std"],) * 3 + (w["angle_noise_std"],) * 3)
+
+
+def ablation_designs(setup: Setup) -> list:
+    """The ablation steps: (label, gains). Gains are uncertified (analysis only)."""
+    prev, new = design.PREVIOUS_OBSERVER_WEIGHTS, design.SECURITY_OBSERVER_WEIGHTS
+    slow_torque = dict(prev, torque_increment_std=new["torque_increment_std"],
+                       yaw_torque_increment_std=new["yaw_torque_increment_std"])
+    return [
+        ("first shipped: previous Kalman weights, stand-in LQR", _security_gains(setup, prev, "standin")),
+        ("+ slow torque-attack estimation (torque stds of the new weights)",
+         _security_gains(setup, slow_torque, "standin")),
+        ("+ all new Kalman weights (thrust, f_s, v, per-output noise)",
+         _security_gains(setup, new, "standin")),
+        ("+ new tracking LQR = shipped ours_security gains", _security_gains(setup, new, "lqr")),
+    ]
+
+
+def ablation_table(setup: Setup, runs: int = 100, seed: int = 0, steps: int | None = None):
+    """One row per ablation step: Section V scorecard (Monte Carlo) and the corner lower bound.
+
+    Parameters
+    ----------
+    setup : Setup
+        The shipped setup (its operating-point box defines the coverage).
+    runs, seed, steps
+        Monte Carlo of the paper's scenario (the same draws for every row).
+
+    Returns
+    -------
+    pandas.DataFrame
+    """
+    import pandas as pd
+    rows = []
+    for label, gains in ablation_designs(setup):
+        res = simulate(setup, gains, runs=runs, seed=seed, steps=steps, trajectories=True)
+        sc = scenario_scorecard(res)
+        sc.pop("coverage")
+        printed = setup.with_changes(fuzzy=FuzzyParams.printed())
+        ok = ~res.diverged
+        cov_printed = (premise_coverage(printed, res.x[ok], res.t)["all"] if ok.any()
+                       else float("nan"))
+        rows.append({"step": label, "rho_lower_bound_corners": corner_lower_bound(setup, gains),
+                     **{k: v for k, v in sc.items() if k != "fs_rms_after_10s"},
+                     "premise_coverage_printed_box": cov_printed})
+    return pd.DataFrame(rows)
+
+
+DESIGN_TABLES = ("ablation", "scorecard")
+
+
+def design_tables(setup: Setup, runs: int = 100, seed: int = 0, data_dir="data",
+                  progress=None) -> dict:
+    """The design-level tables behind REPRODUCTION.md 'Design' and notebook 03.
+
+    'ablation' (:func:`ablation_table`), 'scorecard' (the shipped designs' Section V
+    scorecard against :data:`qsec.scorecard.SCORECARD_TARGETS`, with the measured fuzzy
+    approximation errors along the flights) and 'architecture_bound'
+    (:func:`qsec.design.architecture_lower_bound`, a dict).
+    """
+    import pandas as pd
+    from .fuzzy import approximation_errors, approximation_errors_along
+    from .gains import load_design
+    from .scorecard import SCORECARD_TARGETS
+    say = progress or (lambda msg: None)
+    say("design tables: ablation")
+    tables = {"ablation": ablation_table(setup, runs=runs, seed=seed)}
+    rows = []
+    box = approximation_errors(setup).measured
+    for name in ("ours_security", "conventional"):
+        say(f"design tables: scorecard of {name}")
+        d = load_design(f"{data_dir}/gains/{name}", setup)
+        res = simulate(setup, d, runs=runs, seed=seed, trajectories=True)
+        sc = scenario_scorecard(res)
+        cov = sc.pop("coverage")
+        flown = approximation_errors_along(res.x[~res.diverged], setup).measured
+        row = {"design": name, **sc, **{f"coverage_{k}": v for k, v in cov.items() if k not in
+                                       ("all", "max_abs")},
+               "eps1_box": box[0], "eps2_box": box[1], "eps1_flown": flown[0], "eps2_flown": flown[1]}
+        rows.append(row)
+    targets = {"design": "target", **{k: v for k, v in SCORECARD_TARGETS.items()}}
+    tables["scorecard"] = pd.DataFrame(rows + [targets])
+    say("design tables: architecture lower bound")
+    tables["architecture_bound"] = design.architecture_lower_bound(setup)
+    return tables
+
+
+def save_design_tables(tables: dict, setup: Setup, out_dir="data/design") -> dict:
+    """Write the tables as CSV/JSON with a manifest of sha256 digests (no pickle)."""
+    import hashlib
+    import json
+    from pathlib import Path
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    digests = {}
+    for name in DESIGN_TABLES:
+        path = out / f"{name}.csv"
+        path.write_text(tables[name].to_csv(index=False, float_format="%.6g"))
+        digests[path.name] = hashlib.sha256(path.read_bytes()).hexdigest()
+    path = out / "architecture_bound.json"
+    path.write_text(json.dumps(tables["architecture_bound"], indent=2, sort_keys=True) + "\n")
+    digests[path.name] = hashlib.sha256(path.read_bytes()).hexdigest()
+    manifest = {"setup_hash": setup.hash(), "sha256": digests}
+    (out / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
+    return manifest
+
+
+def load_design_tables(setup: Setup, out_dir="data/design") -> dict:
+    """Load what :func:`save_design_tables` wrote, checking digests and the setup hash.
+
+    Raises
+    ------
+    ValueError
+        A file changed since it was written, or the tables belong to another setup.
+    """
+    import hashlib
+    import json
+    from pathlib import Path
+
+    import pandas as pd
+    out = Path(out_dir)
+    manifest = json.loads((out / "manifest.json").read_text())
+    if manifest.get("setup_hash") != setup.hash():
+        raise ValueError(f"{out}: stored for another setup; regenerate with qsec design")
+    for fname, digest in manifest["sha256"].items():
+        if hashlib.sha256((out / fname).read_bytes()).hexdigest() != digest:
+            raise ValueError(f"{out / fname}: sha256 does not match the manifest")
+    tables = {name: pd.read_csv(out / f"{name}.csv") for name in DESIGN_TABLES}
+    bound = json.loads((out / "architecture_bound.json").read_text())
+    bound["per_rule"] = {int(k): v for k, v in bound["per_rule"].items()}
+    tables["architecture_bound"] = bound
+    return tables
+
+
+def _fmt(value) -> str:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return str(value)
+    if not np.isfinite(v):
+        return "—"
+    if abs(v) >= 1000:
+        return f"{v:,.0f}"
+    if v != 0 and abs(v) < 1e-3:
+        return f"{v:.2e}"
+    return f"{v:.3g}"
+
+
+SCORECARD_ROWS = (
+    ("diverged", "runs lost (of 100, seed 0)", "≤"),
+    ("fs_error_ratio_after_10s", "f_s RMS error / RMS of f_s, after 10 s", "≤"),
+    ("fa1_error_rms_after_10s", "f_a,1 RMS error after 10 s (N)", "≤"),
+    ("tracking_rms_after_10s_x", "tracking RMS after 10 s, x (m)", "≤"),
+    ("tracking_rms_after_10s_y", "tracking RMS after 10 s, y (m)", "≤"),
+    ("tracking_rms_after_10s_z", "tracking RMS after 10 s, z (m)", "≤"),
+    ("mise_t_ratio_60_10", "MISE_T(60 s) / MISE_T(10 s), median", "≤"),
+    ("mise_a_ratio_60_50", "MISE_a(60 s) / MISE_a(50 s), median", "≤"),
+    ("premise_coverage_after_1s", "samples after 1 s with all premises in the box", "≥"),
+)
+
+
+def design_markdown(setup: Setup, data_dir="data") -> str:
+    """The ledger's generated design block: targets, certificates, bounds, ablation.
+
+    Reads ``data/design`` (:func:`load_design_tables`) and the certificate reports stored in
+    the manifests of ``data/gains`` (:func:`qsec.gains.load_design`).
+    """
+    from .gains import load_design
+    tables = load_design_tables(setup, f"{data_dir}/design")
+    sc = tables["scorecard"].set_index("design")
+    lines = ["| quantity (issue 8 target) | target | `ours_security` | `conventional` | met (ours) |",
+             "|---|---|---|---|---|"]
+    for key, text, sense in SCORECARD_ROWS:
+        tgt = float(sc.loc["target", key])
+        ours = float(sc.loc["ours_security", key])
+        conv = float(sc.loc["conventional", key])
+        met = ours <= tgt if sense == "≤" else ours >= tgt
+        lines.append(f"| {text} | {sense} {_fmt(tgt)} | {_fmt(ours)} | {_fmt(conv)} | "
+                     f"{'yes' if met else '**no**'} |")
+    for key, text in (("eps1_box", "ε1 over the box (paper 0.05)"),
+                      ("eps1_flown", "ε1 along the 100 flights"),
+                      ("eps2_box", "ε2 over the box (paper 0.08)"),
+                      ("eps2_flown", "ε2 along the 100 flights")):
+        lines.append(f"| {text} | — | {_fmt(sc.loc['ours_security', key])} | "
+                     f"{_fmt(sc.loc['conventional', key])} | — |")
+    lines.append("")
+    lines.append("| design | certified ρ (one P) | rigorous lower bound (mean system) | ρ / bound | "
+                 "paper | double-sum pairs (plant i, observer j) | max eigenvalue / ‖Φ‖ | "
+                 "survives ‖ΔP‖ / ‖P‖ ≤ |")
+    lines.append("|---|---|---|---|---|---|---|---|")
+    for name in ("ours_security", "conventional"):
+        c = load_design(f"{data_dir}/gains/{name}", setup).info.get("certificate", {})
+        if not c.get("ok"):
+            lines.append(f"| `{name}` | not certified: {c.get('reason', '?')} | "
+                         f"{_fmt(c.get('lower_bound', float('nan')))} | — | 10 | — | — | — |")
+            continue
+        pairs = c.get("pairs", {})
+        ptxt = (f"{pairs['count']} checked: {'passed' if pairs['passed'] else 'FAILED'} "
+                f"(max eigenvalue {_fmt(pairs['max_eigenvalue'])})" if pairs else "—")
+        pert = c.get("perturbation", {})
+        lines.append(f"| `{name}` | {_fmt(c['rho'])} | {_fmt(c['lower_bound'])} | "
+                     f"{c['rho'] / c['lower_bound']:.3f} | 10 | {ptxt} | "
+                     f"{_fmt(c.get('max_eigenvalue_relative_to_norm', float('nan')))} | "
+                     f"{_fmt(pert.get('relative', float('nan')))} |")
+    ab = tables["architecture_bound"]
+    lines.append("")
+    lines.append(f"Lower bound valid for **every** gain of the architecture ({ab['scope']}): "
+                 f"ρ ≥ {_fmt(ab['lower_bound'])} (rule {ab['argmax_rule']}), against the "
+                 f"paper's ρ = 10.")
+    lines.append("")
+    abl = tables["ablation"]
+    lines.append("| ablation step (100 runs, seed 0, shipped box) | ρ lower bound (corners) | lost | "
+                 "tracking RMS x / y / z (m) | f_s err / RMS | f_a,1 err (N) | MISE_T 60/10 | "
+                 "MISE_a 60/50 | coverage (shipped box / printed box) |")
+    lines.append("|---|---|---|---|---|---|---|---|---|")
+    for r in abl.itertuples():
+        lines.append(f"| {r.step} | {_fmt(r.rho_lower_bound_corners)} | {int(r.diverged)} | "
+                     f"{_fmt(r.tracking_rms_after_10s_x)} / {_fmt(r.tracking_rms_after_10s_y)} / "
+                     f"{_fmt(r.tracking_rms_after_10s_z)} | {_fmt(r.fs_error_ratio_after_10s)} | "
+                     f"{_fmt(r.fa1_error_rms_after_10s)} | {_fmt(r.mise_t_ratio_60_10)} | "
+                     f"{_fmt(r.mise_a_ratio_60_50)} | {_fmt(r.premise_coverage_after_1s)} / "
+                     f"{_fmt(r.premise_coverage_printed_box)} |")
+    return "\n".join(lines)
