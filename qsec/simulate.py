@@ -1,6 +1,7 @@
-"""Batched simulation of the networked, attacked, stochastic closed loop.
+"""Monte Carlo simulation of the networked, attacked, stochastic closed loop.
 
-Per step k, for every Monte Carlo run at once:
+Per step k, for every Monte Carlo run (one compiled numba kernel, :func:`_closed_loop`,
+runs after runs; its compilation is cached on disk next to this module):
 
 1. fuzzy bases h(z-hat(k)) from the observer state (premises z2, phi, phi', theta, theta');
 2. controller (34): U(k) = U0 + sum_j h_j (K1_j X-hat + K2_j (X-hat - X-bar_r));
@@ -13,8 +14,10 @@ Per step k, for every Monte Carlo run at once:
 The random realization (noise, Wiener increments, torque attacks, Bernoulli draws and
 delays) comes from one seeded generator per run (``SeedSequence(seed).spawn(runs)``), so
 run r is the same whether it is simulated alone or among 1000. A run diverges when a
-state is non-finite or leaves ``divergence_bound``; it is then frozen, flagged in
-``diverged``/``divergence_step`` and its samples after divergence are NaN. This module
+state is non-finite or leaves ``divergence_bound``; it is then stopped, flagged in
+``diverged``/``divergence_step`` and its samples after divergence are NaN. Each run is
+computed from its own draws only, so its numbers are the same bit for bit whatever the
+chunking. This module
 never imports the LMI machinery.
 """
 
@@ -23,6 +26,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from . import attacks as attack_signals
 from . import fuzzy, metrics, quadrotor, reference
@@ -165,12 +169,13 @@ def initial_states(setup: Setup, n_observer: int):
 
 
 class BlendedOperator:
-    """y = sum_i w_i M_i x for a stack M (rules, p, q), batched over runs.
+    """y = sum_i w_i M_i z for a stack M (rules, p, q), packed for the compiled engine.
 
-    Only the entries that differ between rules are blended: M_i = M_0 + Delta_i with
-    Delta_i supported on a (rows x cols) sub-block (entries equal across rules give exact
-    zeros, since Delta is taken against M_0, not a rounded mean; sum_i w_i = 1 is used);
-    identical stacks cost one matmul.
+    M_i = M_0 + Delta_i: M_0 is applied once (dense or as sparse rows), and only the entries
+    where some Delta_i is non-zero are blended, as sum_i w_i Delta_i (Delta is taken against
+    M_0, not a rounded mean, so entries equal across rules are exact; sum_i w_i = 1 is used),
+    skipping the rules with w_i = 0 (most of them: outside the operating points the grades
+    saturate at 0 or 1). Identical stacks cost one product.
     """
 
     def __init__(self, stack):
@@ -178,30 +183,40 @@ class BlendedOperator:
         if S.ndim == 2:
             S = S[None]
         self.rules, self.p, self.q = S.shape
-        self.mean_T = np.ascontiguousarray(S[0].T)
-        delta = S - S[0]
-        nz = delta != 0
-        self.rows = np.flatnonzero(nz.any(axis=(0, 2)))
-        self.cols = np.flatnonzero(nz.any(axis=(0, 1)))
-        self.varying = self.rules > 1 and self.rows.size > 0
-        if self.varying:
-            sub = delta[:, self.rows][:, :, self.cols]                 # (M, r, c)
-            self.sub_T = np.ascontiguousarray(sub.reshape(-1, self.cols.size).T)  # (c, M r)
-            self.nr = self.rows.size
-            self.all_rows = self.nr == self.p       # skip the fancy indexing when possible
-            self.all_cols = self.cols.size == self.q
+        base = S[0]
+        # Tall operators (the observer) run fastest dense, column by column (out += z_c M[:, c]
+        # vectorizes over the rows); short ones (the controller, 4 rows) as sparse rows. Either
+        # way each row sums its terms in ascending column order (the same numbers for finite z).
+        dense = self.p >= 8
+        rows, cols = np.nonzero(base) if not dense else (np.zeros(0, int), np.zeros(0, int))
+        self.indptr = np.searchsorted(rows, np.arange(self.p + 1)).astype(np.int64)
+        self.indices = cols.astype(np.int64)
+        self.values = np.ascontiguousarray(base[rows, cols])
+        self.dense_T = np.ascontiguousarray(base.T if dense else np.zeros((0, self.p)))
+        delta = S - base
+        v_rows, v_cols = np.nonzero((delta != 0).any(axis=0))
+        self.varying = self.rules > 1 and v_rows.size > 0
+        self.varying_rows = v_rows.astype(np.int64)
+        self.varying_cols = v_cols.astype(np.int64)
+        self.varying_values = np.ascontiguousarray(delta[:, v_rows, v_cols])    # (M, entries)
 
-    def apply(self, w, x):
-        """w: (R, M) fuzzy bases; x: (R, q). Returns (R, p)."""
-        y = x @ self.mean_T
-        if self.varying:
-            xc = x if self.all_cols else x[:, self.cols]
-            t = (xc @ self.sub_T).reshape(x.shape[0], self.rules, self.nr)
-            if self.all_rows:
-                y += np.matmul(w[:, None, :], t)[:, 0]
-            else:
-                y[:, self.rows] += np.matmul(w[:, None, :], t)[:, 0]
-        return y
+    @property
+    def packed(self) -> tuple:
+        """The arrays the compiled kernels take, in their argument order."""
+        return (self.indptr, self.indices, self.values, self.dense_T, self.varying_rows,
+                self.varying_cols, self.varying_values)
+
+    def apply(self, w, z):
+        """w: (R, M) fuzzy bases (ignored for a constant stack); z: (R, q). Returns (R, p)."""
+        z = np.ascontiguousarray(z, dtype=float)
+        w = None if w is None else np.ascontiguousarray(w, dtype=float)
+        out = np.empty((z.shape[0], self.p))
+        if w is None or self.rules == 1:
+            w = np.zeros((z.shape[0], max(self.rules, 1)))
+        scratch = np.empty(self.varying_rows.size)
+        for r in range(z.shape[0]):
+            _blend_apply(*self.packed, w[r], z[r], out[r], scratch)
+        return out
 
 
 @dataclass(eq=False)
@@ -428,42 +443,341 @@ def _concat_realizations(parts):
                                                  cat([p.uplink.delay for p in parts])))
 
 
-class _Engine:
-    """Precomputed operators of one (setup, design) pair; ``run`` simulates a chunk.
+def _plant_constants(quad, h: float) -> np.ndarray:
+    """Constants of the compiled Euler-Maruyama step :func:`_plant_step`, one float array.
 
-    Per step the engine does about 40 small numpy calls: the observer update is one
-    blended operator on [X-hat, U - U0, Y_p - C-bar X-hat] and the controller one on
-    [X-hat, X_r]; errors and energies are computed after the loop, vectorized.
+    [h/m, then per axis pair i = 0..5 the diagonal 1 + h a_ii of the velocity/rate row, then
+    h/J_phi, h/J_theta, h/J_psi, then h (J_theta - J_psi)/J_phi, h (J_psi - J_phi)/J_theta,
+    h (J_phi - J_theta)/J_psi (gyroscopic products), then the Wiener gain].
+    """
+    m = quad.mass
+    jp, jt, js = quad.inertia
+    damping = [c / m for c in quad.translational_damping] + [
+        quad.rotational_damping[0] / jp, quad.rotational_damping[1] / jt,
+        quad.rotational_damping[2] / js]
+    return np.array([h / m] + [1.0 - h * c for c in damping] + [h / jp, h / jt, h / js]
+                    + [h * ((jt - js) / jp), h * ((js - jp) / jt), h * ((jp - jt) / js)]
+                    + [quad.wiener_gain, h])
+
+
+@njit(cache=True)
+def _plant_step(x, u, hv, gdw, c, out):
+    """out = X + h (f(X) + g(X) u + v) + sigma(X) dW for one state, eq. (6).
+
+    ``hv`` is h v + [0, .., -h g, .., 0] (gravity folded in), ``gdw`` the Wiener gain times
+    dW, ``c`` from :func:`_plant_constants`. The same arithmetic as
+    :func:`qsec.quadrotor.euler_maruyama_step` up to rounding (tested).
+    """
+    h_over_m, h = c[0], c[14]
+    for i in range(6):           # kinematics x_{2i} += h x_{2i+1}; damped velocities and rates
+        out[2 * i] = x[2 * i] + h * x[2 * i + 1] + hv[2 * i]
+        out[2 * i + 1] = c[1 + i] * x[2 * i + 1]
+    out[1] += hv[1]
+    out[3] += hv[3]
+    out[5] += hv[5]
+    out[7] = out[7] + c[7] * u[1] + hv[7]
+    out[9] = out[9] + c[8] * u[2] + hv[9]
+    out[11] = out[11] + c[9] * u[3] + hv[11]
+    cf, sf = np.cos(x[6]), np.sin(x[6])
+    ct, st = np.cos(x[8]), np.sin(x[8])
+    cp, sp = np.cos(x[10]), np.sin(x[10])
+    thrust = u[0] * h_over_m
+    cfst_t = cf * st * thrust
+    sf_t = sf * thrust
+    out[1] += cfst_t * cp + sf_t * sp
+    out[3] += cfst_t * sp - sf_t * cp
+    out[5] += thrust * (cf * ct)
+    out[7] += c[10] * x[9] * x[11]
+    out[9] += c[11] * x[11] * x[7]
+    out[11] += c[12] * x[7] * x[9]
+    out[1] += x[1] * gdw
+    out[3] += x[3] * gdw
+    out[5] += x[5] * gdw
+
+
+@njit(cache=True)
+def _fuzzy_bases(xhat, premises, lower, inverse_span, w):
+    """w_i = prod_q G_q(z_q) of :class:`qsec.fuzzy.FuzzyBases` at z = xhat[premises].
+
+    Rule i is the binary number of its grades, first premise most significant
+    (:func:`qsec.fuzzy.rule_table`), so w is the Kronecker product of the pairs
+    [G^1_q, G^2_q]; built pair by pair, each w_i is still the left-to-right product
+    G_1 G_2 ... G_5 (the same rounding as ``FuzzyBases``) at half the multiplications.
+    """
+    size = 1
+    w[0] = 1.0
+    for q in range(premises.size):
+        g2 = (xhat[premises[q]] - lower[q]) * inverse_span[q]
+        if g2 < 0.0:              # written out (not min/max) so that NaN stays NaN, as np.clip
+            g2 = 0.0
+        elif g2 > 1.0:
+            g2 = 1.0
+        g1 = 1.0 - g2
+        for i in range(size - 1, -1, -1):
+            wi = w[i]
+            if q == 0:            # the first grade is not multiplied by 1.0 in FuzzyBases
+                w[2 * i], w[2 * i + 1] = g1, g2
+            else:
+                w[2 * i], w[2 * i + 1] = wi * g1, wi * g2
+        size *= 2
+
+
+@njit(cache=True)
+def _blend_apply(indptr, indices, values, dense_T, v_rows, v_cols, v_values, w, z, out, scratch):
+    """out = M_0 z + sum_e (sum_i w_i Delta_i[e]) z[col e] of a :class:`BlendedOperator`."""
+    if dense_T.shape[0] > 0:
+        out[:] = 0.0
+        for c in range(dense_T.shape[0]):
+            zc = z[c]
+            for r in range(out.size):           # contiguous: vectorized by LLVM
+                out[r] += dense_T[c, r] * zc
+    else:
+        for r in range(out.size):
+            acc = 0.0
+            for j in range(indptr[r], indptr[r + 1]):
+                acc += values[j] * z[indices[j]]
+            out[r] = acc
+    n_var = v_rows.size
+    if n_var == 0:
+        return
+    scratch[:] = 0.0
+    for i in range(1, v_values.shape[0]):       # Delta_0 = 0
+        wi = w[i]
+        if wi == 0.0:                           # adds exact zeros: skip
+            continue
+        for e in range(n_var):                  # contiguous: vectorized by LLVM
+            scratch[e] += wi * v_values[i, e]
+    for e in range(n_var):
+        out[v_rows[e]] += scratch[e] * z[v_cols[e]]
+
+
+@njit(cache=True)
+def _closed_loop(x0, xhat0, u0, hv, sensor_offset, xr, feedforward, true_attack_fs,
+                 noise, wiener, fa, dl_on, dl_delay, L1, ul_on, ul_delay, L2,
+                 o_ptr, o_idx, o_val, o_den, o_vrow, o_vcol, o_vval,
+                 c_ptr, c_idx, c_val, c_den, c_vrow, c_vcol, c_vval,
+                 y_ptr, y_idx, y_val, y_den, y_vrow, y_vcol, y_vval, controller_reads_reference,
+                 need_bases,
+                 premises, lower, inverse_span, out_idx, plant, bound, q1, q2, lag,
+                 actuator_coefficients, deterministic_energy,
+                 keep, X, XH, U_s, UP_s, Y_s, YP_s,
+                 tracking, estimation, attack, werr, energy, div_step):
+    """The step loop of the closed loop (6), (32), (34), one run after the other.
+
+    Each run is computed from its own draws only, so its numbers do not depend on which
+    runs share the call (chunking invariance). Writes trajectories when ``keep``, and always
+    the per-sample squared errors; a diverged run gets its step in ``div_step`` and NaN from
+    there on.
+    """
+    R, T = noise.shape[0], noise.shape[1]
+    n = xhat0.size
+    n_att = n - 12
+    na = 4 * (lag + 1)
+    w = np.zeros(2 ** premises.size)
+    x = np.empty(12)
+    xhat = np.empty(n)
+    x_new = np.empty(12)
+    xhat_new = np.empty(n)
+    z_c = np.empty(n + 12 if controller_reads_reference else n)
+    z_o = np.empty(n + 10)
+    u_dev = np.empty(4)
+    up = np.empty(4)
+    u_in = np.empty(4)
+    yv = np.empty(6)
+    yp = np.empty(6)
+    yhat = np.empty(6)
+    scratch_o = np.empty(o_vrow.size)
+    scratch_c = np.empty(c_vrow.size)
+    buf_u = np.empty((L1, 4))
+    buf_y = np.empty((L2, 6))
+    att = np.empty(max(n_att, 1))
+    for r in range(R):
+        x[:] = x0
+        xhat[:] = xhat0
+        buf_u[:] = 0.0                 # signals before k = 0 are zero (Assumption 2)
+        buf_y[:] = 0.0
+        div_step[r] = -1
+        # disturbance energy |v|^2 + |delta_s|^2 (given) + |n|^2 + |delta_a|^2, delta_a of (7);
+        # zero at k = T - 1 (no f(T)) and k = T; kept for diverged runs too (it is an input)
+        for k in range(T + 1):
+            if k == T:
+                energy[r, k] = 0.0
+                break
+            e_n = 0.0
+            for j in range(6):
+                e_n += noise[r, k, j] * noise[r, k, j]
+            e_a = 0.0
+            if k < T - 1:
+                for j in range(4):
+                    pred = 0.0
+                    for lg in range(lag + 1):
+                        pred += actuator_coefficients[lg] * (fa[r, k - lg, j] if k >= lg else 0.0)
+                    da = fa[r, k + 1, j] - pred
+                    e_a += da * da
+            energy[r, k] = (deterministic_energy[k] + e_n) + e_a
+        for k in range(T + 1):
+            # squared errors of sample k: tracking X - X_r, estimation X - X-hat, attacks
+            et, eo, ea, wsum = 0.0, 0.0, 0.0, 0.0
+            for i in range(12):
+                d_t = x[i] - xr[k, i]
+                d_o = x[i] - xhat[i]
+                et += d_t * d_t
+                eo += d_o * d_o
+                wsum += q1[i] * d_o * d_o + q2[i] * d_t * d_t
+            if n_att > 0:
+                for lg in range(lag + 1):     # F(k) = [f(k); ..; f(k - d)], f(T) := f(T - 1)
+                    src = min(k - lg, T - 1)
+                    for j in range(4):
+                        att[4 * lg + j] = fa[r, src, j] if src >= 0 else 0.0
+                    att[na + lg] = true_attack_fs[src] if src >= 0 else 0.0
+                for i in range(n_att):
+                    d_a = att[i] - xhat[12 + i]
+                    ea += d_a * d_a
+                    wsum += q1[12 + i] * d_a * d_a
+            tracking[r, k] = et
+            estimation[r, k] = eo
+            attack[r, k] = ea
+            werr[r, k] = wsum
+            if keep:
+                X[r, k] = x
+                XH[r, k] = xhat
+            if k == T:
+                break
+            # controller (34) on the fuzzy bases of the observer state
+            if need_bases:
+                _fuzzy_bases(xhat, premises, lower, inverse_span, w)
+            z_c[:n] = xhat
+            if controller_reads_reference:
+                z_c[n:] = xr[k]
+            _blend_apply(c_ptr, c_idx, c_val, c_den, c_vrow, c_vcol, c_vval, w, z_c, u_dev,
+                         scratch_c)
+            for j in range(4):
+                u_dev[j] += feedforward[k, j]
+            # downlink (5): a delayed packet carries U(k - tau_1)
+            slot = k % L1
+            for j in range(4):
+                buf_u[slot, j] = u0[j] + u_dev[j]
+            if dl_on[r, k]:
+                src = (k - dl_delay[r, k]) % L1
+            else:
+                src = slot
+            for j in range(4):
+                up[j] = buf_u[src, j]
+            # sensor (6) and uplink (4)
+            slot = k % L2
+            for j in range(6):
+                buf_y[slot, j] = x[out_idx[j]] + (noise[r, k, j] + sensor_offset[k, j])
+            if ul_on[r, k]:
+                src = (k - ul_delay[r, k]) % L2
+            else:
+                src = slot
+            for j in range(6):
+                yp[j] = buf_y[src, j]
+            if keep:
+                for j in range(4):
+                    U_s[r, k, j] = buf_u[k % L1, j]
+                    UP_s[r, k, j] = up[j]
+                for j in range(6):
+                    Y_s[r, k, j] = buf_y[k % L2, j]
+                    YP_s[r, k, j] = yp[j]
+            # plant (6), Euler-Maruyama, with the actuator attack on the received input
+            for j in range(4):
+                u_in[j] = up[j] + fa[r, k, j]
+            _plant_step(x, u_in, hv[k], plant[13] * wiener[r, k], plant, x_new)
+            # observer (32): sum_i h_i (A_i X-hat + B_i (U - U0) + L_i (Y_p - C X-hat))
+            _blend_apply(y_ptr, y_idx, y_val, y_den, y_vrow, y_vcol, y_vval, w, xhat, yhat,
+                         scratch_o)
+            z_o[:n] = xhat
+            z_o[n:n + 4] = u_dev
+            for j in range(6):
+                z_o[n + 4 + j] = yp[j] - yhat[j]
+            _blend_apply(o_ptr, o_idx, o_val, o_den, o_vrow, o_vcol, o_vval, w, z_o, xhat_new,
+                         scratch_o)
+            # a non-finite X-hat reaches X through U one step later, so checking X suffices
+            ok = True
+            for i in range(12):
+                if not abs(x_new[i]) <= bound[i]:
+                    ok = False
+            if not ok:
+                div_step[r] = k + 1
+                for kk in range(k + 1, T + 1):
+                    tracking[r, kk] = np.nan
+                    estimation[r, kk] = np.nan
+                    attack[r, kk] = np.nan
+                    werr[r, kk] = np.nan
+                    if keep:
+                        X[r, kk] = np.nan
+                        XH[r, kk] = np.nan
+                        if kk < T:
+                            U_s[r, kk] = np.nan
+                            UP_s[r, kk] = np.nan
+                            Y_s[r, kk] = np.nan
+                            YP_s[r, kk] = np.nan
+                break
+            x[:] = x_new
+            xhat[:] = xhat_new
+
+
+class _Engine:
+    """Precomputed operators of one (setup, design) pair; ``run`` simulates a chunk of runs.
+
+    The step loop is one compiled kernel (:func:`_closed_loop`, numba, cached on disk):
+    per step and run about 1e3 multiply-adds with common gains, where the numpy engine it
+    replaced spent its time in about 40 small numpy calls. Set ``NUMBA_DISABLE_JIT=1`` to run
+    the same code as plain Python (slow; for debugging).
     """
 
     def __init__(self, setup, design, models, signals, bound):
         self.setup = setup
-        self.signals, self.bound = signals, bound
+        self.signals = signals
+        self.bound = np.ascontiguousarray(bound, dtype=float)
         n = models.n_states
         self.n = n
         C = models.C
         if np.any(C != C[0]):
             raise ValueError("augmented models: C-bar_i must not vary with i")
         M = max(models.A.shape[0], design.L.shape[0])
+        Mk = design.K1.shape[0]
+        if M not in (1, fuzzy.N_RULES) or Mk not in (1, fuzzy.N_RULES):
+            raise ValueError(f"design: gains must be common (1) or per rule ({fuzzy.N_RULES})")
         A = np.broadcast_to(models.A, (M,) + models.A.shape[1:])
         B = np.broadcast_to(models.B, (M,) + models.B.shape[1:])
         Lg = np.broadcast_to(design.L, (M,) + design.L.shape[1:])
-        # A_i X-hat + B_i u + L_i (Y_p - C X-hat) = (A_i - L_i C) X-hat + B_i u + L_i Y_p
-        self.observer = BlendedOperator(np.concatenate([A - Lg @ C[0], B, Lg], axis=2))
-        Mk = design.K1.shape[0]
+        # (32) as printed: A_i X-hat + B_i (U - U0) + L_i (Y_p - C X-hat), one operator on
+        # [X-hat, U - U0, innovation] (the innovation keeps per-rule L at 6 columns)
+        self.observer = BlendedOperator(np.concatenate([A, B, Lg], axis=2))
+        self.output_map = BlendedOperator(C[0])
         self.reference_gain = BlendedOperator(-design.K2[:, :, :12])
+        self.reference_feedback = -design.K2[0, :, :12]       # used when K2 is common
         if self.reference_gain.varying:     # per-rule K2: one operator on [X-hat, X_r]
             self.controller = BlendedOperator(np.concatenate(
                 [design.K_total, -design.K2[:, :, :12]], axis=2))
         else:
             self.controller = BlendedOperator(design.K_total)
-        if M not in (1, fuzzy.N_RULES) or Mk not in (1, fuzzy.N_RULES):
-            raise ValueError(f"design: gains must be common (1) or per rule ({fuzzy.N_RULES})")
         self.u0 = quadrotor.hover_input(setup.quadrotor)
         self.q1 = setup.weights.estimation_diagonal(n)
         self.q2 = setup.weights.tracking_diagonal()
         self.lag = setup.lag
-        self.step = quadrotor.FastEulerMaruyama(setup.quadrotor, setup.h)
+        self.plant = _plant_constants(setup.quadrotor, setup.h)
+        bases = fuzzy.FuzzyBases(setup)
+        n_premises = len(fuzzy.PREMISE_INDICES)
+        kron_layout = fuzzy.rule_table() * n_premises + np.arange(n_premises)
+        if not np.array_equal(bases.pick, kron_layout):     # _fuzzy_bases relies on it
+            raise ValueError("fuzzy.rule_table: rules must be numbered in binary, first premise "
+                             "most significant")
+        self.bases = (np.array(fuzzy.PREMISE_INDICES, dtype=np.int64),
+                      np.array(bases.lower, dtype=float), np.array(bases.inverse_span, dtype=float))
+        # |v|^2 + |delta_s|^2 of the disturbance energy: deterministic, once per setup
+        sig = signals
+        T = sig["v"].shape[0]
+        fs_ext = np.concatenate([sig["fs"], sig["fs"][-1:]])             # (T+1, 1)
+        Fs = attack_signals.stack_lags(fs_ext, self.lag)                 # (T+1, d+1)
+        cS = np.asarray(setup.attacks.sensor_coefficients)
+        delta_s = fs_ext[1:] - sum(cS[i] * Fs[:-1, i:i + 1] for i in range(self.lag + 1))
+        delta_s[-1] = 0.0
+        self.deterministic_energy = np.sum(sig["v"]**2, axis=1) + np.sum(delta_s**2, axis=1)
+        self.actuator_coefficients = np.array(setup.attacks.actuator_coefficients, dtype=float)
+        self.reference_energy = np.append(np.sum(sig["r"]**2, axis=1), 0.0)
 
     def run(self, rz: Realization, trajectories: bool) -> dict:
         setup, n, h = self.setup, self.n, self.setup.h
@@ -471,132 +785,54 @@ class _Engine:
         sig = self.signals
         L1 = setup.network.downlink_delay_bounds[1] + 1
         L2 = setup.network.uplink_delay_bounds[1] + 1
-        d = self.lag
-        # time-major draws for contiguous per-step slices
-        kk = np.arange(T)[:, None]
-        meas_offset = (rz.measurement_noise.transpose(1, 0, 2)
-                       + (sig["fs"] @ quadrotor.sensor_attack_matrix(setup.attacks).T)[:, None, :])
-        dw = np.ascontiguousarray(rz.wiener.T)
+        sensor_offset = np.ascontiguousarray(
+            sig["fs"][:T] @ quadrotor.sensor_attack_matrix(setup.attacks).T)
         fa = attack_signals.actuator_attack(T, h, setup.attacks, rz.torque_attack_noise)  # (R,T,4)
-        fa_t = np.ascontiguousarray(fa.transpose(1, 0, 2))
-        hv = setup.h * sig["v"] + self.step.h_gravity          # h v(k) plus gravity h g
-        gdw = self.step.wiener_scale(dw)                          # (T, R, 1)
-        xr = sig["xr"]
-        dl_on = rz.downlink.delayed.T[:, :, None]
-        ul_on = rz.uplink.delayed.T[:, :, None]
-        dl_any = rz.downlink.delayed.any(axis=0)       # steps at which some run is delayed
-        ul_any = rz.uplink.delayed.any(axis=0)
-        dl_slot = (kk - rz.downlink.effective_delay().T) % L1
-        ul_slot = (kk - rz.uplink.effective_delay().T) % L2
-
-        x0, xhat0 = initial_states(setup, n)
-        X = np.empty((T + 1, R, 12))
-        XH = np.empty((T + 1, R, n))
-        U_s = np.empty((T, R, 4))
-        UP_s = np.empty((T, R, 4))
-        Y_s = np.empty((T, R, 6))
-        YP_s = np.empty((T, R, 6))
-        X[0] = x0
-        XH[0] = xhat0
-        bufU = np.zeros((L1, R, 4))
-        bufY = np.zeros((L2, R, 6))
-        ar = np.arange(R)
-        alive = np.ones(R, dtype=bool)
-        div_step = np.full(R, -1, dtype=np.int64)
-        prem = np.array(fuzzy.PREMISE_INDICES)
-        bases = fuzzy.FuzzyBases(setup)
-        out_idx = np.array(quadrotor.OUTPUT_INDICES)
-        bound = self.bound
-        u0 = self.u0
-        obs, ctrl, step = self.observer, self.controller, self.step
+        h_gravity = np.zeros(12)
+        h_gravity[5] = -h * setup.quadrotor.gravity
+        hv = np.ascontiguousarray(h * sig["v"][:T] + h_gravity)        # h v(k) plus gravity h g
+        xr = np.ascontiguousarray(sig["xr"][:T + 1])
         ref_gain = self.reference_gain
-        blended = obs.varying or ctrl.varying or ref_gain.varying
-        if not ref_gain.varying:          # common K2: the reference feed-forward is precomputed
-            feedforward = xr[:T] @ ref_gain.mean_T
-        w = None
-        for k in range(T):
-            x, xhat = X[k], XH[k]
-            if blended:
-                w = bases(xhat[:, prem])
-            if ref_gain.varying:
-                u_dev = ctrl.apply(w, np.concatenate([xhat, np.broadcast_to(xr[k], (R, 12))], axis=1))
-            else:
-                u_dev = ctrl.apply(w, xhat) + feedforward[k]
-            U = u0 + u_dev
-            bufU[k % L1] = U
-            Up = np.where(dl_on[k], bufU[dl_slot[k], ar], U) if dl_any[k] else U
-            Y = x[:, out_idx] + meas_offset[k]
-            bufY[k % L2] = Y
-            Yp = np.where(ul_on[k], bufY[ul_slot[k], ar], Y) if ul_any[k] else Y
-            U_s[k], UP_s[k], Y_s[k], YP_s[k] = U, Up, Y, Yp
-            x_new = step.step_scaled(x, Up + fa_t[k], hv[k], gdw[k])
-            xhat_new = obs.apply(w, np.concatenate([xhat, u_dev, Yp], axis=1))
-            # a non-finite X-hat reaches X through U one step later, so checking X suffices
-            if not (np.abs(x_new) <= bound).all():
-                bad = ~(np.abs(x_new) <= bound).all(axis=1) | ~np.isfinite(xhat_new).all(axis=1)
-                newly = bad & alive
-                div_step[newly] = k + 1
-                alive &= ~bad
-                x_new[bad] = x[bad]
-                xhat_new[bad] = xhat[bad]
-            X[k + 1], XH[k + 1] = x_new, xhat_new
-        return self._finish(X, XH, U_s, UP_s, Y_s, YP_s, fa, rz, alive, div_step, trajectories)
-
-    def _finish(self, X, XH, U_s, UP_s, Y_s, YP_s, fa, rz, alive, div_step, trajectories):
-        setup, n, d = self.setup, self.n, self.lag
-        sig = self.signals
-        T, R = U_s.shape[0], U_s.shape[1]
-        xr = sig["xr"]
-        e_t = X - xr[:, None, :]
-        e_o = X - XH[:, :, :12]
-        tracking = np.einsum("kri,kri->kr", e_t, e_t)
-        estimation = np.einsum("kri,kri->kr", e_o, e_o)
-        werr = (np.einsum("kri,kri,i->kr", e_o, e_o, self.q1[:12])
-                + np.einsum("kri,kri,i->kr", e_t, e_t, self.q2))
-        # true lagged attacks F_a(k), F_s(k), k = 0..T (f(T) := f(T-1) for the last sample)
-        fa_ext = np.concatenate([fa, fa[:, -1:]], axis=1)               # (R, T+1, 4)
-        fs_ext = np.concatenate([sig["fs"], sig["fs"][-1:]])             # (T+1, 1)
-        Fa = attack_signals.stack_lags(fa_ext, d)                        # (R, T+1, 4(d+1))
-        Fs = attack_signals.stack_lags(fs_ext, d)                        # (T+1, d+1)
-        if n > 12:
-            true_att = np.concatenate([Fa.transpose(1, 0, 2),
-                                       np.broadcast_to(Fs[:, None, :], (T + 1, R, d + 1))], axis=2)
-            e_a = true_att - XH[:, :, 12:]
-            attack = np.einsum("kri,kri->kr", e_a, e_a)
-            werr = werr + np.einsum("kri,kri,i->kr", e_a, e_a, self.q1[12:])
-        else:
-            attack = np.zeros((T + 1, R))
-        # disturbance energy |v|^2 + |n|^2 + |delta_a|^2 + |delta_s|^2 per step (zero at k = T)
-        cA = np.asarray(setup.attacks.actuator_coefficients)
-        cS = np.asarray(setup.attacks.sensor_coefficients)
-        delta_a = fa_ext[:, 1:] - sum(cA[i] * Fa[:, :-1, 4 * i:4 * (i + 1)] for i in range(d + 1))
-        delta_s = fs_ext[1:] - sum(cS[i] * Fs[:-1, i:i + 1] for i in range(d + 1))
-        delta_a[:, -1] = 0.0
-        delta_s[-1] = 0.0
-        dist = ((np.sum(sig["v"]**2, axis=1) + np.sum(delta_s**2, axis=1))[None, :]
-                + np.sum(rz.measurement_noise**2, axis=2) + np.sum(delta_a**2, axis=2))  # (R, T)
-        ref_e = np.append(np.sum(sig["r"]**2, axis=1), 0.0)
-        dead = ~alive
+        if ref_gain.varying:
+            feedforward = np.zeros((T, 4))
+        else:                    # common K2: the reference feed-forward is precomputed
+            feedforward = np.ascontiguousarray(xr[:T] @ self.reference_feedback.T)
+        x0, xhat0 = initial_states(setup, n)
+        keep_R, keep_T = (R, T) if trajectories else (0, 0)
+        X = np.empty((keep_R, keep_T + 1 if trajectories else 0, 12))
+        XH = np.empty((keep_R, keep_T + 1 if trajectories else 0, n))
+        U_s = np.empty((keep_R, keep_T, 4))
+        UP_s = np.empty((keep_R, keep_T, 4))
+        Y_s = np.empty((keep_R, keep_T, 6))
+        YP_s = np.empty((keep_R, keep_T, 6))
+        tracking = np.empty((R, T + 1))
+        estimation = np.empty((R, T + 1))
+        attack = np.empty((R, T + 1))
+        werr = np.empty((R, T + 1))
+        energy = np.empty((R, T + 1))
+        div_step = np.empty(R, dtype=np.int64)
+        f64 = lambda a: np.require(a, np.float64, ["C", "W"])  # noqa: E731 - one compiled signature
+        i64 = lambda a: np.require(a, np.int64, ["C", "W"])    # noqa: E731
+        premises, lower, inverse_span = self.bases
+        need_bases = self.observer.varying or self.controller.varying
+        _closed_loop(
+            f64(x0), f64(xhat0), f64(self.u0), hv, sensor_offset, xr, feedforward,
+            f64(sig["fs"][:T, 0]), f64(rz.measurement_noise), f64(rz.wiener), f64(fa),
+            np.require(rz.downlink.delayed, bool, ["C", "W"]), i64(rz.downlink.delay), int(L1),
+            np.require(rz.uplink.delayed, bool, ["C", "W"]), i64(rz.uplink.delay), int(L2),
+            *self.observer.packed, *self.controller.packed, *self.output_map.packed,
+            bool(ref_gain.varying), bool(need_bases), premises, lower, inverse_span,
+            np.array(quadrotor.OUTPUT_INDICES, dtype=np.int64), self.plant, self.bound,
+            f64(self.q1), f64(self.q2), int(self.lag), self.actuator_coefficients,
+            f64(self.deterministic_energy[:T]), bool(trajectories),
+            X, XH, U_s, UP_s, Y_s, YP_s, tracking, estimation, attack, werr, energy, div_step)
         res = {
-            "diverged": dead, "divergence_step": div_step,
-            "tracking_sq": tracking.T.copy(), "estimation_sq": estimation.T.copy(),
-            "attack_sq": attack.T.copy(), "weighted_error": werr.T.copy(),
-            "disturbance_energy": np.hstack([dist, np.zeros((R, 1))]),
-            "reference_energy": np.broadcast_to(ref_e, (R, T + 1)).copy(),
+            "diverged": div_step >= 0, "divergence_step": div_step,
+            "tracking_sq": tracking, "estimation_sq": estimation, "attack_sq": attack,
+            "weighted_error": werr, "disturbance_energy": energy,
+            "reference_energy": np.broadcast_to(self.reference_energy[:T + 1], (R, T + 1)).copy(),
             "x": None, "xhat": None, "u": None, "up": None, "y": None, "yp": None, "fa": None,
         }
         if trajectories:
-            res.update(x=X.transpose(1, 0, 2).copy(), xhat=XH.transpose(1, 0, 2).copy(),
-                       u=U_s.transpose(1, 0, 2).copy(), up=UP_s.transpose(1, 0, 2).copy(),
-                       y=Y_s.transpose(1, 0, 2).copy(), yp=YP_s.transpose(1, 0, 2).copy(),
-                       fa=fa.copy())
-        for r in np.flatnonzero(dead):
-            s = div_step[r]
-            for key in ("tracking_sq", "estimation_sq", "attack_sq", "weighted_error"):
-                res[key][r, s:] = np.nan
-            if trajectories:
-                for key in ("x", "xhat"):
-                    res[key][r, s:] = np.nan
-                for key in ("u", "up", "y", "yp"):
-                    res[key][r, s:] = np.nan
+            res.update(x=X, xhat=XH, u=U_s, up=UP_s, y=Y_s, yp=YP_s, fa=fa)
         return res

@@ -52,14 +52,6 @@ def test_batched_plant_matches_single(setup):
                        quadrotor.input_effect(x, u, q))
 
 
-def test_fast_step_equals_reference_step(setup):
-    rng = np.random.default_rng(1)
-    q = setup.quadrotor
-    x, u, v, dw = rng.normal(size=(6, 12)), 10 * rng.normal(size=(6, 4)), rng.normal(size=12), rng.normal(size=6)
-    fast = quadrotor.FastEulerMaruyama(q, 0.01)(x, u, v, dw)
-    assert np.allclose(fast, quadrotor.euler_maruyama_step(x, u, v, dw, q, 0.01), atol=1e-13)
-
-
 def test_smoothed_attack_model_shift_structure(setup):
     # eq. (8) with the first row ending in a_d I: hand-built for n = 2, d = 2
     m = attacks.smoothed_attack_model([0.7, 0.2, 0.1], 2)
