@@ -7,6 +7,7 @@ Data flows one way: parameters -> plant and network -> T-S models -> augmented m
 
 from .params import Setup, paper_setup
 from .simulate import simulate, draw_realization
+from .sweeps import sweep
 
 __version__ = "0.1.0"
-__all__ = ["Setup", "paper_setup", "simulate", "draw_realization", "__version__"]
+__all__ = ["Setup", "paper_setup", "simulate", "draw_realization", "sweep", "__version__"]

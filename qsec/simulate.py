@@ -53,7 +53,7 @@ class Realization:
     ``torque_attack_std`` when f_a is formed).
     """
 
-    seed: int
+    seed: int | np.random.SeedSequence
     runs: int
     steps: int
     measurement_noise: np.ndarray
@@ -75,8 +75,8 @@ class Realization:
                                                      self.uplink.delay[idx]))
 
 
-def draw_realization(setup: Setup, runs: int = 1, seed: int = 0, steps: int | None = None,
-                     first_run: int = 0) -> Realization:
+def draw_realization(setup: Setup, runs: int = 1, seed: int | np.random.SeedSequence = 0,
+                     steps: int | None = None, first_run: int = 0) -> Realization:
     """Draw the random realization of runs ``first_run .. first_run + runs - 1``.
 
     Run r uses ``numpy.random.default_rng(SeedSequence(seed).spawn(first_run + runs)[r])``
@@ -88,7 +88,9 @@ def draw_realization(setup: Setup, runs: int = 1, seed: int = 0, steps: int | No
     ----------
     setup : Setup
     runs : int
-    seed : int
+    seed : int or numpy.random.SeedSequence
+        A SeedSequence (e.g. one child per grid point of a sweep) is used through its
+        entropy and spawn key only, so passing the same one twice gives the same draws.
     steps : int, optional
         Default ``setup.horizon.steps``.
     first_run : int
@@ -100,12 +102,11 @@ def draw_realization(setup: Setup, runs: int = 1, seed: int = 0, steps: int | No
     """
     if int(runs) != runs or runs < 1:
         raise ValueError(f"runs: must be a positive integer, got {runs}")
-    if int(seed) != seed or seed < 0:
-        raise ValueError(f"seed: must be a non-negative integer, got {seed}")
+    root = _seed_sequence(seed)
     steps = setup.horizon.steps if steps is None else int(steps)
     if steps < 1:
         raise ValueError(f"steps: must be >= 1, got {steps}")
-    children = np.random.SeedSequence(int(seed)).spawn(first_run + runs)[first_run:]
+    children = root.spawn(first_run + runs)[first_run:]
     h = setup.h
     std = setup.noise.measurement_noise_std
     net = setup.network
@@ -124,10 +125,21 @@ def draw_realization(setup: Setup, runs: int = 1, seed: int = 0, steps: int | No
         dl = draw_channel(rng, net.downlink_delay_probability, net.downlink_delay_bounds, steps)
         ul = draw_channel(rng, net.uplink_delay_probability, net.uplink_delay_bounds, steps)
         dl_on[r], dl_tau[r], ul_on[r], ul_tau[r] = dl.delayed, dl.delay, ul.delayed, ul.delay
-    return Realization(seed=int(seed), runs=runs, steps=steps, measurement_noise=noise,
+    return Realization(seed=seed if isinstance(seed, np.random.SeedSequence) else int(seed),
+                       runs=runs, steps=steps, measurement_noise=noise,
                        wiener=wiener, torque_attack_noise=torque,
                        downlink=ChannelRealization(dl_on, dl_tau),
                        uplink=ChannelRealization(ul_on, ul_tau))
+
+
+def _seed_sequence(seed) -> np.random.SeedSequence:
+    """A fresh SeedSequence for ``seed`` (spawning is stateful, so a given one is copied)."""
+    if isinstance(seed, np.random.SeedSequence):
+        return np.random.SeedSequence(seed.entropy, spawn_key=seed.spawn_key,
+                                      pool_size=seed.pool_size)
+    if int(seed) != seed or seed < 0:
+        raise ValueError(f"seed: must be a non-negative integer or a SeedSequence, got {seed}")
+    return np.random.SeedSequence(int(seed))
 
 
 def disturbance(steps: int, setup: Setup) -> np.ndarray:
@@ -370,7 +382,7 @@ def simulate(setup: Setup, design: ObserverBasedDesign, runs: int = 1, seed: int
         Any fuzzy or common gains, with or without attack states.
     runs : int
         Number of Monte Carlo runs (ignored when ``realization`` is given).
-    seed : int
+    seed : int or numpy.random.SeedSequence
         Seed of the realization (see :func:`draw_realization`).
     realization : Realization, optional
         Reuse given draws (e.g. the same ones for two designs).

@@ -1,0 +1,91 @@
+"""qsec.sweep: validation before work, chunking and worker invariance bit for bit, the CLI."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import qsec
+from qsec import standin, sweeps
+
+GRID = {"noise__measurement_noise_std": [0.01, 0.03],
+        "network__uplink_delay_probability": [0.05, 0.5]}
+
+
+@pytest.fixture(scope="module")
+def setup():
+    return qsec.paper_setup()
+
+
+@pytest.fixture(scope="module")
+def design(setup):
+    return standin.standin_security_design(setup)
+
+
+@pytest.fixture(scope="module")
+def serial(setup, design):
+    return qsec.sweep(setup, design, GRID, runs=5, seed=3, steps=300, chunk_runs=5)
+
+
+def test_table_shape_and_grid_values(serial):
+    assert len(serial) == 4 * 5
+    assert list(serial.columns[:5]) == ["design", *GRID, "point", "run"]
+    assert set(sweeps.SUMMARY_COLUMNS) <= set(serial.columns)
+    first = serial[serial.point == 1]
+    assert (first.noise__measurement_noise_std == 0.01).all()
+    assert (first.network__uplink_delay_probability == 0.5).all()
+    assert first.run.tolist() == list(range(5))
+
+
+def test_chunking_does_not_change_a_bit(setup, design, serial):
+    for chunk in (1, 2, 3):
+        other = qsec.sweep(setup, design, GRID, runs=5, seed=3, steps=300, chunk_runs=chunk)
+        pd.testing.assert_frame_equal(serial, other, check_exact=True)
+
+
+def test_points_have_their_own_draws_and_runs_match_simulate(setup, design, serial):
+    # point p, run r is run r of simulate(seed=SeedSequence(seed, spawn_key=(p,)))
+    point = setup.with_changes(noise__measurement_noise_std=0.03,
+                               network__uplink_delay_probability=0.05)
+    seq = np.random.SeedSequence(3, spawn_key=(2,))
+    alone = qsec.simulate(point, design, runs=5, seed=seq, steps=300).summary()
+    assert np.array_equal(alone.MISE_T.to_numpy(), serial[serial.point == 2].MISE_T.to_numpy())
+    assert serial.groupby("point").MISE_T.first().nunique() == 4
+
+
+def test_common_random_numbers_equal_simulate(setup, design):
+    table = qsec.sweep(setup, design, {"noise__measurement_noise_std": [0.01]}, runs=3, seed=4,
+                       steps=200, common_random_numbers=True)
+    alone = qsec.simulate(setup, design, runs=3, seed=4, steps=200).summary()
+    assert np.array_equal(table.MISE_O.to_numpy(), alone.MISE_O.to_numpy())
+
+
+@pytest.mark.parametrize("grid, match", [
+    ({"noise__no_such_field": [1.0]}, "no_such_field"),
+    ({"network__uplink_delay_probability": [0.1, 1.5]}, r"uplink_delay_probability.*\[0, 1\]"),
+    ({"measurement_noise_std": [0.1]}, "group__name"),
+    ({"noise__measurement_noise_std": []}, "at least one value"),
+    ({}, "non-empty"),
+])
+def test_bad_grid_is_one_clear_error_before_work(setup, design, grid, match, monkeypatch):
+    def no_work(*args, **kwargs):
+        raise AssertionError("simulated before validating")
+    monkeypatch.setattr(sweeps, "_run_chunk", no_work)
+    with pytest.raises(ValueError, match=match):
+        qsec.sweep(setup, design, grid, runs=2, seed=0, steps=10)
+
+
+def test_progress_callback(setup, design):
+    seen = []
+    qsec.sweep(setup, design, {"noise__measurement_noise_std": [0.01, 0.02]}, runs=2, seed=0,
+               steps=20, chunk_runs=1, progress=lambda done, total: seen.append((done, total)))
+    assert seen == [(1, 4), (2, 4), (3, 4), (4, 4)]
+
+
+def test_two_worker_cluster_equals_serial(setup, design, serial):
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        table = qsec.sweep(setup, design, GRID, runs=5, seed=3, steps=300, client=client,
+                           chunk_runs=2)
+    pd.testing.assert_frame_equal(serial, table, check_exact=True)
