@@ -57,6 +57,9 @@ def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == "design":
         return _design(argv[1:])
+    if argv and argv[0] == "sweep":
+        from .sweep_cli import main as sweep_main
+        return sweep_main(argv[1:])
     if argv and argv[0] == "theorem3":
         from .theorem3 import main as theorem3_main
         return int(theorem3_main(argv[1:]) or 0)
@@ -73,6 +76,7 @@ def main(argv=None) -> int:
                    help="run the design (minutes) instead of loading data/gains")
     p.set_defaults(func=_reproduce)
     sub.add_parser("design", help="design and certify the gains (see qsec design --help)")
+    sub.add_parser("sweep", help="Monte Carlo sweep over a grid of Setup changes (qsec sweep --help)")
     sub.add_parser("theorem3", help="solve Theorem 3 as printed with SCS, M = 1 (see qsec theorem3 --help)")
     p = sub.add_parser("observability", help="Theorem 2 conditions and PBH test, all 32 rules")
     p.set_defaults(func=_observability)

@@ -89,3 +89,36 @@ def test_two_worker_cluster_equals_serial(setup, design, serial):
         table = qsec.sweep(setup, design, GRID, runs=5, seed=3, steps=300, client=client,
                            chunk_runs=2)
     pd.testing.assert_frame_equal(serial, table, check_exact=True)
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--design", "no_such_design", "--grid", "noise__measurement_noise_std=0.1"], "no stored design"),
+    (["--design", "ours_security", "--grid", "noise__nonsense=1"], "nonsense: no such parameter"),
+    (["--design", "ours_security", "--grid", "noise__measurement_noise_std"], "field=v1,v2"),
+    (["--design", "ours_security", "--grid", "noise__measurement_noise_std=0.1", "--runs", "0"],
+     "--runs"),
+    (["--design", "ours_security", "--grid", "noise__measurement_noise_std=0.1", "--out", "t.xlsx"],
+     ".csv or .parquet"),
+    (["--grid", "noise__measurement_noise_std=0.1"], "--design"),
+    (["--design", "ours_security", "--runs", "many"], "invalid int"),
+])
+def test_cli_bad_arguments_one_line_exit_2(argv, message, capsys):
+    from qsec.cli import main
+    try:
+        code = main(["sweep", *argv])
+    except SystemExit as exc:          # argparse's own errors exit through SystemExit
+        code = exc.code
+    assert code == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_cli_writes_the_table(tmp_path, capsys):
+    from qsec.cli import main
+    out = tmp_path / "sweep.csv"
+    assert main(["sweep", "--design", "ours_security", "--grid",
+                 "noise__measurement_noise_std=0.01,0.02", "--runs", "2", "--steps", "50",
+                 "--out", str(out)]) == 0
+    table = pd.read_csv(out)
+    assert len(table) == 4 and table.run.tolist() == [0, 1, 0, 1]
+    assert "4 rows written" in capsys.readouterr().out

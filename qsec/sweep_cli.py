@@ -1,0 +1,195 @@
+"""``qsec sweep``: a Monte Carlo sweep over a grid of Setup changes, from the command line.
+
+Example::
+
+    qsec sweep --design ours_security --grid noise__measurement_noise_std=0.01,0.03 \\
+        --grid network__uplink_delay_probability=0.05,0.2 --runs 100 --seed 0 \\
+        --workers 2 --out sweep.csv
+
+Bad arguments print one line to stderr and exit with status 2 (no traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import sys
+from pathlib import Path
+
+__all__ = ["add_parser", "run", "main", "parse_grid"]
+
+
+class _OneLineParser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line on stderr and exit status 2."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+class UsageError(ValueError):
+    """A bad command-line argument (reported in one line, exit status 2)."""
+
+
+def _value(text: str):
+    low = text.strip().lower()
+    if low in ("true", "false"):
+        return low == "true"
+    for convert in (int, float):
+        try:
+            return convert(text)
+        except ValueError:
+            pass
+    return text.strip()
+
+
+def parse_grid(items) -> dict:
+    """``["field=v1,v2", ...]`` to ``{field: [v1, v2]}`` (ints, floats, true/false, strings).
+
+    Examples
+    --------
+    >>> parse_grid(["noise__measurement_noise_std=0.01,0.1"])
+    {'noise__measurement_noise_std': [0.01, 0.1]}
+    """
+    grid = {}
+    for item in items or []:
+        name, sep, values = item.partition("=")
+        name = name.strip()
+        if not sep or not name or not values.strip():
+            raise UsageError(f"--grid {item!r}: must be field=v1,v2,...")
+        if name in grid:
+            raise UsageError(f"--grid {name}: given twice")
+        grid[name] = [_value(v) for v in values.split(",") if v.strip()]
+    if not grid:
+        raise UsageError("--grid: at least one field=v1,v2,... is needed")
+    return grid
+
+
+def add_parser(subparsers=None) -> argparse.ArgumentParser:
+    """The ``sweep`` argument parser (as a subparser of ``subparsers``, or standalone)."""
+    kwargs = dict(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    if subparsers is None:
+        p = _OneLineParser(prog="qsec sweep", **kwargs)
+    else:
+        p = subparsers.add_parser("sweep", help="Monte Carlo sweep over a grid of Setup changes",
+                                  **kwargs)
+    p.add_argument("--design", required=True,
+                   help="stored design: data/gains/NAME (.npz + .json), or a path without suffix")
+    p.add_argument("--grid", action="append", metavar="FIELD=V1,V2",
+                   help="Setup.with_changes field and values (repeat for a Cartesian grid)")
+    p.add_argument("--runs", type=int, default=100, help="Monte Carlo runs per grid point")
+    p.add_argument("--seed", type=int, default=0, help="root seed (default 0)")
+    p.add_argument("--steps", type=int, default=None, help="steps per run (default: 6000)")
+    p.add_argument("--chunk-runs", type=int, default=None, help="runs per task")
+    p.add_argument("--common-random-numbers", action="store_true",
+                   help="the same draws at every grid point")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                       help="dask.distributed scheduler, e.g. tcp://10.0.0.5:8786")
+    where.add_argument("--workers", type=int, default=None,
+                       help="start a local dask cluster with N worker processes")
+    p.add_argument("--out", default=None, help="table file: .csv, or .parquet (needs pyarrow)")
+    p.add_argument("--gains-dir", default="data/gains", help="where designs are stored")
+    return p
+
+
+def _check(args):
+    if args.runs < 1:
+        raise UsageError(f"--runs: must be >= 1, got {args.runs}")
+    if args.seed < 0:
+        raise UsageError(f"--seed: must be >= 0, got {args.seed}")
+    if args.steps is not None and args.steps < 1:
+        raise UsageError(f"--steps: must be >= 1, got {args.steps}")
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers: must be >= 1, got {args.workers}")
+    if args.chunk_runs is not None and args.chunk_runs < 1:
+        raise UsageError(f"--chunk-runs: must be >= 1, got {args.chunk_runs}")
+    if args.out is not None:
+        suffix = Path(args.out).suffix.lower()
+        if suffix not in (".csv", ".parquet"):
+            raise UsageError(f"--out {args.out}: must end in .csv or .parquet")
+        if suffix == ".parquet" and importlib.util.find_spec("pyarrow") is None:
+            raise UsageError(f"--out {args.out}: writing parquet needs pyarrow, which is not "
+                             "installed; use a .csv file")
+
+
+def _load_design(args, setup):
+    from .gains import load_design
+    name = Path(args.design)
+    path = name if name.parent != Path(".") else Path(args.gains_dir) / name
+    if not path.with_suffix(".json").exists():
+        raise UsageError(f"--design {args.design}: no stored design {path}.json")
+    return load_design(path, setup)
+
+
+def _progress(done, total):
+    if sys.stderr.isatty():
+        sys.stderr.write(f"\r{done}/{total} tasks")
+        if done == total:
+            sys.stderr.write("\n")
+    elif done == total or done % max(1, total // 10) == 0:
+        sys.stderr.write(f"{done}/{total} tasks\n")
+    sys.stderr.flush()
+
+
+def run(args) -> int:
+    """Run a parsed ``qsec sweep``; returns the exit status (2 for bad arguments)."""
+    from .params import paper_setup
+    from .sweeps import grid_setups, sweep
+    try:
+        _check(args)
+        grid = parse_grid(args.grid)
+        setup = paper_setup()
+        design = _load_design(args, setup)
+        grid_setups(setup, grid, design)          # every point validated before any work
+    except ValueError as exc:
+        print(f"qsec sweep: error: {exc}", file=sys.stderr)
+        return 2
+    client = cluster = None
+    try:
+        if args.scheduler or args.workers:
+            try:
+                from distributed import Client, LocalCluster
+            except ImportError:                   # pragma: no cover - dask is a dependency
+                print("qsec sweep: error: --scheduler/--workers need dask.distributed",
+                      file=sys.stderr)
+                return 2
+            if args.scheduler:
+                try:
+                    client = Client(args.scheduler, timeout="10s")
+                except (OSError, TimeoutError) as exc:
+                    print(f"qsec sweep: error: --scheduler {args.scheduler}: cannot connect "
+                          f"({exc})", file=sys.stderr)
+                    return 2
+            else:
+                cluster = LocalCluster(n_workers=args.workers, threads_per_worker=1,
+                                       processes=True, host="127.0.0.1", dashboard_address=None)
+                client = Client(cluster)
+        table = sweep(setup, design, grid, args.runs, args.seed, client=client,
+                      chunk_runs=args.chunk_runs, steps=args.steps,
+                      common_random_numbers=args.common_random_numbers, progress=_progress)
+    finally:
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        if args.out.lower().endswith(".parquet"):
+            table.to_parquet(args.out, index=False)
+        else:
+            table.to_csv(args.out, index=False)
+        print(f"{len(table)} rows written to {args.out}")
+    by_point = table.groupby("point", sort=True)
+    summary = by_point[list(grid)].first()
+    summary["diverged"] = by_point.diverged.sum()
+    summary["MISE_T_median"] = by_point.MISE_T.median()
+    print(f"design: {design.name}, runs per point: {args.runs}, seed: {args.seed}")
+    print(summary.to_string())
+    return 0
+
+
+def main(argv=None) -> int:
+    """Entry point of ``qsec sweep ...`` (``argv`` without the word ``sweep``)."""
+    parser = add_parser()
+    args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
+    return run(args)
