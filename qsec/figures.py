@@ -632,3 +632,60 @@ def paper_figures(security, conventional, run: int = 0, labels=None) -> dict:
         13: attack_mise_figure(security, run, labels[0]),
     }
     return {FIGURE_FILE_NAMES[n]: fig for n, fig in figs.items()}
+
+
+# ------------------------------------------------------------------------------ sweeps
+
+def sweep_maps_figure(maps: dict) -> Figure:
+    """Heat maps of a noise x delay sweep: divergence rate and median final MISE_T per design.
+
+    Parameters
+    ----------
+    maps : dict
+        ``{design: {"divergence_rate": DataFrame, "median_MISE_T": DataFrame}}`` as returned
+        by :func:`qsec.sweeps.noise_delay_maps` (rows: noise std, columns: delay probability).
+
+    Returns
+    -------
+    Figure
+        One row per design; left the fraction of diverged runs (0..1), right log10 of the
+        median final MISE_T over the runs that did not diverge (blank where all diverged).
+    """
+    if not maps:
+        raise ValueError("maps: need at least one design")
+    fig = Figure(figsize=(10, 3.6 * len(maps)), layout="constrained")
+    axes = fig.subplots(len(maps), 2, squeeze=False)
+    with np.errstate(divide="ignore", invalid="ignore"):     # one MISE scale for all designs
+        logs = np.concatenate([np.log10(p["median_MISE_T"].to_numpy(float)).ravel()
+                               for p in maps.values()])
+    logs = logs[np.isfinite(logs)]
+    mise_range = (logs.min(), logs.max()) if logs.size else (0.0, 1.0)
+    for row, (name, panels) in enumerate(maps.items()):
+        for col, (key, title, cmap) in enumerate((
+                ("divergence_rate", "diverged runs (fraction)", "Reds"),
+                ("median_MISE_T", "log10 median final MISE_T", "viridis"))):
+            frame = panels[key]
+            data = frame.to_numpy(dtype=float)
+            if key == "median_MISE_T":
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    data = np.log10(data)
+            ax = axes[row, col]
+            lo, hi = (0.0, 1.0) if key == "divergence_rate" else mise_range
+            image = ax.imshow(data, origin="lower", aspect="auto", cmap=cmap, vmin=lo, vmax=hi)
+            fig.colorbar(image, ax=ax)
+            ax.set_xticks(range(frame.shape[1]), [f"{v:g}" for v in frame.columns])
+            ax.set_yticks(range(frame.shape[0]), [f"{v:g}" for v in frame.index])
+            ax.set_xlabel(str(frame.columns.name).replace("network__", ""))
+            ax.set_ylabel(str(frame.index.name).replace("noise__", ""))
+            ax.set_title(f"{name}: {title}")
+            for i in range(data.shape[0]):
+                for j in range(data.shape[1]):
+                    if np.isfinite(data[i, j]):
+                        level = (data[i, j] - lo) / (hi - lo) if hi > lo else 0.0
+                        dark = level > 0.6 if key == "divergence_rate" else level < 0.6
+                        ax.text(j, i, f"{frame.iat[i, j]:.2g}", ha="center", va="center",
+                                fontsize=7, color="white" if dark else "black")
+    return fig
+
+
+__all__ += ["sweep_maps_figure"]

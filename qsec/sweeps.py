@@ -26,15 +26,16 @@ from .params import Setup
 from .simulate import simulate
 
 __all__ = ["sweep", "grid_setups", "noise_sweep", "noise_delay_sweep", "noise_delay_maps",
-           "load_sweep_table", "save_sweep_table", "SUMMARY_COLUMNS", "NOISE_DELAY_GRID",
-           "NOISE_DELAY_DESIGNS"]
+           "load_sweep_table", "save_sweep_table", "regenerate_noise_delay",
+           "stored_table_is_current", "recheck_slice", "SUMMARY_COLUMNS", "NOISE_DELAY_GRID",
+           "NOISE_DELAY_DESIGNS", "NOISE_DELAY_TABLE"]
 
 SUMMARY_COLUMNS = ("diverged", "divergence_step", "MISE_T", "MISE_O", "MISE_a",
                    "MITSE_T", "MITSE_O", "MITSE_a")
 """Per-run columns of a sweep table (from :meth:`SimulationResult.summary`)."""
 
 NOISE_DELAY_GRID = {
-    "noise__measurement_noise_std": [0.001, 0.003, 0.01, 0.02, 0.03, 0.05],
+    "noise__measurement_noise_std": [0.001, 0.01, 0.02, 0.03, 0.05, 0.1],
     "network__uplink_delay_probability": [0.0, 0.05, 0.1, 0.2, 0.3, 0.5],
 }
 """Grid of the stored noise x delay sweep (6 x 6; the preset is std 0.01, probability 0.05)."""
@@ -248,3 +249,235 @@ def noise_sweep(setup: Setup, designs, levels=(0.001, 0.01, 0.03, 0.1, 0.3, 1.0)
                          "MISE_T_p90": float(np.percentile(ok.MISE_T, 90)) if len(ok) else np.nan,
                          "MISE_O_median": float(np.median(ok.MISE_O)) if len(ok) else np.nan})
     return pd.DataFrame(rows)
+
+
+# ---------------------------------------------------------------- noise x delay (notebook 09)
+
+NOISE_DELAY_TABLE = Path("data") / "sweeps" / "noise_delay.csv"
+"""Stored table of :func:`noise_delay_sweep`, with a JSON manifest beside it."""
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _stored_designs(setup: Setup, names, gains_dir):
+    from .gains import load_design
+    designs, hashes = [], {}
+    for name in names:
+        designs.append(load_design(Path(gains_dir) / name, setup))
+        hashes[name] = json.loads((Path(gains_dir) / f"{name}.json").read_text())["npz_sha256"]
+    return designs, hashes
+
+
+def noise_delay_sweep(runs: int = NOISE_DELAY_RUNS, seed: int = NOISE_DELAY_SEED,
+                      designs=NOISE_DELAY_DESIGNS, grid: dict | None = None,
+                      gains_dir="data/gains", client=None, steps: int | None = None,
+                      progress=None):
+    """Measurement-noise std x uplink delay probability, stored designs, the paper's scenario.
+
+    Parameters
+    ----------
+    runs, seed : int
+        Monte Carlo runs per grid point and root seed (defaults: 100, 0).
+    designs : sequence of str
+        Names of designs in ``gains_dir`` (default :data:`NOISE_DELAY_DESIGNS`); each is
+        swept with the same seeds.
+    grid : dict, optional
+        Default :data:`NOISE_DELAY_GRID` (6 x 6).
+    gains_dir : str or Path
+    client, steps, progress
+        As in :func:`sweep`.
+
+    Returns
+    -------
+    pandas.DataFrame
+        The :func:`sweep` tables of the designs, one after the other.
+    """
+    import pandas as pd
+    from .params import paper_setup
+    setup = paper_setup()
+    grid = NOISE_DELAY_GRID if grid is None else grid
+    loaded, _ = _stored_designs(setup, designs, gains_dir)
+    return pd.concat([sweep(setup, d, grid, runs, seed, client=client, steps=steps,
+                            progress=progress) for d in loaded], ignore_index=True)
+
+
+def save_sweep_table(table, path, manifest: dict) -> Path:
+    """Write ``path`` (.csv) and ``path.json``: the manifest plus the csv's sha256.
+
+    Returns the manifest path.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    table.to_csv(path, index=False)
+    manifest = dict(manifest, csv_sha256=_sha256(path), rows=int(len(table)),
+                    columns=list(table.columns))
+    js = path.with_suffix(".json")
+    js.write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
+    return js
+
+
+def load_sweep_table(path):
+    """Read a table stored by :func:`save_sweep_table`, checking it against its manifest.
+
+    The csv is parsed by pandas (no pickle), floats round-trip exactly.
+
+    Returns
+    -------
+    (pandas.DataFrame, dict)
+        The table and its manifest.
+
+    Raises
+    ------
+    ValueError
+        If the manifest is missing, the sha256 or the columns/row count do not match.
+    """
+    import pandas as pd
+    path = Path(path)
+    js = path.with_suffix(".json")
+    if not path.exists() or not js.exists():
+        raise ValueError(f"{path}: need both {path.name} and {js.name}")
+    manifest = json.loads(js.read_text())
+    digest = _sha256(path)
+    if digest != manifest.get("csv_sha256"):
+        raise ValueError(f"{path}: sha256 {digest[:12]}... does not match the manifest's "
+                         f"{str(manifest.get('csv_sha256'))[:12]}...; the file was changed")
+    table = pd.read_csv(path, float_precision="round_trip")
+    if list(table.columns) != manifest.get("columns") or len(table) != manifest.get("rows"):
+        raise ValueError(f"{path}: columns or row count differ from the manifest")
+    return table, manifest
+
+
+def regenerate_noise_delay(path=NOISE_DELAY_TABLE, gains_dir="data/gains", client=None,
+                           progress=None) -> Path:
+    """Recompute the stored noise x delay table and its manifest (one call; minutes).
+
+    Run it whenever the designs in ``gains_dir`` change:
+    ``python -m qsec.sweeps --regenerate [--workers N]``.
+    """
+    from .params import paper_setup
+    table = noise_delay_sweep(gains_dir=gains_dir, client=client, progress=progress)
+    _, hashes = _stored_designs(paper_setup(), NOISE_DELAY_DESIGNS, gains_dir)
+    manifest = {"grid": NOISE_DELAY_GRID, "runs": NOISE_DELAY_RUNS, "seed": NOISE_DELAY_SEED,
+                "designs": list(NOISE_DELAY_DESIGNS), "design_npz_sha256": hashes,
+                "setup_hash": paper_setup().hash(), "steps": paper_setup().horizon.steps,
+                "generated_by": "python -m qsec.sweeps --regenerate (qsec.sweeps.regenerate_noise_delay)"}
+    return save_sweep_table(table, path, manifest)
+
+
+def stored_table_is_current(manifest: dict, gains_dir="data/gains") -> bool:
+    """Whether a stored noise x delay table was made with today's designs, grid and setup."""
+    from .params import paper_setup
+    setup = paper_setup()
+    _, hashes = _stored_designs(setup, manifest["designs"], gains_dir)
+    return (manifest.get("design_npz_sha256") == hashes and manifest.get("grid") == NOISE_DELAY_GRID
+            and manifest.get("setup_hash") == setup.hash())
+
+
+def noise_delay_maps(table, decimals: int = 3) -> dict:
+    """Per design: divergence rate and median final MISE_T over the grid, as pivot tables.
+
+    Parameters
+    ----------
+    table : pandas.DataFrame
+        A :func:`noise_delay_sweep` table.
+    decimals : int
+        Significant digits kept for the median (rounded so that printed numbers do not move
+        between BLAS builds).
+
+    Returns
+    -------
+    dict
+        ``{design: {"divergence_rate": DataFrame, "median_MISE_T": DataFrame}}``, rows the
+        noise std, columns the delay probability. The median is over the runs that did not
+        diverge (NaN where all diverged).
+    """
+    rows, cols = list(NOISE_DELAY_GRID)
+    out = {}
+    for name, group in table.groupby("design", sort=False):
+        rate = group.pivot_table(index=rows, columns=cols, values="diverged", aggfunc="mean")
+        ok = group[~group.diverged.astype(bool)]
+        median = ok.pivot_table(index=rows, columns=cols, values="MISE_T", aggfunc="median")
+        median = median.reindex(index=rate.index, columns=rate.columns)
+        out[name] = {"divergence_rate": rate.astype(float),
+                     "median_MISE_T": median.map(lambda v: float(f"{v:.{decimals}g}")
+                                                 if np.isfinite(v) else np.nan)}
+    return out
+
+
+def recheck_slice(table, at: dict | None = None, runs: int = 20,
+                  design: str = NOISE_DELAY_DESIGNS[0], gains_dir="data/gains", rtol: float = 1e-9):
+    """Recompute runs 0..runs-1 of one grid point of a stored table and compare.
+
+    ``at`` gives the grid values of the point (default: the preset, noise std 0.01 and
+    delay probability 0.05). The numbers agree bit for bit on the machine that made the
+    table; ``rtol`` allows for another libm.
+
+    Returns
+    -------
+    dict
+        ``point`` (grid values), ``runs``, ``max_relative_difference`` over the MISE/MITSE
+        columns, ``same_divergence`` and ``agrees`` (all within ``rtol``).
+    """
+    from .params import paper_setup
+    setup = paper_setup()
+    at = {"noise__measurement_noise_std": 0.01, "network__uplink_delay_probability": 0.05} \
+        if at is None else at
+    mask = (table.design == design) & (table.run < runs)
+    for name, value in at.items():
+        if name not in table.columns:
+            raise ValueError(f"at.{name}: not a grid field of the table")
+        mask &= table[name] == value
+    stored = table[mask]
+    if len(stored) != runs:
+        raise ValueError(f"at: {at} is not a grid point of design {design!r} with {runs} runs")
+    point = int(stored.point.iloc[0])
+    values = dict(at)
+    (loaded,), _ = _stored_designs(setup, [design], gains_dir)
+    point_setup = setup.with_changes(**values)
+    from .simulate import draw_realization
+    rz = draw_realization(point_setup, runs, _point_seed(NOISE_DELAY_SEED, point))
+    fresh = simulate(point_setup, loaded, realization=rz, trajectories=False).summary()
+    metric = ["MISE_T", "MISE_O", "MISE_a", "MITSE_T", "MITSE_O", "MITSE_a"]
+    a, b = stored[metric].to_numpy(float), fresh[metric].to_numpy(float)
+    same_nan = bool(np.array_equal(np.isnan(a), np.isnan(b)))
+    with np.errstate(invalid="ignore"):
+        rel = np.nanmax(np.abs(a - b) / np.maximum(np.abs(a), 1e-300)) if np.isfinite(a).any() else 0.0
+    same_div = bool(np.array_equal(stored.divergence_step.to_numpy(),
+                                   fresh.divergence_step.to_numpy()))
+    return {"design": design, "point": values, "runs": runs,
+            "max_relative_difference": float(rel), "same_divergence": same_div,
+            "agrees": bool(same_nan and same_div and rel <= rtol)}
+
+
+def _main(argv=None) -> int:
+    import argparse
+    parser = argparse.ArgumentParser(prog="python -m qsec.sweeps",
+                                     description="regenerate data/sweeps/noise_delay.csv")
+    parser.add_argument("--regenerate", action="store_true", required=True)
+    parser.add_argument("--workers", type=int, default=None,
+                        help="local dask worker processes (default: in-process)")
+    parser.add_argument("--out", default=str(NOISE_DELAY_TABLE))
+    parser.add_argument("--gains-dir", default="data/gains")
+    args = parser.parse_args(argv)
+    import sys
+    from .sweep_cli import _progress
+    client = cluster = None
+    if args.workers:
+        from distributed import Client, LocalCluster
+        cluster = LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
+                               host="127.0.0.1", dashboard_address=None)
+        client = Client(cluster)
+    try:
+        js = regenerate_noise_delay(args.out, args.gains_dir, client=client, progress=_progress)
+    finally:
+        if client is not None:
+            client.close()
+            cluster.close()
+    print(f"wrote {args.out} and {js}", file=sys.stdout)
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(_main())
