@@ -206,7 +206,9 @@ class BlendedOperator:
         self.values = np.ascontiguousarray(base[rows, cols])
         self.dense_T = np.ascontiguousarray(base.T if dense else np.zeros((0, self.p)))
         delta = S - base
-        v_rows, v_cols = np.nonzero((delta != 0).any(axis=0))
+        # column-major, so that consecutive entries update different rows (no store-to-load
+        # chain); each row still adds its entries in ascending column order
+        v_cols, v_rows = np.nonzero((delta != 0).any(axis=0).T)
         self.varying = self.rules > 1 and v_rows.size > 0
         self.varying_rows = v_rows.astype(np.int64)
         self.varying_cols = v_cols.astype(np.int64)
