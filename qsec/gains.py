@@ -25,7 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["ObserverBasedDesign", "save_design", "load_design", "STATUS_VALUES"]
+__all__ = ["ObserverBasedDesign", "save_design", "load_design", "checked_manifest",
+           "STATUS_VALUES"]
 
 STATUS_VALUES = ("certified", "uncertified", "failed")
 
@@ -124,6 +125,32 @@ def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
+def checked_manifest(data_file, manifest_file, hash_key: str) -> dict:
+    """The JSON manifest of a stored data file, after checking the file's sha256 against it.
+
+    Parameters
+    ----------
+    data_file, manifest_file : str or Path
+    hash_key : str
+        Manifest entry holding the sha256 of ``data_file`` (e.g. ``'npz_sha256'``).
+
+    Raises
+    ------
+    ValueError
+        If either file is missing or the hash differs (the file was changed).
+    """
+    data_file, manifest_file = Path(data_file), Path(manifest_file)
+    if not data_file.exists() or not manifest_file.exists():
+        raise ValueError(f"{data_file.with_suffix('')}: need both {data_file.name} and "
+                         f"{manifest_file.name}")
+    manifest = json.loads(manifest_file.read_text())
+    digest = _sha256(data_file)
+    if digest != manifest.get(hash_key):
+        raise ValueError(f"{data_file}: sha256 {digest[:12]}... does not match the manifest's "
+                         f"{str(manifest.get(hash_key))[:12]}...; the file was changed")
+    return manifest
+
+
 def save_design(design: ObserverBasedDesign, path, setup, manifest_extra: dict | None = None) -> Path:
     """Write ``path.npz`` and ``path.json`` (manifest). Returns the manifest path.
 
@@ -166,13 +193,7 @@ def load_design(path, setup, check_setup: bool = True) -> ObserverBasedDesign:
     """
     path = Path(path)
     npz, js = path.with_suffix(".npz"), path.with_suffix(".json")
-    if not js.exists() or not npz.exists():
-        raise ValueError(f"{path}: need both {npz.name} and {js.name}")
-    manifest = json.loads(js.read_text())
-    digest = _sha256(npz)
-    if digest != manifest.get("npz_sha256"):
-        raise ValueError(f"{npz}: sha256 {digest[:12]}... does not match the manifest's "
-                         f"{str(manifest.get('npz_sha256'))[:12]}...; the file was changed")
+    manifest = checked_manifest(npz, js, "npz_sha256")
     if check_setup and manifest.get("setup_hash") != setup.hash():
         raise ValueError(f"{js}: stored for setup {str(manifest.get('setup_hash'))[:12]}..., "
                          f"current setup is {setup.hash()[:12]}...; recompute the design "

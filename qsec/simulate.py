@@ -537,7 +537,8 @@ def _fuzzy_bases(xhat, premises, lower, inverse_span, w):
 
 
 @njit(cache=True)
-def _blend_apply(indptr, indices, values, dense_T, v_rows, v_cols, v_values, w, z, out, scratch):
+def _blend_apply(indptr, indices, values, dense_T, v_rows, v_cols, v_values, w, z, out,
+                 scratch):
     """out = M_0 z + sum_e (sum_i w_i Delta_i[e]) z[col e] of a :class:`BlendedOperator`."""
     if dense_T.shape[0] > 0:
         out[:] = 0.0
@@ -563,6 +564,17 @@ def _blend_apply(indptr, indices, values, dense_T, v_rows, v_cols, v_values, w, 
             scratch[e] += wi * v_values[i, e]
     for e in range(n_var):
         out[v_rows[e]] += scratch[e] * z[v_cols[e]]
+
+
+@njit(cache=True)
+def _receive(history, k, delayed, delay, received):
+    """Eqs. (4)/(5): the packet sent at k - tau if delayed, else the one sent at k.
+
+    ``history`` is a ring of the last d_M + 1 packets (slot k mod (d_M + 1)); slots not
+    yet written are zero, the signal before k = 0 (Assumption 2).
+    """
+    slot = (k - delay) % history.shape[0] if delayed else k % history.shape[0]
+    received[:] = history[slot]
 
 
 @njit(cache=True)
@@ -667,26 +679,13 @@ def _closed_loop(x0, xhat0, u0, hv, sensor_offset, xr, feedforward, true_attack_
                          scratch_c)
             for j in range(4):
                 u_dev[j] += feedforward[k, j]
-            # downlink (5): a delayed packet carries U(k - tau_1)
-            slot = k % L1
+            # downlink (5), then sensor (6) and uplink (4)
             for j in range(4):
-                buf_u[slot, j] = u0[j] + u_dev[j]
-            if dl_on[r, k]:
-                src = (k - dl_delay[r, k]) % L1
-            else:
-                src = slot
-            for j in range(4):
-                up[j] = buf_u[src, j]
-            # sensor (6) and uplink (4)
-            slot = k % L2
+                buf_u[k % L1, j] = u0[j] + u_dev[j]
+            _receive(buf_u, k, dl_on[r, k], dl_delay[r, k], up)
             for j in range(6):
-                buf_y[slot, j] = x[out_idx[j]] + (noise[r, k, j] + sensor_offset[k, j])
-            if ul_on[r, k]:
-                src = (k - ul_delay[r, k]) % L2
-            else:
-                src = slot
-            for j in range(6):
-                yp[j] = buf_y[src, j]
+                buf_y[k % L2, j] = x[out_idx[j]] + (noise[r, k, j] + sensor_offset[k, j])
+            _receive(buf_y, k, ul_on[r, k], ul_delay[r, k], yp)
             if keep:
                 for j in range(4):
                     U_s[r, k, j] = buf_u[k % L1, j]

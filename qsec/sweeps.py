@@ -334,15 +334,9 @@ def load_sweep_table(path):
         If the manifest is missing, the sha256 or the columns/row count do not match.
     """
     import pandas as pd
+    from .gains import checked_manifest
     path = Path(path)
-    js = path.with_suffix(".json")
-    if not path.exists() or not js.exists():
-        raise ValueError(f"{path}: need both {path.name} and {js.name}")
-    manifest = json.loads(js.read_text())
-    digest = _sha256(path)
-    if digest != manifest.get("csv_sha256"):
-        raise ValueError(f"{path}: sha256 {digest[:12]}... does not match the manifest's "
-                         f"{str(manifest.get('csv_sha256'))[:12]}...; the file was changed")
+    manifest = checked_manifest(path, path.with_suffix(".json"), "csv_sha256")
     table = pd.read_csv(path, float_precision="round_trip")
     if list(table.columns) != manifest.get("columns") or len(table) != manifest.get("rows"):
         raise ValueError(f"{path}: columns or row count differ from the manifest")
