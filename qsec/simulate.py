@@ -393,7 +393,7 @@ def simulate(setup: Setup, design: ObserverBasedDesign, runs: int = 1, seed: int
     trajectories : bool, optional
         Keep full trajectories (default: when runs <= 20).
     chunk : int
-        Runs simulated together (bounds memory).
+        Runs drawn and simulated per kernel call (bounds memory; changes no number).
     divergence_bound : array_like (12,), optional
         Default :data:`DEFAULT_DIVERGENCE_BOUND`.
 
