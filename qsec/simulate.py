@@ -609,7 +609,6 @@ def _closed_loop(x0, xhat0, u0, hv, sensor_offset, xr, feedforward, true_attack_
     u_dev = np.empty(4)
     up = np.empty(4)
     u_in = np.empty(4)
-    yv = np.empty(6)
     yp = np.empty(6)
     yhat = np.empty(6)
     scratch_o = np.empty(o_vrow.size)
