@@ -114,6 +114,9 @@ def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == "design":
         return _design(argv[1:])
+    if argv and argv[0] == "sweep":
+        from .sweep_cli import main as sweep_main
+        return sweep_main(argv[1:])
     if argv and argv[0] == "theorem3":
         from .theorem3 import main as theorem3_main
         return int(theorem3_main(argv[1:]) or 0)
@@ -134,6 +137,7 @@ def main(argv=None) -> int:
                    help="then re-execute notebooks 04-08 in place (needs the test extra)")
     p.set_defaults(func=_reproduce)
     sub.add_parser("design", help="design and certify the gains (see qsec design --help)")
+    sub.add_parser("sweep", help="Monte Carlo sweep over a grid of Setup changes (qsec sweep --help)")
     sub.add_parser("theorem3", help="solve Theorem 3 as printed with SCS, M = 1 (see qsec theorem3 --help)")
     p = sub.add_parser("observability", help="Theorem 2 conditions and PBH test, all 32 rules")
     p.set_defaults(func=_observability)
