@@ -374,8 +374,8 @@ def architecture_lower_bound(setup: Setup, rules=None) -> dict:
         per_rule[r] = list(seen[key])
     arg = max(per_rule, key=lambda r: per_rule[r][0])
     return {"per_rule": per_rule, "lower_bound": float(per_rule[arg][0]), "argmax_rule": int(arg),
-            "scope": "every gain of the architecture, loop without network delays "
-                     "(a priori H-infinity filtering level of the estimation channel)"}
+            "scope": "loop without network delays; a priori H-infinity filtering level of the "
+                     "estimation channel"}
 
 
 def _filter_data(setup: Setup, attack_states: bool):

@@ -58,7 +58,11 @@ REFERENCE_ATOL = 1e-9
 
 SECTION5_NOTEBOOKS = ("04_attacks.ipynb", "05_flight.ipynb", "06_estimation.ipynb",
                       "07_inputs_network.ipynb", "08_performance.ipynb")
-"""The Section V notebooks (``notebooks/``), re-executed by :func:`execute_notebooks`."""
+"""The Section V notebooks (``notebooks/``)."""
+DATA_NOTEBOOKS = ("01_models.ipynb", "02_theorem3.ipynb", "03_design.ipynb") + SECTION5_NOTEBOOKS + (
+    "09_sweeps.ipynb",)
+"""Every notebook whose printed numbers follow the setup or the stored designs: re-executed by
+:func:`execute_notebooks` (``qsec reproduce --notebooks``)."""
 
 LEDGER_FRAGMENT = Path("docs") / "reproduction" / "40_figures.md"
 """The ledger fragment whose generated block :func:`refresh_ledger` rewrites."""
@@ -447,7 +451,7 @@ def refresh_ledger(root=".", data_dir=None, progress=print) -> bool:
     return written
 
 
-def execute_notebooks(root=".", names=SECTION5_NOTEBOOKS, progress=print,
+def execute_notebooks(root=".", names=DATA_NOTEBOOKS, progress=print,
                       timeout: int = 600) -> list:
     """Re-execute notebooks in place (``jupyter nbconvert --execute --inplace``).
 
@@ -456,7 +460,7 @@ def execute_notebooks(root=".", names=SECTION5_NOTEBOOKS, progress=print,
     root : str or Path
         Repository root (notebooks are in ``<root>/notebooks``).
     names : sequence of str
-        Notebook file names; default :data:`SECTION5_NOTEBOOKS`.
+        Notebook file names; default :data:`DATA_NOTEBOOKS` (all of them).
     progress : callable or None
     timeout : int
         Per-cell timeout in seconds.

@@ -26,7 +26,8 @@ def reference():
 
 @pytest.mark.parametrize("case", ["common", "per_rule", "conventional", "unstable"])
 def test_engine_equals_stored_numpy_engine(reference, case):
-    base = qsec.paper_setup()
+    # the reference was written at d57192d, whose operating-point box was the printed one
+    base = engine_reference.reference_setup()
     spec = {c[0]: c for c in engine_reference.cases(base)}[case]
     _, design, changes, runs, steps = spec
     design = ObserverBasedDesign(case, reference[f"{case}/K1"], reference[f"{case}/K2"],

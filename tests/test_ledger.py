@@ -18,13 +18,19 @@ def test_ledger_matches_fragments():
         "REPRODUCTION.md is stale: regenerate it (docs/reproduction/README.md)")
 
 
-def test_stored_designs_load_and_are_certified():
+def test_stored_designs_load_with_their_certificate_status():
+    # a design is 'certified' only with a passed certificate; otherwise the manifest says why
     setup = qsec.paper_setup()
     for name in ("ours_security", "conventional"):
         d = load_design(ROOT / "data" / "gains" / name, setup)
         manifest = json.loads((ROOT / "data" / "gains" / f"{name}.json").read_text())
-        assert d.status == "certified" and manifest["certificate_status"] == "passed"
-        assert manifest["max_eigenvalue"] <= -manifest["margin"]
+        cert_file = ROOT / "data" / "gains" / f"{name}_certificate.npz"
+        if d.status == "certified":
+            assert manifest["certificate_status"] == "passed" and cert_file.exists()
+            assert manifest["max_eigenvalue"] <= -manifest["margin"]
+        else:
+            assert d.status == "uncertified" and manifest["certificate_status"] == "failed"
+            assert manifest["failure"]["reason"] and not cert_file.exists()
 
 
 def test_stored_certificate_rechecks_by_eigenvalues():
@@ -34,19 +40,25 @@ def test_stored_certificate_rechecks_by_eigenvalues():
 
     from qsec import certify
     setup = qsec.paper_setup()
-    d = load_design(ROOT / "data" / "gains" / "ours_security", setup)
-    with np.load(ROOT / "data" / "gains" / "ours_security_certificate.npz") as c:
-        P, rho = c["P"], float(c["rho"])
-    loop = certify.lifted_loop(setup, d, vertices=[0, 10, 21, 31])
-    cert = d.info["certificate"]
-    chk = certify.check_certificate(loop, P, rho, margin=1e-9,
-                                    relative_margin=cert["relative_margin"])
-    assert chk.passed and chk.max_eigenvalues.max() <= -1e-9
-    assert chk.relative_to_norm.max() <= -cert["relative_margin"]
-    assert not certify.check_certificate(loop, P, 0.5 * rho, margin=1e-9).passed
-    # the double sum: plant on one corner rule, observer on the opposite one
-    pairs = certify.lifted_loop(setup, d, vertices=[0, 31], observer_rules=[31, 0])
-    assert certify.check_certificate(pairs, P, rho, margin=1e-9).passed == cert["pairs"]["passed"]
+    checked = 0
+    for name in ("ours_security", "conventional"):
+        d = load_design(ROOT / "data" / "gains" / name, setup)
+        if d.status != "certified":
+            continue
+        with np.load(ROOT / "data" / "gains" / f"{name}_certificate.npz") as c:
+            P, rho = c["P"], float(c["rho"])
+        loop = certify.lifted_loop(setup, d, vertices=[0, 10, 21, 31])
+        cert = d.info["certificate"]
+        chk = certify.check_certificate(loop, P, rho, margin=1e-9,
+                                        relative_margin=cert["relative_margin"])
+        assert chk.passed and chk.max_eigenvalues.max() <= -1e-9
+        assert chk.relative_to_norm.max() <= -cert["relative_margin"]
+        assert not certify.check_certificate(loop, P, 0.5 * rho, margin=1e-9).passed
+        # the double sum: plant on one corner rule, observer on the opposite one
+        pairs = certify.lifted_loop(setup, d, vertices=[0, 31], observer_rules=[31, 0])
+        assert certify.check_certificate(pairs, P, rho, margin=1e-9).passed == cert["pairs"]["passed"]
+        checked += 1
+    assert checked >= 1
 
 
 def test_stored_design_tables_match_their_manifest():

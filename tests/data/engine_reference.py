@@ -22,6 +22,16 @@ KEYS = ("x", "xhat", "u", "up", "y", "yp", "tracking_sq", "estimation_sq", "atta
         "weighted_error", "disturbance_energy", "divergence_step")
 
 
+def reference_setup():
+    """The paper setup of d57192d: the printed operating-point box (widened since, D18)."""
+    base = qsec.paper_setup()
+    try:
+        from qsec.params import FuzzyParams
+        return base.with_changes(fuzzy=FuzzyParams.printed())
+    except (ImportError, AttributeError):      # d57192d itself: the printed box is the default
+        return base
+
+
 def cases(setup):
     """(name, design, setup changes, runs, steps) of the reference cases."""
     sec = standin.standin_security_design(setup)
@@ -36,7 +46,7 @@ def cases(setup):
 
 
 def main():
-    base = qsec.paper_setup()
+    base = reference_setup()
     arrays = {}
     for name, design, changes, runs, steps in cases(base):
         setup = base.with_changes(**changes)
