@@ -717,7 +717,7 @@ def _observer_weights(kalman_weights, base=None):
 
 def security_design(setup: Setup | None = None, vertices=None, grid=None, max_eval: int = 3000,
                     progress=None, observer: str = "kalman", kalman_weights=None,
-                    lqr_weights=None, name: str | None = None):
+                    lqr_weights=None, name: str | None = None, certify_options=None):
     """Our certified security design (module docstring): synthesis, analysis, re-check.
 
     Parameters
@@ -745,6 +745,8 @@ def security_design(setup: Setup | None = None, vertices=None, grid=None, max_ev
         Overrides of :data:`TRACKING_WEIGHTS`, or 'standin' for the stand-in's LQR weights.
     name : str, optional
         Stored name (default 'ours_security' / 'ours_security_hinf').
+    certify_options : dict, optional
+        Keyword arguments of :func:`certify_design` (e.g. ``target_factor``, ``vertex_bisection``).
 
     Returns
     -------
@@ -797,7 +799,8 @@ def security_design(setup: Setup | None = None, vertices=None, grid=None, max_ev
                  "(d attack lags), LQR tracking, estimated actuator attack cancelled; "
                  "common gains certified by one common P over all rules and delay modes")
     cert = certify_design(setup, _assemble(setup, True, K, L, "tmp", "tmp"),
-                          vertices=vertices, max_eval=max_eval, progress=progress)
+                          vertices=vertices, max_eval=max_eval, progress=progress,
+                          **(certify_options or {}))
     info = {"synthesis": {"theta": _jsonable(syn["theta"]), "objective": syn["objective"],
                           "table": _jsonable(syn["table"]), "design_vertices": dv,
                           "seconds": syn["seconds"]},
