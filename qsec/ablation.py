@@ -138,7 +138,7 @@ def save_design_tables(tables: dict, setup: Setup, out_dir="data/design") -> dic
     digests = {}
     for name in DESIGN_TABLES:
         path = out / f"{name}.csv"
-        path.write_text(tables[name].to_csv(index=False, float_format="%.6g"))
+        path.write_text(tables[name].to_csv(index=False, float_format="%.12g"))
         digests[path.name] = hashlib.sha256(path.read_bytes()).hexdigest()
     path = out / "architecture_bound.json"
     path.write_text(json.dumps(tables["architecture_bound"], indent=2, sort_keys=True) + "\n")
