@@ -19,7 +19,8 @@ from .scorecard import premise_coverage, scenario_scorecard
 from .simulate import simulate
 
 __all__ = ["ablation_designs", "corner_lower_bound", "ablation_table", "design_tables",
-           "save_design_tables", "load_design_tables", "DESIGN_TABLES", "design_markdown"]
+           "save_design_tables", "load_design_tables", "DESIGN_TABLES", "design_markdown",
+           "frozen_stability"]
 
 
 def corner_lower_bound(setup: Setup, gains, n_freq: int = 60) -> float:
@@ -89,7 +90,38 @@ def ablation_table(setup: Setup, runs: int = 100, seed: int = 0, steps: int | No
     return pd.DataFrame(rows)
 
 
-DESIGN_TABLES = ("ablation", "scorecard")
+DESIGN_TABLES = ("ablation", "scorecard", "frozen_stability")
+
+
+def frozen_stability(setup: Setup, gains, pairs: bool = True):
+    """Mean-square stability of every frozen loop: each distinct rule, and each (plant i, observer j).
+
+    Decided per loop by :meth:`qsec.certify.SecondMomentOperator.is_mean_square_stable` (the
+    solution of P = L(P) + I is positive definite iff the spectral radius of the second-moment
+    operator is below 1). Necessary for a certificate, not sufficient: the blended, switching
+    loop needs one P for all of them.
+
+    Returns
+    -------
+    pandas.DataFrame
+        design, plant_rule, observer_rule, ms_stable, residual, min_eig_P.
+    """
+    import pandas as pd
+    full = certify.lifted_loop(setup, gains)
+    first, _ = certify.distinct_rules(full)
+    rules = [int(full.vertices[v]) for v in first]
+    combos = [(i, i) for i in rules] + ([(i, j) for i in rules for j in rules if i != j]
+                                        if pairs else [])
+    loop = certify.lifted_loop(setup, gains, vertices=[i for i, _ in combos],
+                               observer_rules=[j for _, j in combos])
+    rows = []
+    for v, (i, j) in enumerate(combos):
+        A, B, Q, Ws, pr = certify._vertex_data(loop, v, 0.0)
+        ok, P, res = certify.SecondMomentOperator(A, pr, Ws).is_mean_square_stable()
+        rows.append({"design": gains.name, "plant_rule": i, "observer_rule": j, "ms_stable": bool(ok),
+                     "residual": float(res),
+                     "min_eig_P": float(np.linalg.eigvalsh(P)[0]) if P is not None else float("nan")})
+    return pd.DataFrame(rows)
 
 
 def design_tables(setup: Setup, runs: int = 100, seed: int = 0, data_dir="data",
@@ -121,6 +153,10 @@ def design_tables(setup: Setup, runs: int = 100, seed: int = 0, data_dir="data",
                                        ("all", "max_abs")},
                "eps1_box": box[0], "eps2_box": box[1], "eps1_flown": flown[0], "eps2_flown": flown[1]}
         rows.append(row)
+    say("design tables: frozen-loop mean-square stability")
+    tables["frozen_stability"] = pd.concat(
+        [frozen_stability(setup, load_design(f"{data_dir}/gains/{n}", setup))
+         for n in ("ours_security", "conventional")], ignore_index=True)
     targets = {"design": "target", **{k: v for k, v in SCORECARD_TARGETS.items()}}
     tables["scorecard"] = pd.DataFrame(rows + [targets])
     say("design tables: architecture lower bound")
@@ -245,6 +281,15 @@ def design_markdown(setup: Setup, data_dir="data") -> str:
                      f"{c['rho'] / c['lower_bound']:.3f} | 10 | {ptxt} | "
                      f"{_fmt(c.get('max_eigenvalue_relative_to_norm', float('nan')))} | "
                      f"{_fmt(pert.get('relative', float('nan')))} |")
+    fz = tables["frozen_stability"]
+    lines.append("")
+    for name, grp in fz.groupby("design", sort=False):
+        same = grp[grp.plant_rule == grp.observer_rule]
+        mixed = grp[grp.plant_rule != grp.observer_rule]
+        lines.append(f"- `{name}`: frozen loops mean-square stable (decided, residual ≤ "
+                     f"{_fmt(grp.residual.max())}) at {int(same.ms_stable.sum())}/{len(same)} distinct "
+                     f"rules and {int(mixed.ms_stable.sum())}/{len(mixed)} plant/observer pairs "
+                     "(necessary for a certificate, not sufficient).")
     ab = tables["architecture_bound"]
     lines.append("")
     lines.append(f"Lower bound valid for **every** gain of the architecture ({ab['scope']}): "

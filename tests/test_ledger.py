@@ -68,3 +68,19 @@ def test_stored_design_tables_match_their_manifest():
     # the shipped design flies every run of the stored Monte Carlo (issue 8, target 1)
     assert sc.loc["ours_security", "diverged"] == 0
     assert tables["architecture_bound"]["lower_bound"] > 10     # the paper's rho is out of reach
+
+
+def test_stored_frozen_stability_is_recomputed():
+    # the decision of qsec.certify.SecondMomentOperator, against data/design/frozen_stability.csv
+    # (written by qsec design): one stored-unstable pair and its same-rule loop
+    from qsec import ablation, certify
+    setup = qsec.paper_setup()
+    fz = ablation.load_design_tables(setup, ROOT / "data" / "design")["frozen_stability"]
+    assert fz[fz.plant_rule == fz.observer_rule].ms_stable.all()
+    d = load_design(ROOT / "data" / "gains" / "ours_security", setup)
+    rows = fz[fz.design == "ours_security"]
+    for _, row in rows[~rows.ms_stable].head(1).iterrows():
+        for j, expected in ((int(row.observer_rule), False), (int(row.plant_rule), True)):
+            one = certify.lifted_loop(setup, d, vertices=[int(row.plant_rule)], observer_rules=[j])
+            A, _, _, Ws, pr = certify._vertex_data(one, 0, 0.0)
+            assert certify.SecondMomentOperator(A, pr, Ws).is_mean_square_stable()[0] is expected
