@@ -957,6 +957,10 @@ def design_cli(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default="data/gains")
     ap.add_argument("--quick", action="store_true", help="small grids")
     ap.add_argument("--no-save", action="store_true")
+    ap.add_argument("--target-factor", type=float, default=1.25,
+                    help="common-P search at this multiple of the rigorous lower bound (default 1.25)")
+    ap.add_argument("--max-eval", type=int, default=None,
+                    help="evaluation budget of the common-P search (default 3000)")
     ap.add_argument("--tables-only", action="store_true",
                     help="only recompute data/design (ablation, scorecard, bound) from the "
                          "stored gains")
@@ -999,14 +1003,24 @@ def design_cli(argv: list[str] | None = None) -> int:
             save_design_tables(tables, setup, Path(args.out).parent / "design")
             print(f"  stored {Path(args.out).parent / 'design'}")
         return 0
+    if not (np.isfinite(args.target_factor) and args.target_factor >= 1.0):
+        print("--target-factor: must be >= 1", file=sys.stderr)
+        return 2
     grid = QUICK_GRID if args.quick else None
     max_eval = 300 if args.quick else 3000
+    if args.max_eval is not None:
+        if args.max_eval < 1:
+            print("--max-eval: must be >= 1", file=sys.stderr)
+            return 2
+        max_eval = args.max_eval
+    opts = {"target_factor": float(args.target_factor)}
     status = 0
     todo = ("ours", "conventional") if args.which == "both" else (args.which,)
     for which in todo:
         if which == "ours":
             res = security_design(setup, vertices=rules, grid=grid, max_eval=max_eval,
-                                  progress=progress, observer=args.observer)
+                                  progress=progress, observer=args.observer,
+                                  certify_options=opts)
         else:
             res = conventional_design(setup, vertices=rules, max_eval=max_eval, progress=progress,
                                       observer=args.observer)
