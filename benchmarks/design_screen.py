@@ -23,7 +23,7 @@ import json
 import numpy as np
 
 import qsec
-from qsec import ablation, design, scorecard, standin
+from qsec import ablation, design, scorecard
 
 RANGES = {"position": (0.3, 30), "velocity": (0.1, 60), "angle": (1, 100), "rate": (0.1, 10),
           "yaw": (10, 1000), "thrust_input": (0.01, 1), "torque_input": (0.1, 10),
@@ -36,13 +36,8 @@ LQR_KEYS = tuple(design.TRACKING_WEIGHTS)
 
 def gains(setup, point):
     """Security gains of one weight point (the code path of qsec.design.security_design)."""
-    sw, iw = design.tracking_weights({k: point[k] for k in LQR_KEYS})
-    t, y = point["torque_increment_std"], point["yaw_torque_increment_std"]
-    return standin.standin_security_design(
-        setup, state_weights=sw, input_weights=iw, disturbance_std=point["disturbance_std"],
-        actuator_increment_std=(point["thrust_increment_std"], t, t, y),
-        sensor_increment_std=point["sensor_increment_std"],
-        measurement_std=(point["position_noise_std"],) * 3 + (point["angle_noise_std"],) * 3)
+    return design.kalman_security_gains(setup, {k: v for k, v in point.items() if k not in LQR_KEYS},
+                                        {k: point[k] for k in LQR_KEYS})[0]
 
 
 def score(setup, point, runs=10):

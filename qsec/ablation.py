@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import certify, design, standin
+from . import certify, design
 from .params import Setup
 from .params import FuzzyParams
 from .scorecard import premise_coverage, scenario_scorecard
@@ -20,7 +20,7 @@ from .simulate import simulate
 
 __all__ = ["ablation_designs", "corner_lower_bound", "ablation_table", "design_tables",
            "save_design_tables", "load_design_tables", "DESIGN_TABLES", "design_markdown",
-           "frozen_stability"]
+           "frozen_stability", "ledger_number"]
 
 
 def corner_lower_bound(setup: Setup, gains, n_freq: int = 60) -> float:
@@ -33,30 +33,22 @@ def corner_lower_bound(setup: Setup, gains, n_freq: int = 60) -> float:
     return float(max(certify.mean_system_hinf(loop, v, n_freq)[0] for v in range(loop.n_vertices)))
 
 
-def _security_gains(setup: Setup, observer_weights: dict, lqr: str):
-    sw, iw = ((standin.DEFAULT_STATE_WEIGHTS, standin.DEFAULT_INPUT_WEIGHTS) if lqr == "standin"
-              else design.tracking_weights())
-    w = observer_weights
-    t, y = w["torque_increment_std"], w["yaw_torque_increment_std"]
-    return standin.standin_security_design(
-        setup, state_weights=sw, input_weights=iw, disturbance_std=w["disturbance_std"],
-        actuator_increment_std=(w["thrust_increment_std"], t, t, y),
-        sensor_increment_std=w["sensor_increment_std"],
-        measurement_std=(w["position_noise_std"],) * 3 + (w["angle_noise_std"],) * 3)
-
-
 def ablation_designs(setup: Setup) -> list:
     """The ablation steps: (label, gains). Gains are uncertified (analysis only)."""
     prev, new = design.PREVIOUS_OBSERVER_WEIGHTS, design.SECURITY_OBSERVER_WEIGHTS
     slow_torque = dict(prev, torque_increment_std=new["torque_increment_std"],
                        yaw_torque_increment_std=new["yaw_torque_increment_std"])
+
+    def gains(observer_weights, lqr_weights=None):
+        return design.kalman_security_gains(setup, observer_weights, lqr_weights)[0]
+
     return [
-        ("first shipped: previous Kalman weights, stand-in LQR", _security_gains(setup, prev, "standin")),
+        ("first shipped: previous Kalman weights, stand-in LQR", gains(prev, "standin")),
         ("+ slow torque-attack estimation (torque stds of the new weights)",
-         _security_gains(setup, slow_torque, "standin")),
+         gains(slow_torque, "standin")),
         ("+ all new Kalman weights (thrust, f_s, v, per-output noise)",
-         _security_gains(setup, new, "standin")),
-        ("+ new tracking LQR = shipped ours_security gains", _security_gains(setup, new, "lqr")),
+         gains(new, "standin")),
+        ("+ new tracking LQR = shipped ours_security gains", gains(new)),
     ]
 
 
@@ -154,7 +146,7 @@ def design_tables(setup: Setup, runs: int = 100, seed: int = 0, data_dir="data",
                "eps1_box": box[0], "eps2_box": box[1], "eps1_flown": flown[0], "eps2_flown": flown[1]}
         rows.append(row)
     say("design tables: frozen-loop mean-square stability")
-    tables["frozen_stability"] = pd.concat(
+    tables["frozen_stability", "ledger_number"] = pd.concat(
         [frozen_stability(setup, load_design(f"{data_dir}/gains/{n}", setup))
          for n in ("ours_security", "conventional")], ignore_index=True)
     targets = {"design": "target", **{k: v for k, v in SCORECARD_TARGETS.items()}}
@@ -211,7 +203,8 @@ def load_design_tables(setup: Setup, out_dir="data/design") -> dict:
     return tables
 
 
-def _fmt(value) -> str:
+def ledger_number(value) -> str:
+    """A number as the ledger prints it (3 significant digits, thousands separated, — for NaN)."""
     try:
         v = float(value)
     except (TypeError, ValueError):
@@ -254,14 +247,14 @@ def design_markdown(setup: Setup, data_dir="data") -> str:
         ours = float(sc.loc["ours_security", key])
         conv = float(sc.loc["conventional", key])
         met = ours <= tgt if sense == "≤" else ours >= tgt
-        lines.append(f"| {text} | {sense} {_fmt(tgt)} | {_fmt(ours)} | {_fmt(conv)} | "
+        lines.append(f"| {text} | {sense} {ledger_number(tgt)} | {ledger_number(ours)} | {ledger_number(conv)} | "
                      f"{'yes' if met else '**no**'} |")
     for key, text in (("eps1_box", "ε1 over the box (paper 0.05)"),
                       ("eps1_flown", "ε1 along the 100 flights"),
                       ("eps2_box", "ε2 over the box (paper 0.08)"),
                       ("eps2_flown", "ε2 along the 100 flights")):
-        lines.append(f"| {text} | — | {_fmt(sc.loc['ours_security', key])} | "
-                     f"{_fmt(sc.loc['conventional', key])} | — |")
+        lines.append(f"| {text} | — | {ledger_number(sc.loc['ours_security', key])} | "
+                     f"{ledger_number(sc.loc['conventional', key])} | — |")
     lines.append("")
     lines.append("| design | certified ρ (one P) | rigorous lower bound (mean system) | ρ / bound | "
                  "paper | double-sum pairs (plant i, observer j) | max eigenvalue / ‖Φ‖ | "
@@ -271,29 +264,29 @@ def design_markdown(setup: Setup, data_dir="data") -> str:
         c = load_design(f"{data_dir}/gains/{name}", setup).info.get("certificate", {})
         if not c.get("ok"):
             lines.append(f"| `{name}` | not certified: {c.get('reason', '?')} | "
-                         f"{_fmt(c.get('lower_bound', float('nan')))} | — | 10 | — | — | — |")
+                         f"{ledger_number(c.get('lower_bound', float('nan')))} | — | 10 | — | — | — |")
             continue
         pairs = c.get("pairs", {})
         ptxt = (f"{pairs['count']} checked: {'passed' if pairs['passed'] else 'FAILED'} "
-                f"(max eigenvalue {_fmt(pairs['max_eigenvalue'])})" if pairs else "—")
+                f"(max eigenvalue {ledger_number(pairs['max_eigenvalue'])})" if pairs else "—")
         pert = c.get("perturbation", {})
-        lines.append(f"| `{name}` | {_fmt(c['rho'])} | {_fmt(c['lower_bound'])} | "
+        lines.append(f"| `{name}` | {ledger_number(c['rho'])} | {ledger_number(c['lower_bound'])} | "
                      f"{c['rho'] / c['lower_bound']:.3f} | 10 | {ptxt} | "
-                     f"{_fmt(c.get('max_eigenvalue_relative_to_norm', float('nan')))} | "
-                     f"{_fmt(pert.get('relative', float('nan')))} |")
+                     f"{ledger_number(c.get('max_eigenvalue_relative_to_norm', float('nan')))} | "
+                     f"{ledger_number(pert.get('relative', float('nan')))} |")
     fz = tables["frozen_stability"]
     lines.append("")
     for name, grp in fz.groupby("design", sort=False):
         same = grp[grp.plant_rule == grp.observer_rule]
         mixed = grp[grp.plant_rule != grp.observer_rule]
         lines.append(f"- `{name}`: frozen loops mean-square stable (decided, residual ≤ "
-                     f"{_fmt(grp.residual.max())}) at {int(same.ms_stable.sum())}/{len(same)} distinct "
+                     f"{ledger_number(grp.residual.max())}) at {int(same.ms_stable.sum())}/{len(same)} distinct "
                      f"rules and {int(mixed.ms_stable.sum())}/{len(mixed)} plant/observer pairs "
                      "(necessary for a certificate, not sufficient).")
     ab = tables["architecture_bound"]
     lines.append("")
     lines.append(f"Lower bound valid for **every** gain of the architecture ({ab['scope']}): "
-                 f"ρ ≥ {_fmt(ab['lower_bound'])} (rule {ab['argmax_rule']}), against the "
+                 f"ρ ≥ {ledger_number(ab['lower_bound'])} (rule {ab['argmax_rule']}), against the "
                  f"paper's ρ = 10.")
     lines.append("")
     abl = tables["ablation"]
@@ -302,10 +295,10 @@ def design_markdown(setup: Setup, data_dir="data") -> str:
                  "MISE_a 60/50 | coverage (shipped box / printed box) |")
     lines.append("|---|---|---|---|---|---|---|---|---|")
     for r in abl.itertuples():
-        lines.append(f"| {r.step} | {_fmt(r.rho_lower_bound_corners)} | {int(r.diverged)} | "
-                     f"{_fmt(r.tracking_rms_after_10s_x)} / {_fmt(r.tracking_rms_after_10s_y)} / "
-                     f"{_fmt(r.tracking_rms_after_10s_z)} | {_fmt(r.fs_error_ratio_after_10s)} | "
-                     f"{_fmt(r.fa1_error_rms_after_10s)} | {_fmt(r.mise_t_ratio_60_10)} | "
-                     f"{_fmt(r.mise_a_ratio_60_50)} | {_fmt(r.premise_coverage_after_1s)} / "
-                     f"{_fmt(r.premise_coverage_printed_box)} |")
+        lines.append(f"| {r.step} | {ledger_number(r.rho_lower_bound_corners)} | {int(r.diverged)} | "
+                     f"{ledger_number(r.tracking_rms_after_10s_x)} / {ledger_number(r.tracking_rms_after_10s_y)} / "
+                     f"{ledger_number(r.tracking_rms_after_10s_z)} | {ledger_number(r.fs_error_ratio_after_10s)} | "
+                     f"{ledger_number(r.fa1_error_rms_after_10s)} | {ledger_number(r.mise_t_ratio_60_10)} | "
+                     f"{ledger_number(r.mise_a_ratio_60_50)} | {ledger_number(r.premise_coverage_after_1s)} / "
+                     f"{ledger_number(r.premise_coverage_printed_box)} |")
     return "\n".join(lines)

@@ -699,7 +699,12 @@ class SecondMomentOperator:
         for W in Ws:
             wr = np.flatnonzero(np.abs(W).max(axis=1) > 0)
             self.Wr.append((wr, W[wr]))
-        self.stein = _Stein(Am.T) if self.mean_radius < 1.0 else None
+        self.stein = None
+        if self.mean_radius < 1.0:
+            try:
+                self.stein = _Stein(Am.T)
+            except (np.linalg.LinAlgError, ValueError):   # numerically singular a + I
+                self.stein = None
 
     def positive_part(self, P):
         """T'(P) = sum_t p_t D_t^T P D_t + sum_W W^T P W."""

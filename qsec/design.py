@@ -8,18 +8,17 @@ mean-square analysis of the delayed loop (:mod:`qsec.certify`).
 Architecture (paper, eqs. (25), (32)-(34)): augmented state X-bar = [X; F_a; F_s] with the
 smoothed attack models (7)-(10); observer (32) with a common gain L (M = 1); controller (33)-(34)
 U = U0 + K1 X-hat + K2 (X-hat - X-bar_r) with K1 = [0, -C_fa, 0] (cancels the estimated actuator
-attack) and K2 = [K, 0, 0]. Common gains: the 32 discrete models differ by at most 9.8e-3 in A
-and 5e-4 in B (:func:`model_spread`), in four clusters set by the signs of phi_1 and theta_1.
+attack) and K2 = [K, 0, 0]. Common gains (M = 1); the spread of the 32 local models, which
+grows with the widened operating-point box (D18), is given by :func:`model_spread`.
 
 Synthesis
 ---------
-1. Controller: LQR gain of the hover/centre model (:func:`tracking_gain`,
-   :func:`qsec.standin.lqr_tracking_gain`; they agree to 1e-2).
+1. Controller: LQR gain of the hover model with :data:`TRACKING_WEIGHTS` (both designs).
 2. Observer, ``observer='kalman'`` (default, stored as ``ours_security``): the steady-state
    Kalman gain (``control.dlqe``) of the hover augmented model with
-   :data:`SECURITY_OBSERVER_WEIGHTS` and :data:`TRACKING_WEIGHTS`, chosen by a screen on the
-   *nonlinear* plant: the gains must
-   fly the paper's scenario.
+   :data:`SECURITY_OBSERVER_WEIGHTS` (:func:`kalman_security_gains`); both weight sets chosen
+   by a screen on the *nonlinear* plant (``benchmarks/design_screen.py``): the gains must fly
+   the paper's scenario.
 3. Observer, ``observer='hinf'`` (stored as ``ours_security_hinf``): the central discrete
    H-infinity filter (:func:`hinf_filter_gain`) of the centre model for
    sum |Q1^{1/2} e|^2 <= rho_o sum |v-bar|^2, v-bar = [v, n, delta_a, delta_s] (or
@@ -27,17 +26,18 @@ Synthesis
    and bisection on rho_o, at rho_d = factor * rho_o*, regularized by fictitious channels along
    the model spread (kappa); theta = (kappa, factor, input_scale) minimizes
    max_{i in corners} ||T_i^mean(theta)||^2 of the lifted delay-mean loop (:func:`synthesize`).
-   Its certified rho is 4x smaller than the Kalman design's, but its gains diverge on the
-   nonlinear plant in the paper's scenario (initial yaw error 1.57 rad, unknown initial
-   velocity): certified for the 32 local linear models only.
+   Its level is far lower than the Kalman design's, but its gains diverge on the nonlinear
+   plant in the paper's scenario: at the thrust-attack step its sensor-attack state absorbs
+   the z innovation (REPRODUCTION.md, 'Design').
 The delta-operator LMI of the filter (:func:`observer_lmi`) is kept for reference: on this
 machine Clarabel returns 'optimal_inaccurate' for one vertex and fails for four vertices or the
 robust form.
 
 Analysis (:func:`certify_design`)
 ---------------------------------
-Mean-system bound at all rules, per-rule optimum at the corner rules, one common P over all rules
-(first-order search at 1.25 x the largest per-rule optimum), independent eigenvalue re-check.
+Rigorous mean-system bound at the distinct rules, one common P (first-order search at
+1.25 x that bound; the per-rule Riccati bisection is optional), independent eigenvalue re-check
+at all rules and at every plant/observer rule pair.
 A failed step gives a :class:`DesignFailure` (gains kept as 'uncertified' for diagnosis), never a
 design marked certified.
 
@@ -69,7 +69,7 @@ __all__ = ["DesignResult", "DesignFailure", "model_spread", "design_vertices",
            "observer_lmi", "certify_design", "filter_level_bracket", "architecture_lower_bound", "security_design", "conventional_design",
            "standin_certificate", "design_cli",
            "TRACKING_WEIGHTS", "SECURITY_OBSERVER_WEIGHTS", "PREVIOUS_OBSERVER_WEIGHTS",
-           "tracking_weights"]
+           "tracking_weights", "kalman_security_gains"]
 
 
 @dataclass
@@ -688,31 +688,63 @@ PREVIOUS_OBSERVER_WEIGHTS = {"disturbance_std": 0.05, "thrust_increment_std": 2.
 LQR weights :data:`qsec.standin.DEFAULT_STATE_WEIGHTS`."""
 
 
-def tracking_weights(weights=None):
-    """LQR (state, input) diagonals from a :data:`TRACKING_WEIGHTS`-like dict (overrides checked)."""
-    w = dict(TRACKING_WEIGHTS)
-    for key in (weights or {}):
+def _checked_weights(defaults: dict, overrides, field: str) -> dict:
+    """``defaults`` updated by ``overrides``; unknown names and non-positive values raise."""
+    w = dict(defaults)
+    for key in (overrides or {}):
         if key not in w:
-            raise ValueError(f"tracking_weights.{key}: unknown; expected {sorted(w)}")
-    w.update(weights or {})
+            raise ValueError(f"{field}.{key}: unknown; expected {sorted(w)}")
+    w.update(overrides or {})
     for key, val in w.items():
         if not (np.isfinite(val) and val > 0):
-            raise ValueError(f"tracking_weights.{key}: must be finite and > 0, got {val}")
+            raise ValueError(f"{field}.{key}: must be finite and > 0, got {val}")
+    return w
+
+
+def tracking_weights(weights=None):
+    """LQR (state, input) diagonals from :data:`TRACKING_WEIGHTS` with overrides (checked).
+
+    ``weights='standin'`` gives the stand-in's :data:`qsec.standin.DEFAULT_STATE_WEIGHTS` and
+    :data:`qsec.standin.DEFAULT_INPUT_WEIGHTS` (the first shipped design's controller).
+    """
+    from . import standin      # same floor: the stand-in's weights
+    if isinstance(weights, str):
+        if weights != "standin":
+            raise ValueError(f"lqr_weights: a dict of overrides or 'standin', got {weights!r}")
+        return standin.DEFAULT_STATE_WEIGHTS, standin.DEFAULT_INPUT_WEIGHTS
+    w = _checked_weights(TRACKING_WEIGHTS, weights, "tracking_weights")
     state = [w["position"], w["velocity"]] * 3 + [w["angle"], w["rate"]] * 2 + [w["yaw"], w["rate"]]
     inputs = [w["thrust_input"]] + [w["torque_input"]] * 3
     return tuple(state), tuple(inputs)
 
 
-def _observer_weights(kalman_weights, base=None):
-    w = dict(SECURITY_OBSERVER_WEIGHTS if base is None else base)
-    for key in (kalman_weights or {}):
-        if key not in w:
-            raise ValueError(f"kalman_weights.{key}: unknown; expected {sorted(w)}")
-    w.update(kalman_weights or {})
-    for key, val in w.items():
-        if not (np.isfinite(val) and val > 0):
-            raise ValueError(f"kalman_weights.{key}: must be finite and > 0, got {val}")
-    return w
+def kalman_security_gains(setup: Setup, kalman_weights=None, lqr_weights=None):
+    """Gains of the Kalman security design from named weights (synthesis only, uncertified).
+
+    Parameters
+    ----------
+    setup : Setup
+    kalman_weights : dict, optional
+        Overrides of :data:`SECURITY_OBSERVER_WEIGHTS`.
+    lqr_weights : dict or 'standin', optional
+        See :func:`tracking_weights`.
+
+    Returns
+    -------
+    (ObserverBasedDesign, dict)
+        The stand-in construction (``control.dlqr`` x ``control.dlqe`` on the hover models)
+        with these weights, and the checked observer weights.
+    """
+    from . import standin      # same floor: the stand-in's Riccati gain routines
+    w = _checked_weights(SECURITY_OBSERVER_WEIGHTS, kalman_weights, "kalman_weights")
+    state_w, input_w = tracking_weights(lqr_weights)
+    t_std, y_std = w["torque_increment_std"], w["yaw_torque_increment_std"]
+    gains = standin.standin_security_design(
+        setup, state_weights=state_w, input_weights=input_w,
+        actuator_increment_std=(w["thrust_increment_std"], t_std, t_std, y_std),
+        disturbance_std=w["disturbance_std"], sensor_increment_std=w["sensor_increment_std"],
+        measurement_std=(w["position_noise_std"],) * 3 + (w["angle_noise_std"],) * 3)
+    return gains, w
 
 
 def security_design(setup: Setup | None = None, vertices=None, grid=None, max_eval: int = 3000,
@@ -753,7 +785,6 @@ def security_design(setup: Setup | None = None, vertices=None, grid=None, max_ev
     DesignResult or DesignFailure
         Either way the same certification (step 3) judged by the eigenvalue re-check.
     """
-    from . import standin      # same floor: the stand-in's Riccati gain routines
     t0 = time.perf_counter()
     setup = paper_setup() if setup is None else setup
     dv = design_vertices(setup)
@@ -762,20 +793,10 @@ def security_design(setup: Setup | None = None, vertices=None, grid=None, max_ev
     if observer not in ("kalman", "hinf"):
         raise ValueError(f"observer: must be 'kalman' or 'hinf', got {observer!r}")
     if observer == "kalman":
-        weights = _observer_weights(kalman_weights)
-        state_w, input_w = (tracking_weights(lqr_weights) if lqr_weights != "standin" else
-                            (standin.DEFAULT_STATE_WEIGHTS, standin.DEFAULT_INPUT_WEIGHTS))
+        ts = time.perf_counter()
+        base, weights = kalman_security_gains(setup, kalman_weights, lqr_weights)
         _progress(progress, f"synthesis: Kalman observer (dlqe, hover augmented model) {weights}"
                             " x LQR (dlqr)")
-        ts = time.perf_counter()
-        t_std, y_std = weights["torque_increment_std"], weights["yaw_torque_increment_std"]
-        p_std, a_std = weights["position_noise_std"], weights["angle_noise_std"]
-        base = standin.standin_security_design(
-            setup, state_weights=state_w, input_weights=input_w,
-            actuator_increment_std=(weights["thrust_increment_std"], t_std, t_std, y_std),
-            disturbance_std=weights["disturbance_std"],
-            sensor_increment_std=weights["sensor_increment_std"],
-            measurement_std=(p_std,) * 3 + (a_std,) * 3)
         K, L = base.K2[0][:, :12].copy(), base.L[0].copy()
         syn = {"theta": {"observer": "kalman", **weights,
                          "lqr": lqr_weights if lqr_weights == "standin" else
@@ -840,8 +861,7 @@ def conventional_design(setup: Setup | None = None, vertices=None, level_factor:
         raise ValueError(f"observer: must be 'kalman' or 'hinf', got {observer!r}")
     if observer == "kalman":
         _progress(progress, "synthesis: Kalman observer (conventional, no attack states, no delays)")
-        state_w, input_w = (tracking_weights(lqr_weights) if lqr_weights != "standin" else
-                            (standin.DEFAULT_STATE_WEIGHTS, standin.DEFAULT_INPUT_WEIGHTS))
+        state_w, input_w = tracking_weights(lqr_weights)
         base = standin.standin_conventional_design(setup, state_weights=state_w,
                                                    input_weights=input_w,
                                                    disturbance_std=disturbance_std)

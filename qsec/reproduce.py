@@ -29,7 +29,7 @@ import numpy as np
 import pandas as pd
 
 from . import __version__, figures
-from .ablation import design_markdown
+from .ablation import design_markdown, ledger_number
 from .params import Setup, paper_setup
 from .section5 import (DESIGN_FILES, PAPER_MISE_RATIO, SETTLING_TIME_S, _check_int, _quiet,
                        claims_table, flight_tables, fly_section5, monte_carlo,
@@ -354,16 +354,6 @@ def reproduce(out_dir="paper_figures", data_dir="data", seed: int = 0, runs_mc: 
 
 # ------------------------------------------------------------------ ledger, notebooks
 
-def _number(value: float) -> str:
-    if not np.isfinite(value):
-        return "—"
-    if abs(value) >= 1000:
-        return f"{value:,.0f}"
-    if value != 0 and abs(value) < 1e-3:
-        return f"{value:.2e}"
-    return f"{value:.3g}"
-
-
 def _cell(text) -> str:
     return str(text).replace("|", "\\|")          # a bare | would end the markdown cell
 
@@ -386,9 +376,9 @@ def claims_markdown(data_dir="data") -> str:
     lines = [f"| Fig. | design | the paper | we measure | seed 0, run 0 | "
              f"median over {runs} runs (5-95 %) |", "|---|---|---|---|---|---|"]
     for row in claims.itertuples():
-        band = f"{_number(row.mc_median)} ({_number(row.mc_p05)} – {_number(row.mc_p95)})"
+        band = f"{ledger_number(row.mc_median)} ({ledger_number(row.mc_p05)} – {ledger_number(row.mc_p95)})"
         lines.append(f"| {row.figure} | {row.role} | {_cell(row.paper)} | {_cell(row.measures)} | "
-                     f"{_number(row.seed_run0)} | {band} |")
+                     f"{ledger_number(row.seed_run0)} | {band} |")
     return "\n".join(lines)
 
 

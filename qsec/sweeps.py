@@ -27,7 +27,7 @@ from .simulate import simulate
 
 __all__ = ["sweep", "grid_setups", "noise_sweep", "noise_delay_sweep", "noise_delay_maps",
            "load_sweep_table", "save_sweep_table", "regenerate_noise_delay",
-           "stored_table_is_current", "recheck_slice", "SUMMARY_COLUMNS", "NOISE_DELAY_GRID",
+           "stored_table_is_current", "recheck_first_runs", "SUMMARY_COLUMNS", "NOISE_DELAY_GRID",
            "NOISE_DELAY_DESIGNS", "NOISE_DELAY_TABLE"]
 
 SUMMARY_COLUMNS = ("diverged", "divergence_step", "MISE_T", "MISE_O", "MISE_a",
@@ -400,49 +400,38 @@ def noise_delay_maps(table, decimals: int = 3) -> dict:
     return out
 
 
-def recheck_slice(table, at: dict | None = None, runs: int = 20,
-                  design: str = NOISE_DELAY_DESIGNS[0], gains_dir="data/gains", rtol: float = 1e-9):
-    """Recompute runs 0..runs-1 of one grid point of a stored table and compare.
+def recheck_first_runs(table, runs: int = 10, gains_dir="data/gains", client=None,
+                       rtol: float = 1e-9):
+    """Recompute runs 0..runs-1 of every grid point and design of a stored table, and compare.
 
-    ``at`` gives the grid values of the point (default: the preset, noise std 0.01 and
-    delay probability 0.05). The numbers agree bit for bit on the machine that made the
-    table; ``rtol`` allows for another libm.
+    Run r of point p has the same seed whatever the number of runs swept (``SeedSequence``
+    children are indexed), so the fresh rows must equal the stored rows with ``run < runs``:
+    bit for bit on the machine that made the table, ``rtol`` allows for another libm.
 
     Returns
     -------
-    dict
-        ``point`` (grid values), ``runs``, ``max_relative_difference`` over the MISE/MITSE
-        columns, ``same_divergence`` and ``agrees`` (all within ``rtol``).
+    (pandas.DataFrame, dict)
+        The fresh :func:`noise_delay_sweep` table (``runs`` per point: cheap enough to draw the
+        maps from) and the verdict: ``runs``, ``rows``, ``max_relative_difference`` over the
+        MISE/MITSE columns, ``same_divergence`` and ``agrees``.
     """
-    from .params import paper_setup
-    setup = paper_setup()
-    at = {"noise__measurement_noise_std": 0.01, "network__uplink_delay_probability": 0.05} \
-        if at is None else at
-    mask = (table.design == design) & (table.run < runs)
-    for name, value in at.items():
-        if name not in table.columns:
-            raise ValueError(f"at.{name}: not a grid field of the table")
-        mask &= table[name] == value
-    stored = table[mask]
-    if len(stored) != runs:
-        raise ValueError(f"at: {at} is not a grid point of design {design!r} with {runs} runs")
-    point = int(stored.point.iloc[0])
-    values = dict(at)
-    (loaded,), _ = _stored_designs(setup, [design], gains_dir)
-    point_setup = setup.with_changes(**values)
-    from .simulate import draw_realization
-    rz = draw_realization(point_setup, runs, _point_seed(NOISE_DELAY_SEED, point))
-    fresh = simulate(point_setup, loaded, realization=rz, trajectories=False).summary()
+    designs = list(dict.fromkeys(table.design))
+    fresh = noise_delay_sweep(runs=runs, designs=designs, gains_dir=gains_dir, client=client)
+    key = ["design", "point", "run"]
+    stored = table[table.run < runs].sort_values(key).reset_index(drop=True)
+    new = fresh.sort_values(key).reset_index(drop=True)
+    if len(stored) != len(new) or not stored[key].equals(new[key]):
+        raise ValueError(f"table: its first {runs} runs do not cover the grid of the fresh sweep")
     metric = ["MISE_T", "MISE_O", "MISE_a", "MITSE_T", "MITSE_O", "MITSE_a"]
-    a, b = stored[metric].to_numpy(float), fresh[metric].to_numpy(float)
+    a, b = stored[metric].to_numpy(float), new[metric].to_numpy(float)
     same_nan = bool(np.array_equal(np.isnan(a), np.isnan(b)))
     with np.errstate(invalid="ignore"):
-        rel = np.nanmax(np.abs(a - b) / np.maximum(np.abs(a), 1e-300)) if np.isfinite(a).any() else 0.0
+        rel = float(np.nanmax(np.abs(a - b) / np.maximum(np.abs(a), 1e-300))) \
+            if np.isfinite(a).any() else 0.0
     same_div = bool(np.array_equal(stored.divergence_step.to_numpy(),
-                                   fresh.divergence_step.to_numpy()))
-    return {"design": design, "point": values, "runs": runs,
-            "max_relative_difference": float(rel), "same_divergence": same_div,
-            "agrees": bool(same_nan and same_div and rel <= rtol)}
+                                   new.divergence_step.to_numpy()))
+    return fresh, {"runs": runs, "rows": int(len(new)), "max_relative_difference": rel,
+                   "same_divergence": same_div, "agrees": bool(same_nan and same_div and rel <= rtol)}
 
 
 def _main(argv=None) -> int:

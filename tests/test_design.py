@@ -88,34 +88,16 @@ def test_perturbed_gains_fail_the_check(result, small_setup):
 
 @pytest.mark.parametrize("make", [standin_security_design, standin_conventional_design])
 def test_lifted_loop_matches_direct_simulation(make):
+    # plant on rule i, observer (32) on rule j (i = j: the vertices; i != j: the double-sum
+    # pairs of the certificate); the reference is a direct simulation in the original
+    # coordinates (hand-derived loop)
     setup = paper_setup()
     d = make(setup)
     models = augmented_models(setup, attack_states=d.attack_states)
-    loop = certify.lifted_loop(setup, d, models, vertices=[0, 31])
-    rng = np.random.default_rng(1)
-    T = 200
-    w = 0.1 * rng.standard_normal((T, 35))
-    modes = rng.integers(0, len(loop.modes), T)
-    taus = np.array([loop.modes[t] for t in modes])
-    dW = np.sqrt(setup.h) * rng.standard_normal(T)
-    for vi, rule in enumerate([0, 31]):
-        z1, _ = certify.simulate_lifted(loop, vi, w, modes, dW)
-        z2 = certify.simulate_direct(setup, d, models, rule, w, taus, dW)
-        assert np.max(np.abs(z1 - z2)) <= 1e-11 * max(1.0, np.max(np.abs(z2)))
-
-
-@pytest.mark.parametrize("make", [standin_security_design, standin_conventional_design])
-def test_lifted_loop_with_mismatched_observer_rule_matches_direct_simulation(make):
-    # plant on rule i, observer (32) on rule j: the double-sum vertices of the certificate;
-    # the reference is a direct simulation in the original coordinates (hand-derived loop)
-    setup = paper_setup()
-    d = make(setup)
-    models = augmented_models(setup, attack_states=d.attack_states)
-    pairs = [(0, 31), (31, 0), (5, 26)]
+    pairs = [(0, 0), (31, 31), (0, 31), (31, 0), (5, 26)]
     loop = certify.lifted_loop(setup, d, models, vertices=[i for i, _ in pairs],
                                observer_rules=[j for _, j in pairs])
-    same = certify.lifted_loop(setup, d, models, vertices=[0])
-    assert not np.allclose(loop.A[0], same.A[0])      # the mismatch term is really there
+    assert not np.allclose(loop.A[2], loop.A[0])      # the mismatch term is really there
     rng = np.random.default_rng(2)
     T = 200
     w = 0.1 * rng.standard_normal((T, 35))
