@@ -4,7 +4,7 @@ Run:  OMP_NUM_THREADS=1 python benchmarks/bench_design.py [--quick] [--out DIR]
 
 Prints, per design, the wall time, the size of every problem solved (filter Riccati,
 lifted loop / certificate LMI side and variables) and the outcome; at the end the total
-wall time and the peak resident memory (target: <= 10 min and <= 8 GiB together).
+wall time and the peak resident memory (issue 8 target: <= 5 min and <= 2 GiB together).
 """
 
 import argparse
@@ -55,8 +55,8 @@ def main(argv=None):
         rows.append((name, dt, res.ok))
     total = time.perf_counter() - t0
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024 ** 2   # KiB -> GiB
-    print(f"total wall time {total:.1f} s (target <= 600 s), peak memory {peak:.2f} GiB "
-          f"(target <= 8 GiB)")
+    print(f"total wall time {total:.1f} s (target <= 300 s), peak memory {peak:.2f} GiB "
+          f"(target <= 2 GiB)")
     return 0 if all(ok for _, _, ok in rows) else 1
 
 

@@ -13,6 +13,16 @@ Run from the repository root:
 
 The session that chose the shipped weights ran it in pieces on the printed operating-point box
 (about 800 random points, 60 local steps), then rounded the winner to 3 significant digits.
+
+The tracking weights were then re-screened alone, on the shipped (widened) box, for the x/y
+tracking target that the first screen's winner (qsec.design.PREVIOUS_TRACKING_WEIGHTS) missed:
+
+    python benchmarks/design_screen.py --lqr-only --local 150 --runs 30 --out rescreen.jsonl
+
+(local random steps in log space over the LQR weights only, observer weights fixed, started from
+PREVIOUS_TRACKING_WEIGHTS; score = the largest tracking RMS plus the relative misses of the other
+targets and a penalty on a corner bound above twice the start's). That session screened about 160
+candidates at 10-30 runs, confirmed 7 on 100 runs and took the winner rounded to 3 digits.
 """
 
 from __future__ import annotations
@@ -53,14 +63,58 @@ def score(setup, point, runs=10):
     return miss + 0.05 * np.log10(bound), bound, sc
 
 
+def tracking_score(setup, point, runs=30, start_bound=None):
+    """Score of the LQR-only re-screen: largest tracking RMS + misses of the other targets."""
+    g = gains(setup, point)
+    bound = ablation.corner_lower_bound(setup, g)
+    res = qsec.simulate(setup, g, runs=runs, seed=0, trajectories=True)
+    sc = scorecard.scenario_scorecard(res)
+    sc.pop("coverage")
+    if sc["diverged"] or not np.isfinite(bound):
+        return 10.0 * sc["diverged"] + 5.0, bound, sc
+    keys = [k for k, _, sense in ablation.SCORECARD_ROWS
+            if sense == "≤" and k != "diverged" and not k.startswith("tracking")]
+    j = max(sc[f"tracking_rms_after_10s_{a}"] for a in "xyz")
+    j += sum(max(0.0, sc[k] / scorecard.SCORECARD_TARGETS[k] - 1.0) for k in keys)
+    j += 2.0 * max(0.0, scorecard.SCORECARD_TARGETS["premise_coverage_after_1s"]
+                   - sc["premise_coverage_after_1s"])
+    if start_bound:
+        j += 0.05 * max(0.0, np.log2(bound / start_bound) - 1.0)
+    return j, bound, sc
+
+
+def rescreen_tracking(args, setup):
+    rng = np.random.default_rng(args.seed)
+    best = dict(design.PREVIOUS_TRACKING_WEIGHTS, **design.SECURITY_OBSERVER_WEIGHTS)
+    b0 = ablation.corner_lower_bound(setup, gains(setup, best))
+    best_j, _, _ = tracking_score(setup, best, args.runs, b0)
+    with open(args.out, "a") as out:
+        for _ in range(args.local):
+            point = {k: float(v * np.exp(0.3 * rng.standard_normal())) if k in LQR_KEYS else v
+                     for k, v in best.items()}
+            j, bound, sc = tracking_score(setup, point, args.runs, b0)
+            out.write(json.dumps({"point": point, "score": j, "corner_bound": bound, **sc}) + "\n")
+            out.flush()
+            if j < best_j:
+                best, best_j = point, j
+    final = {k: (float(f"{v:.3g}") if k in LQR_KEYS else v) for k, v in best.items()}
+    j, bound, sc = tracking_score(setup, final, 100, b0)
+    print(json.dumps({"best": final, "score_100_runs": j, "corner_bound": bound, **sc}, indent=1))
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--random", type=int, default=400)
     ap.add_argument("--local", type=int, default=80)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--runs", type=int, default=30, help="runs per candidate (--lqr-only)")
+    ap.add_argument("--lqr-only", action="store_true",
+                    help="re-screen the tracking weights alone (observer fixed)")
     ap.add_argument("--out", default="screen.jsonl")
     args = ap.parse_args(argv)
     setup = qsec.paper_setup()
+    if args.lqr_only:
+        return rescreen_tracking(args, setup)
     rng = np.random.default_rng(args.seed)
     best, best_j = dict(design.TRACKING_WEIGHTS, **design.SECURITY_OBSERVER_WEIGHTS), np.inf
     with open(args.out, "a") as out:

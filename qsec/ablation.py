@@ -15,7 +15,7 @@ import numpy as np
 from . import certify, design
 from .params import Setup
 from .params import FuzzyParams
-from .scorecard import premise_coverage, scenario_scorecard
+from .scorecard import grade_mismatch, premise_coverage, scenario_scorecard
 from .simulate import simulate
 
 __all__ = ["ablation_designs", "corner_lower_bound", "ablation_table", "design_tables",
@@ -48,7 +48,8 @@ def ablation_designs(setup: Setup) -> list:
          gains(slow_torque, "standin")),
         ("+ all new Kalman weights (thrust, f_s, v, per-output noise)",
          gains(new, "standin")),
-        ("+ new tracking LQR = shipped ours_security gains", gains(new)),
+        ("+ new tracking LQR (first screen)", gains(new, design.PREVIOUS_TRACKING_WEIGHTS)),
+        ("+ tracking LQR re-screened for x/y tracking = shipped ours_security gains", gains(new)),
     ]
 
 
@@ -117,7 +118,7 @@ def frozen_stability(setup: Setup, gains, pairs: bool = True):
 
 
 def design_tables(setup: Setup, runs: int = 100, seed: int = 0, data_dir="data",
-                  progress=None) -> dict:
+                  progress=None, steps: int | None = None) -> dict:
     """The design-level tables behind REPRODUCTION.md 'Design' and notebook 03.
 
     'ablation' (:func:`ablation_table`), 'scorecard' (the shipped designs' Section V
@@ -131,22 +132,28 @@ def design_tables(setup: Setup, runs: int = 100, seed: int = 0, data_dir="data",
     from .scorecard import SCORECARD_TARGETS
     say = progress or (lambda msg: None)
     say("design tables: ablation")
-    tables = {"ablation": ablation_table(setup, runs=runs, seed=seed)}
+    tables = {"ablation": ablation_table(setup, runs=runs, seed=seed, steps=steps)}
     rows = []
     box = approximation_errors(setup).measured
     for name in ("ours_security", "conventional"):
         say(f"design tables: scorecard of {name}")
         d = load_design(f"{data_dir}/gains/{name}", setup)
-        res = simulate(setup, d, runs=runs, seed=seed, trajectories=True)
+        res = simulate(setup, d, runs=runs, seed=seed, steps=steps, trajectories=True)
         sc = scenario_scorecard(res)
         cov = sc.pop("coverage")
         flown = approximation_errors_along(res.x[~res.diverged], setup).measured
+        ok = ~res.diverged
+        gm = grade_mismatch(setup, res.x[ok], res.xhat[ok], res.t,
+                            delta=design.CERTIFIED_GRADE_MISMATCH)
         row = {"design": name, **sc, **{f"coverage_{k}": v for k, v in cov.items() if k not in
                                        ("all", "max_abs")},
-               "eps1_box": box[0], "eps2_box": box[1], "eps1_flown": flown[0], "eps2_flown": flown[1]}
+               "eps1_box": box[0], "eps2_box": box[1], "eps1_flown": flown[0], "eps2_flown": flown[1],
+               **{f"grade_mismatch_within_{k}": v["within"] for k, v in gm.items()},
+               **{f"grade_mismatch_max_{k}_{q}": m for k, v in gm.items()
+                  for q, m in v["max"].items() if k == "after_10s"}}
         rows.append(row)
     say("design tables: frozen-loop mean-square stability")
-    tables["frozen_stability", "ledger_number"] = pd.concat(
+    tables["frozen_stability"] = pd.concat(
         [frozen_stability(setup, load_design(f"{data_dir}/gains/{n}", setup))
          for n in ("ours_security", "conventional")], ignore_index=True)
     targets = {"design": "target", **{k: v for k, v in SCORECARD_TARGETS.items()}}
@@ -255,23 +262,43 @@ def design_markdown(setup: Setup, data_dir="data") -> str:
                       ("eps2_flown", "ε2 along the 100 flights")):
         lines.append(f"| {text} | — | {ledger_number(sc.loc['ours_security', key])} | "
                      f"{ledger_number(sc.loc['conventional', key])} | — |")
+    for after in ("1s", "5s", "10s"):
+        key = f"grade_mismatch_within_after_{after}"
+        if key in sc.columns:
+            lines.append(f"| samples after {after[:-1]} s with plant/observer grade mismatch within the "
+                         f"certified δ = {list(design.CERTIFIED_GRADE_MISMATCH)} | — | "
+                         f"{ledger_number(sc.loc['ours_security', key])} | "
+                         f"{ledger_number(sc.loc['conventional', key])} | — |")
     lines.append("")
     lines.append("| design | certified ρ (one P) | rigorous lower bound (mean system) | ρ / bound | "
-                 "paper | double-sum pairs (plant i, observer j) | max eigenvalue / ‖Φ‖ | "
-                 "survives ‖ΔP‖ / ‖P‖ ≤ |")
-    lines.append("|---|---|---|---|---|---|---|---|")
+                 "paper | proof: worst λ_max / ‖Φ‖, equilibrated (error bound) | membership mismatch "
+                 "covered | unrestricted double sum (δ = 1) | max eigenvalue / ‖Φ‖, original "
+                 "coordinates | survives ‖ΔP‖ / ‖P‖ ≤ |")
+    lines.append("|---|---|---|---|---|---|---|---|---|---|")
     for name in ("ours_security", "conventional"):
         c = load_design(f"{data_dir}/gains/{name}", setup).info.get("certificate", {})
         if not c.get("ok"):
+            mm = c.get("mismatch")
+            mtxt = (f"δ = {mm['delta']}: {mm['proven_vertices']} of {mm['vertices']} vertices "
+                    "proven" if mm and mm.get("proven_vertices") is not None else "—")
             lines.append(f"| `{name}` | not certified: {c.get('reason', '?')} | "
-                         f"{ledger_number(c.get('lower_bound', float('nan')))} | — | 10 | — | — | — |")
+                         f"{ledger_number(c.get('lower_bound', float('nan')))} | — | 10 | — | {mtxt} | "
+                         "— | — | — |")
             continue
         pairs = c.get("pairs", {})
-        ptxt = (f"{pairs['count']} checked: {'passed' if pairs['passed'] else 'FAILED'} "
+        ptxt = (f"{pairs['count']} pairs: {'passed' if pairs['passed'] else 'FAILED'} "
                 f"(max eigenvalue {ledger_number(pairs['max_eigenvalue'])})" if pairs else "—")
         pert = c.get("perturbation", {})
+        ver = c.get("verified", {})
+        vtxt = (f"{'proven' if ver.get('passed') else 'NOT proven'}: "
+                f"{ledger_number(ver.get('worst_equilibrated_relative', float('nan')))} "
+                f"({ledger_number(ver.get('max_error_bound_relative', float('nan')))})" if ver else "—")
+        mm = c.get("mismatch")
+        mtxt = (f"δ = {mm['delta']}: {mm['vertices']} vertices, "
+                f"{'proven' if mm['passed'] else 'NOT proven'}" if mm else "none (plant and "
+                "observer on the same rule only)")
         lines.append(f"| `{name}` | {ledger_number(c['rho'])} | {ledger_number(c['lower_bound'])} | "
-                     f"{c['rho'] / c['lower_bound']:.3f} | 10 | {ptxt} | "
+                     f"{c['rho'] / c['lower_bound']:.3f} | 10 | {vtxt} | {mtxt} | {ptxt} | "
                      f"{ledger_number(c.get('max_eigenvalue_relative_to_norm', float('nan')))} | "
                      f"{ledger_number(pert.get('relative', float('nan')))} |")
     fz = tables["frozen_stability"]

@@ -52,8 +52,22 @@ Computation
   the vertex spread A_theta^i - A_theta^c = U Delta V^T is an extra, norm-bounded input per
   delay mode (S-procedure with multiplier lambda), so its stabilizing solution satisfies
   (MS-BRL) at every vertex.
-* :func:`check_certificate`: the independent judge: assembles Phi_i at the returned P and rho
-  and takes its largest eigenvalue (and a Cholesky factorization of -Phi_i), at every vertex.
+* :func:`check_certificate`: assembles Phi_i at the returned P and rho and takes its largest
+  eigenvalue (and a Cholesky factorization of -Phi_i), at every vertex; its margin is relative
+  to ||Phi_i||, which rho and ||P|| dominate.
+* :func:`verify_certificate`: the judge. A floating-point *proof* that every Phi_i is negative
+  definite with a margin relative to the norm of the assembled matrix in well-scaled
+  coordinates (T = P^{-1/2} and an exact power-of-two equilibration; Sylvester's law of
+  inertia keeps the signs): the rounding of the assembly and of the transformation is bounded
+  entrywise (:func:`assembly_error_bound`) and Rump's Cholesky test
+  (:func:`verified_positive_definite`) proves the shifted matrix positive definite for every
+  perturbation of that size.
+* Membership mismatch: the simulator flies the plant on h(X) and the observer on h(X-hat).
+  :class:`BlendedLoops` assembles the lifted loop at any pair of memberships (it is affine in
+  the plant's and, separately, the observer's local model), and
+  :func:`mismatch_grade_vertices` gives the finitely many vertices that enclose every pair
+  whose premise grades differ by at most delta_q; :func:`active_set_common_P` searches one P
+  for the rules and those vertices.
 
 This module never imports cvxpy or an SDP solver.
 """
@@ -75,7 +89,10 @@ __all__ = ["delay_modes", "LiftedLoop", "lifted_loop", "simulate_lifted", "simul
            "vertex_matrix", "check_certificate", "CertificateCheck", "stochastic_lyapunov",
            "riccati_policy_iteration", "vertex_optimum", "mean_system_hinf", "common_certificate",
            "CommonCertificate", "INPUT_NAMES_SECURITY", "INPUT_NAMES_CONVENTIONAL",
-           "SecondMomentOperator", "perturbation_radius", "distinct_rules"]
+           "SecondMomentOperator", "perturbation_radius", "distinct_rules", "equilibrator",
+           "verified_positive_definite", "assembly_error_bound", "VerifiedCheck",
+           "verify_certificate", "verify_mismatch", "inverse_sqrt", "relevant_premises", "mismatch_grade_vertices",
+           "BlendedLoops", "select_vertices", "active_set_common_P"]
 
 INPUT_NAMES_SECURITY = (tuple(f"v{i}" for i in range(12)) + tuple(f"n{i}" for i in range(6))
                         + tuple(f"delta_a{i + 1}" for i in range(4)) + ("delta_s",)
@@ -515,7 +532,7 @@ def vertex_matrix(loop: LiftedLoop, v: int, P, rho: float) -> np.ndarray:
     N, nw = loop.n_states, loop.n_inputs
     Phi = np.zeros((N + nw, N + nw))
     for t, p in enumerate(loop.probabilities):
-        AB = np.hstack([loop.A[v, t], loop.B[v, t]])
+        AB = np.hstack([loop.A[v, t], loop.B[v, t]]).astype(float, copy=False)
         Phi += p * AB.T @ P @ AB
     Phi[:N, :N] += loop.h * loop.W.T @ P @ loop.W + loop.Cz.T @ loop.Cz - P
     Phi[N:, N:] -= rho * np.eye(nw)
@@ -1250,3 +1267,514 @@ def first_order_common_P(loop: LiftedLoop, rho: float, P0, target: float = 1e-4,
     P = fam.R @ best["S"] @ fam.R if ok else None
     return {"P": None if P is None else 0.5 * (P + P.T), "S": best["S"],
             "max_scaled_eigenvalue": best["val"], "evaluations": n_eval[0]}
+
+
+# ----------------------------------------------------------------------------- verified re-check
+
+_UNIT_ROUNDOFF = 2.0 ** -53
+
+
+def _gamma(k: int) -> float:
+    """gamma_k = k u / (1 - k u) of floating-point error analysis (Higham, 'Accuracy and
+    Stability of Numerical Algorithms', Sec. 3.1)."""
+    ku = k * _UNIT_ROUNDOFF
+    return ku / (1.0 - ku)
+
+
+def equilibrator(A) -> np.ndarray:
+    """Power-of-two diagonal d with d_k^2 |A_kk| in [1/4, 1) (van der Sluis scaling).
+
+    Scaling by powers of two is exact in binary floating point, so diag(d) A diag(d) is
+    the same matrix up to a congruence (Sylvester: the same inertia) with no rounding.
+    """
+    a = np.abs(np.diag(np.asarray(A, dtype=float)))
+    d = np.ones_like(a)
+    pos = a > 0
+    d[pos] = 2.0 ** (-np.ceil(0.5 * np.log2(a[pos])))
+    return d
+
+
+def verified_positive_definite(A, radius: float = 0.0) -> bool:
+    """Proof that every symmetric A + E with ||E||_2 <= radius is positive definite.
+
+    The fast floating-point test of Rump ('Verification of positive definiteness', BIT 46
+    (2006) 433-452; INTLAB's ``isspd``): after the exact power-of-two scaling of
+    :func:`equilibrator`, a floating-point Cholesky factorization of A - c I that runs to
+    completion proves A + E > 0 when c >= sum_i (t_i + 3) u a_ii + radius (t_i: entries left of
+    the diagonal in row i, dense here). The shift is computed in round-to-nearest, so it is
+    enlarged by a relative 1e-6 and by 4 u max a_ii (the rounding of the shifted diagonal).
+
+    Parameters
+    ----------
+    A : ndarray (n, n)
+        Symmetric (checked exactly).
+    radius : float
+        Spectral-norm bound of the uncertainty E, in the *scaled* coordinates when A was
+        scaled by the caller (this function scales A itself, so pass the bound for A and
+        it is scaled by max d_k^2 here, a valid bound for the scaled E).
+
+    Returns
+    -------
+    bool
+        True: proven positive definite. False: not proven (it may still be).
+    """
+    A = np.asarray(A, dtype=float)
+    if A.ndim != 2 or A.shape[0] != A.shape[1] or not np.array_equal(A, A.T):
+        raise ValueError("A: must be a square, exactly symmetric matrix")
+    if not np.all(np.isfinite(A)) or not (np.isfinite(radius) and radius >= 0):
+        return False
+    if np.any(np.diag(A) <= 0):
+        return False
+    n = A.shape[0]
+    d = equilibrator(A)
+    As = A * d[:, None] * d[None, :]
+    diag = np.diag(As)
+    t = np.arange(n)
+    c = float(np.sum((t + 3) * _UNIT_ROUNDOFF * diag)) + radius * float(d.max() ** 2)
+    c = c * (1 + 1e-6) + 4 * _UNIT_ROUNDOFF * float(diag.max())
+    try:
+        np.linalg.cholesky(As - c * np.eye(n))
+    except np.linalg.LinAlgError:
+        return False
+    return True
+
+
+def assembly_error_bound(loop: LiftedLoop, v: int, P, rho: float, dA=None, dB=None):
+    """Entrywise bound on |fl(Phi_v) - Phi_v| for :func:`vertex_matrix`'s assembly.
+
+    Phi_v = sum_t p_t M_t^T P M_t + diag(h W^T P W + C_z^T C_z - P, -rho I), M_t = [A_t B_t]:
+    each entry is a sum of products of length at most 2 (N + nw) plus the sums over modes
+    and terms, so |error| <= gamma_k S with S = sum_t p_t |M_t|^T |P| |M_t| + h |W|^T |P| |W|
+    + |C_z|^T |C_z| + |P| + rho I and k = 2 (N + nw) + T + 8 (Higham, Sec. 3.5). With ``dA``,
+    ``dB`` (entrywise bounds on the error of the vertex data themselves, e.g. from blending
+    vertex matrices) the first-order and second-order terms sum_t p_t (|dM|^T |P| |M| +
+    |M|^T |P| |dM| + |dM|^T |P| |dM|) are added. S is computed in floating point with
+    nonnegative terms and is enlarged by a relative 1e-10 for its own rounding.
+
+    Returns
+    -------
+    ndarray (N + nw, N + nw)
+    """
+    P = np.asarray(P, dtype=float)
+    N, nw = loop.n_states, loop.n_inputs
+    aP = np.abs(P)
+    S = np.zeros((N + nw, N + nw))
+    extra = np.zeros_like(S)
+    for t, p in enumerate(loop.probabilities):
+        aM = np.abs(np.hstack([loop.A[v, t], loop.B[v, t]])).astype(float)
+        S += p * aM.T @ aP @ aM
+        if dA is not None:
+            dM = np.hstack([np.asarray(dA)[v, t], np.asarray(dB)[v, t]]).astype(float)
+            X = dM.T @ aP @ aM
+            extra += p * (X + X.T + dM.T @ aP @ dM)
+    aW = np.abs(loop.W)
+    S[:N, :N] += loop.h * aW.T @ aP @ aW + np.abs(loop.Cz).T @ np.abs(loop.Cz) + aP
+    S[N:, N:] += rho * np.eye(nw)
+    k = 2 * (N + nw) + len(loop.probabilities) + 8
+    return (_gamma(k) * S + extra) * (1 + 1e-10)
+
+
+@dataclass
+class VerifiedCheck:
+    """Result of :func:`verify_certificate`: a floating-point *proof* per vertex.
+
+    Attributes
+    ----------
+    passed : bool
+        P > 0 proven and Phi_v(P, rho) <= -relative_margin ||D Phi_v D||_2 D^-2 proven at every
+        vertex (D: the power-of-two equilibrator of Phi_v; the signs of Phi_v are those of
+        D Phi_v D).
+    verified : ndarray of bool (V,)
+    equilibrated_max_eigenvalue : ndarray (V,)
+        lambda_max(D Phi_v D), informative (the proof is the Cholesky test).
+    equilibrated_relative : ndarray (V,)
+        The same divided by ||D Phi_v D||_2: the margin relative to the norm of the
+        equilibrated assembled matrix.
+    error_bound_relative : ndarray (V,)
+        ||D E_v D||_F / ||D Phi_v D||_2, E_v the assembly error bound.
+    P_verified : bool
+    relative_margin : float
+    """
+
+    passed: bool
+    verified: np.ndarray
+    equilibrated_max_eigenvalue: np.ndarray
+    equilibrated_relative: np.ndarray
+    error_bound_relative: np.ndarray
+    P_verified: bool
+    relative_margin: float
+    rho: float
+
+    def worst_relative(self) -> float:
+        return float(np.max(self.equilibrated_relative))
+
+
+def inverse_sqrt(P) -> np.ndarray:
+    """P^{-1/2} of a symmetric positive definite P (eigendecomposition), as a float matrix.
+
+    Used as a congruence: any nonsingular T serves, so its own rounding needs no bound.
+    """
+    P = 0.5 * (np.asarray(P, dtype=float) + np.asarray(P, dtype=float).T)
+    ev, Q = np.linalg.eigh(P)
+    if ev[0] <= 0:
+        raise ValueError("P: must be positive definite")
+    return (Q / np.sqrt(ev)) @ Q.T
+
+
+_LD = np.longdouble
+_UNIT_ROUNDOFF_LD = float(np.finfo(np.longdouble).epsneg)   # 2^-64 on x86 (80-bit extended)
+
+
+def _gamma_ld(k: int) -> float:
+    ku = k * _UNIT_ROUNDOFF_LD
+    return ku / (1.0 - ku)
+
+
+def _vertex_matrix_ld(loop: LiftedLoop, v: int, Pl, rho: float):
+    """Phi_v assembled in numpy's extended precision (same formula as :func:`vertex_matrix`)."""
+    N, nw = loop.n_states, loop.n_inputs
+    Phi = np.zeros((N + nw, N + nw), dtype=_LD)
+    for t, p in enumerate(loop.probabilities):
+        M = np.hstack([loop.A[v, t], loop.B[v, t]]).astype(_LD)
+        Phi += _LD(p) * ((M.T @ Pl) @ M)
+    W, Cz = loop.W.astype(_LD), loop.Cz.astype(_LD)
+    Phi[:N, :N] += _LD(loop.h) * ((W.T @ Pl) @ W) + Cz.T @ Cz - Pl
+    Phi[N:, N:] -= _LD(rho) * np.eye(nw, dtype=_LD)
+    return (Phi + Phi.T) / 2
+
+
+def verify_certificate(loop: LiftedLoop, P, rho: float, relative_margin: float = 1e-10,
+                       dA=None, dB=None, congruence=None,
+                       precision: str = "double") -> VerifiedCheck:
+    """Floating-point proof of (MS-BRL) at every vertex, with a margin relative to the norm.
+
+    For each vertex: assemble Phi_v (:func:`vertex_matrix`), bound its assembly error E_v
+    entrywise (:func:`assembly_error_bound`), scale by the exact power-of-two equilibrator D
+    of Phi_v, and prove -D Phi_v D - m I > 0 for every perturbation of norm ||D E_v D||_F with
+    m = relative_margin ||D Phi_v D||_2 (:func:`verified_positive_definite`). P > 0 is proven
+    the same way. Unlike :func:`check_certificate`, whose margin is relative to ||Phi_v||
+    (dominated by rho and ||P||, so an ill-conditioned P can never pass it), the margin here is
+    relative to the equilibrated matrix, where the eigensolver's backward error (about
+    n u ||D Phi_v D||) is meaningful.
+
+    Parameters
+    ----------
+    loop : LiftedLoop
+    P : ndarray (N, N)
+    rho : float
+    relative_margin : float
+    dA, dB : ndarray, optional
+        Entrywise error bounds of loop.A, loop.B (same shapes), e.g. of blended vertices.
+    congruence : ndarray (N, N) or 'P', optional
+        A state transformation T applied before the test ('P': T = P^{-1/2},
+        :func:`inverse_sqrt`, recomputable from P alone): the proof is then about
+        T-hat^T Phi_v T-hat with T-hat = diag(T, I) (its rounding bounded by
+        gamma_2n |T-hat|^T |Phi_v| |T-hat|, the assembly error by |T-hat|^T E_v |T-hat|). A
+        negative definite T-hat^T Phi_v T-hat proves T-hat nonsingular and hence Phi_v < 0
+        (Sylvester). A good T (e.g. P^{-1/2}) makes the margin meaningful where a diagonal
+        scaling cannot; the equilibration by powers of two follows as without T.
+    precision : {'double', 'extended'}
+        'extended': assemble and transform Phi_v in numpy's longdouble (64-bit significand on
+        x86) and round the result to double for the test; the error bounds then shrink by
+        about 2^11 (u = 2^-64 in place of 2^-53), plus the final rounding u_double |Phi|. About
+        0.1 s per vertex.
+
+    Returns
+    -------
+    VerifiedCheck
+    """
+    P = np.asarray(P, dtype=float)
+    if P.shape != (loop.n_states, loop.n_states) or not np.all(np.isfinite(P)):
+        raise ValueError(f"P: must be a finite {loop.n_states}x{loop.n_states} matrix")
+    if not (np.isfinite(rho) and rho > 0):
+        raise ValueError(f"rho: must be finite and > 0, got {rho}")
+    if not (np.isfinite(relative_margin) and relative_margin >= 0):
+        raise ValueError(f"relative_margin: must be finite and >= 0, got {relative_margin}")
+    P = 0.5 * (P + P.T)
+    V = loop.n_vertices
+    ok = np.zeros(V, dtype=bool)
+    lam = np.empty(V)
+    rel = np.empty(V)
+    err = np.empty(V)
+    if isinstance(congruence, str):
+        if congruence != "P":
+            raise ValueError(f"congruence: a matrix or 'P' (for P^(-1/2)), got {congruence!r}")
+        congruence = inverse_sqrt(P)
+    if congruence is not None:
+        T = np.asarray(congruence, dtype=float)
+        if T.shape != (loop.n_states, loop.n_states) or not np.all(np.isfinite(T)):
+            raise ValueError(f"congruence: must be a finite {loop.n_states}x{loop.n_states} "
+                             "matrix")
+        n = loop.n_states + loop.n_inputs
+        That = np.eye(n)
+        That[:loop.n_states, :loop.n_states] = T
+        aT = np.abs(That)
+    if precision not in ("double", "extended"):
+        raise ValueError(f"precision: 'double' or 'extended', got {precision!r}")
+    ext = precision == "extended"
+    if ext:
+        Pl = P.astype(_LD)
+        k_asm = 2 * (loop.n_states + loop.n_inputs) + len(loop.probabilities) + 8
+        if congruence is not None:
+            Tl = That.astype(_LD)
+    for v in range(V):
+        if not ext:
+            Phi = vertex_matrix(loop, v, P, rho)
+            E = assembly_error_bound(loop, v, P, rho, dA, dB)
+            if congruence is not None:
+                E = (_gamma(2 * n + 2) * aT.T @ np.abs(Phi) @ aT + aT.T @ E @ aT) * (1 + 1e-10)
+                Phi = That.T @ Phi @ That
+                Phi = 0.5 * (Phi + Phi.T)
+                E = E + _UNIT_ROUNDOFF * np.abs(Phi)          # the symmetrization
+        else:
+            Phl = _vertex_matrix_ld(loop, v, Pl, rho)
+            # the double bound's S with the extended gamma (S itself from the same terms)
+            E = assembly_error_bound(loop, v, P, rho, dA, dB) * (_gamma_ld(k_asm) / _gamma(k_asm))
+            if dA is not None:
+                # the blending terms of assembly_error_bound are not rounding of this
+                # assembly: keep them whole (recomputed without the gamma scaling)
+                E = E + (assembly_error_bound(loop, v, P, rho, dA, dB)
+                         - assembly_error_bound(loop, v, P, rho)) * (1 + 1e-6)
+            if congruence is not None:
+                aPhi = np.abs(Phl.astype(float))
+                E = (_gamma_ld(2 * n + 2) * aT.T @ aPhi @ aT + aT.T @ E @ aT) * (1 + 1e-6)
+                Phl = (Tl.T @ Phl) @ Tl
+                Phl = (Phl + Phl.T) / 2
+                E = E + 2 * _UNIT_ROUNDOFF_LD * np.abs(Phl.astype(float))
+            Phi = Phl.astype(float)
+            E = E + 1.001 * _UNIT_ROUNDOFF * np.abs(Phi)      # the rounding to double
+        d = equilibrator(Phi)
+        Ps = Phi * d[:, None] * d[None, :]
+        ev = np.linalg.eigvalsh(Ps)
+        nrm = max(abs(ev[0]), abs(ev[-1]))
+        lam[v], rel[v] = ev[-1], ev[-1] / nrm
+        eb = float(np.linalg.norm(E * d[:, None] * d[None, :]))
+        err[v] = eb / nrm
+        # the scaled matrix is passed unscaled to the prover: -Ps - m I, radius eb
+        # (verified_positive_definite rescales by powers of two near 1 only)
+        A = -Ps - relative_margin * nrm * np.eye(Ps.shape[0])
+        # + the rounding of that subtraction on the diagonal
+        eb += 2 * _UNIT_ROUNDOFF * (float(np.abs(np.diag(Ps)).max()) + relative_margin * nrm)
+        ok[v] = verified_positive_definite(0.5 * (A + A.T), eb)
+    Pok = verified_positive_definite(P, 0.0)
+    return VerifiedCheck(passed=bool(Pok and ok.all()), verified=ok,
+                         equilibrated_max_eigenvalue=lam, equilibrated_relative=rel,
+                         error_bound_relative=err, P_verified=bool(Pok),
+                         relative_margin=float(relative_margin), rho=float(rho))
+
+
+# ----------------------------------------------------------------------------- membership mismatch
+
+def relevant_premises(models: AugmentedModels) -> list:
+    """Premises q whose two operating points give different local models somewhere.
+
+    A premise on which no (A-bar_i, B-bar_i) depends (z2 here: it enters only through the
+    linear drag) needs no mismatch vertices: any grade gives the same matrices.
+    """
+    from .fuzzy import rule_table
+    rt = rule_table()
+    out = []
+    for q in range(rt.shape[1]):
+        flip = rt.copy()
+        flip[:, q] ^= 1
+        j = [int(np.flatnonzero((rt == r).all(axis=1))[0]) for r in flip]
+        if any(not (np.array_equal(models.A[i], models.A[j[i]]) and
+                    np.array_equal(models.B[i], models.B[j[i]])) for i in range(len(rt))):
+            out.append(q)
+    return out
+
+
+def mismatch_grade_vertices(delta, relevant) -> tuple:
+    """Vertices of the set of premise grades (plant g, observer g-hat) with |g_q - g-hat_q| <= delta_q.
+
+    Per premise q the pair (g_q, g-hat_q) ranges over the hexagon {(a, b) in [0, 1]^2 :
+    |a - b| <= delta_q} with vertices (0, 0), (delta, 0), (1, 1 - delta), (1, 1),
+    (1 - delta, 1), (0, delta) (a square for delta >= 1, the diagonal's two ends for
+    delta = 0). The lifted matrices are affine in the plant model and affine in the observer
+    model (:func:`blended_loop`), and a product membership is affine in each grade, so with all
+    other grades fixed they are affine in (a, b) jointly (no a b term: a enters only the plant,
+    b only the observer); hence over the product of the hexagons every flown matrix is a
+    convex combination of the matrices at the product of their vertices.
+
+    Parameters
+    ----------
+    delta : sequence of float (5,)
+        Bound on the grade mismatch per premise (order of :data:`qsec.fuzzy.PREMISE_NAMES`).
+    relevant : sequence of int
+        Premises with vertices (:func:`relevant_premises`); the others are set to 0.
+
+    Returns
+    -------
+    (plant_grades, observer_grades) : ndarrays (V, 5)
+    """
+    delta = np.asarray(delta, dtype=float)
+    if delta.shape != (5,) or not np.all(np.isfinite(delta)) or np.any(delta < 0):
+        raise ValueError(f"delta: must be 5 finite values >= 0, got {delta}")
+    per = []
+    for q in range(5):
+        if q not in relevant:
+            per.append([(0.0, 0.0)])
+            continue
+        dq = float(delta[q])
+        if dq == 0:
+            per.append([(0.0, 0.0), (1.0, 1.0)])
+        elif dq >= 1:
+            per.append([(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)])
+        else:
+            per.append([(0.0, 0.0), (dq, 0.0), (1.0, 1.0 - dq), (1.0, 1.0), (1.0 - dq, 1.0),
+                        (0.0, dq)])
+    import itertools
+    combos = list(itertools.product(*per))
+    g = np.array([[c[q][0] for q in range(5)] for c in combos])
+    gh = np.array([[c[q][1] for q in range(5)] for c in combos])
+    return g, gh
+
+
+def _product_memberships(grades) -> np.ndarray:
+    from .fuzzy import rule_table
+    rt = rule_table()
+    g = np.asarray(grades, dtype=float)
+    return np.where(rt[None] == 1, g[:, None, :], 1.0 - g[:, None, :]).prod(axis=-1)
+
+
+class BlendedLoops:
+    """Lifted loops at blended memberships: plant h(X), observer h-hat(X-hat), any mix.
+
+    The lifted matrices are affine in the plant's local model and, separately, in the
+    observer's (one step never multiplies the two): M(i, j) = F + G_i + H_j. Hence for
+    memberships h, h-hat (each summing to 1)
+    M(h, h-hat) = sum_i h_i M(i, j0) + sum_j h-hat_j M(i0, j) - M(i0, j0), assembled from
+    the 32 + 32 + 1 lifted loops of :func:`lifted_loop` (i0 = j0 = 0). Blending costs
+    rounding; :meth:`loop` returns entrywise bounds on it for :func:`verify_certificate`.
+    """
+
+    def __init__(self, setup: Setup, design: ObserverBasedDesign,
+                 models: AugmentedModels | None = None):
+        if models is None:
+            models = augmented_models(setup, attack_states=design.attack_states, rules="fuzzy")
+        self.models = models
+        n = models.n_rules
+        self.plant = lifted_loop(setup, design, models, vertices=np.arange(n),
+                                 observer_rules=np.zeros(n, dtype=int))
+        self.observer = lifted_loop(setup, design, models, vertices=np.zeros(n, dtype=int),
+                                    observer_rules=np.arange(n))
+        self.relevant = relevant_premises(models)
+
+    def loop(self, plant_grades, observer_grades, precision: str = "double") -> tuple:
+        """LiftedLoop at the given grade vertices and the entrywise bounds (dA, dB) of blending.
+
+        ``vertices`` of the returned loop is -1 (blends, not rules). With ``precision``
+        'extended' the blend is computed (and returned) in numpy's longdouble, for
+        :func:`verify_certificate` with the same precision.
+        """
+        if precision not in ("double", "extended"):
+            raise ValueError(f"precision: 'double' or 'extended', got {precision!r}")
+        dt = _LD if precision == "extended" else float
+        h = _product_memberships(np.asarray(plant_grades, dtype=dt))
+        hh = _product_memberships(np.asarray(observer_grades, dtype=dt))
+        P, O = self.plant, self.observer
+        PA, PB, OA, OB = (x.astype(dt) for x in (P.A, P.B, O.A, O.B))
+        A = (np.einsum("vi,itjk->vtjk", h, PA) + np.einsum("vi,itjk->vtjk", hh, OA)
+             - PA[0][None])
+        B = (np.einsum("vi,itjk->vtjk", h, PB) + np.einsum("vi,itjk->vtjk", hh, OB)
+             - PB[0][None])
+        h, hh = h.astype(float), hh.astype(float)
+        k = 2 * h.shape[1] + 8
+        g = _gamma(k) if precision == "double" else _gamma_ld(k)
+        dA = g * (np.einsum("vi,itjk->vtjk", h, np.abs(P.A))
+                  + np.einsum("vi,itjk->vtjk", hh, np.abs(O.A)) + np.abs(P.A[0])[None])
+        dB = g * (np.einsum("vi,itjk->vtjk", h, np.abs(P.B))
+                  + np.einsum("vi,itjk->vtjk", hh, np.abs(O.B)) + np.abs(P.B[0])[None])
+        import dataclasses
+        out = dataclasses.replace(P, A=A, B=B, vertices=-np.ones(A.shape[0], dtype=int))
+        return out, dA, dB
+
+
+def select_vertices(loop: LiftedLoop, index, other: LiftedLoop | None = None,
+                    other_index=None) -> LiftedLoop:
+    """A LiftedLoop of some vertices of ``loop`` (and, appended, some of ``other``)."""
+    import dataclasses
+    index = np.asarray(index, dtype=int)
+    A, B, verts = loop.A[index], loop.B[index], np.asarray(loop.vertices)[index]
+    if other is not None and other_index is not None and len(other_index):
+        oi = np.asarray(other_index, dtype=int)
+        A = np.concatenate([A, other.A[oi]])
+        B = np.concatenate([B, other.B[oi]])
+        verts = np.concatenate([verts, np.asarray(other.vertices)[oi]])
+    return dataclasses.replace(loop, A=A, B=B, vertices=verts)
+
+
+def active_set_common_P(loop: LiftedLoop, extra: LiftedLoop, extra_dA, extra_dB, rho: float,
+                        P0, relative_margin: float = 1e-10, max_eval: int = 1500,
+                        rounds: int = 6, add_per_round: int = 24, progress=None,
+                        S0=None, congruence="P") -> dict:
+    """One P for the vertices of ``loop`` and of ``extra`` (e.g. mismatch vertices).
+
+    The first-order search (:func:`first_order_common_P`) runs on ``loop`` plus an active set
+    of ``extra``'s vertices; after each search every vertex of ``extra`` is judged by
+    :func:`verify_certificate` and the ``add_per_round`` worst failures join the active set
+    (the search restarts from its last S). Stops when all of ``extra`` is proven, or after
+    ``rounds``, or when a search fails.
+
+    Returns
+    -------
+    dict
+        'P' (or None), 'extra_check' (VerifiedCheck of ``extra`` at the last P), 'active'
+        (indices of ``extra`` searched on), 'evaluations', 'history'.
+    """
+    active = np.zeros(0, dtype=int)
+    P, chk = None, None
+    history, n_eval = [], 0
+    for rnd in range(rounds):
+        search = select_vertices(loop, np.arange(loop.n_vertices), extra, active)
+        res = first_order_common_P(search, rho, P0, max_eval=max_eval, progress=progress, S0=S0)
+        n_eval += res["evaluations"]
+        S0 = res["S"]
+        entry = {"round": rnd, "searched_vertices": int(search.n_vertices),
+                 "max_scaled_eigenvalue": res["max_scaled_eigenvalue"],
+                 "evaluations": res["evaluations"]}
+        if res["P"] is None:
+            entry["result"] = "search failed"
+            history.append(entry)
+            P = None
+            break
+        P = res["P"]
+        chk = verify_certificate(extra, P, rho, relative_margin, extra_dA, extra_dB,
+                                 congruence=congruence)
+        bad = np.flatnonzero(~chk.verified)
+        entry.update(extra_failed=int(bad.size),
+                     extra_worst_relative=float(chk.equilibrated_relative.max()))
+        history.append(entry)
+        if progress:
+            progress(f"active set round {rnd}: {search.n_vertices} vertices searched, "
+                     f"{bad.size} of {extra.n_vertices} extra vertices not proven")
+        if bad.size == 0:
+            break
+        new = bad[np.argsort(-chk.equilibrated_relative[bad])][:add_per_round]
+        active = np.union1d(active, new)
+    return {"P": P, "extra_check": chk, "active": active.tolist(), "evaluations": n_eval,
+            "history": history}
+
+
+def verify_mismatch(blend: BlendedLoops, plant_grades, observer_grades, P, rho: float,
+                    relative_margin: float = 1e-10, chunk: int = 64) -> VerifiedCheck:
+    """:func:`verify_certificate` at blended vertices in extended precision, in chunks.
+
+    The blends, their bounds and the vertex matrices are computed in longdouble (a chunk of 64
+    vertices holds about 100 MB); the test is in the coordinates P^{-1/2}.
+    """
+    g = np.asarray(plant_grades, dtype=float)
+    gh = np.asarray(observer_grades, dtype=float)
+    parts = []
+    for a in range(0, g.shape[0], chunk):
+        loop, dA, dB = blend.loop(g[a:a + chunk], gh[a:a + chunk], precision="extended")
+        parts.append(verify_certificate(loop, P, rho, relative_margin, dA, dB, congruence="P",
+                                        precision="extended"))
+    cat = lambda name: np.concatenate([getattr(c, name) for c in parts])  # noqa: E731
+    ok = cat("verified")
+    return VerifiedCheck(passed=bool(parts[0].P_verified and ok.all()), verified=ok,
+                         equilibrated_max_eigenvalue=cat("equilibrated_max_eigenvalue"),
+                         equilibrated_relative=cat("equilibrated_relative"),
+                         error_bound_relative=cat("error_bound_relative"),
+                         P_verified=parts[0].P_verified, relative_margin=float(relative_margin),
+                         rho=float(rho))

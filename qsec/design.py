@@ -513,7 +513,9 @@ def synthesize(setup: Setup, attack_states: bool = True, grid=None, vertices=Non
 def certify_design(setup: Setup, design: ObserverBasedDesign, vertices=None,
                    target_factor: float = 1.25, max_eval: int = 3000, margin: float = 1e-9,
                    relative_margin: float = 1e-10, steps: int = 1, pairs: bool = True,
-                   n_freq: int = 120, vertex_bisection: bool = False, progress=None) -> dict:
+                   n_freq: int = 120, vertex_bisection: bool = False, mismatch=None,
+                   mismatch_rounds: int = 4, mismatch_max_eval: int = 600,
+                   progress=None) -> dict:
     """Joint analysis (step 3): lower bounds, per-vertex optimum, one common P, re-checks.
 
     1. The rules whose lifted matrices coincide are certified once (16 distinct of 32:
@@ -526,20 +528,28 @@ def certify_design(setup: Setup, design: ObserverBasedDesign, vertices=None,
        default rho_v is replaced by the mean-system bound (measured within 0.1 % of rho_v).
     4. One common P: first-order search (:func:`qsec.certify.first_order_common_P`) at
        rho = target_factor * rho_v over the distinct vertices, started from the Riccati
-       solution of the vertex-averaged loop.
-    5. Independent re-checks of that (P, rho) by eigenvalues and Cholesky, with the margin
-       max(margin, relative_margin * ||Phi_v||): at all requested rules, and (``pairs``) at
-       every ordered pair (plant rule i, observer rule j) of distinct rules, the vertices of
-       the double sum that covers plant memberships from X and observer memberships from
-       X-hat; the largest perturbation of P the certificate survives
-       (:func:`qsec.certify.perturbation_radius`).
+       solution of the vertex-averaged loop. With ``mismatch`` (a bound delta_q on the
+       difference of the premise grades of X and X-hat, per premise) the search also covers
+       the vertices of bounded plant/observer membership mismatch
+       (:func:`qsec.certify.mismatch_grade_vertices`, :class:`qsec.certify.BlendedLoops`) by
+       an active set (:func:`qsec.certify.active_set_common_P`, ``mismatch_rounds`` rounds of
+       at most ``mismatch_max_eval`` evaluations) started from the rules' solution; if that
+       fails, the rules' certificate stands and the mismatch is reported as not covered.
+    5. The judge: :func:`qsec.certify.verify_certificate` (a floating-point proof with the
+       margin ``relative_margin`` relative to the norm of each assembled matrix in the
+       coordinates P^{-1/2}) at every requested rule ('ok') and, with ``mismatch``, at every
+       mismatch vertex ('mismatch' -> 'passed'). Reported beside it: the eigenvalues in the original coordinates
+       (:func:`qsec.certify.check_certificate`, margin relative to ||Phi_v||), the check
+       (``pairs``) at every ordered pair (plant rule i, observer rule j) of distinct rules
+       (the unrestricted double sum, delta = 1), and the largest perturbation of P the
+       certificate survives (:func:`qsec.certify.perturbation_radius`).
 
     Returns
     -------
     dict
-        'ok' (a common P passed at all rules), 'P', 'rho', 'check', 'lower_bound' (rigorous,
-        mean system), 'vertexwise', 'pairs' (the double-sum check), 'perturbation', 'size',
-        timings.
+        'ok' (a common P proven at all rules and mismatch vertices), 'P', 'rho', 'check',
+        'verified', 'mismatch', 'lower_bound' (rigorous, mean system), 'vertexwise', 'pairs'
+        (the unrestricted double-sum check), 'perturbation', 'size', timings.
     """
     t0 = time.perf_counter()
     full = certify.lifted_loop(setup, design, vertices=vertices)
@@ -589,19 +599,35 @@ def certify_design(setup: Setup, design: ObserverBasedDesign, vertices=None,
     best = None
     history = []
     rho = target_factor * rho_base
+    if mismatch is not None and vertices is not None:
+        raise ValueError("mismatch: the mismatch vertices blend all rules; use vertices=None "
+                         "or mismatch=None")
+    if mismatch is not None:
+        # the vertices of bounded plant/observer membership mismatch (certify.BlendedLoops)
+        blend = certify.BlendedLoops(setup, design)
+        g, gh = certify.mismatch_grade_vertices(mismatch, blend.relevant)
+        extra, dA, dB = blend.loop(g, gh)
+        _progress(progress, f"analysis: {extra.n_vertices} membership-mismatch vertices "
+                            f"(|h-grade(X) - h-grade(X-hat)| <= {list(mismatch)})")
     for step in range(steps):
         r = certify.riccati_policy_iteration(A, B, pr, Q, rho * np.eye(loop.n_inputs), Ws)
         if not r.feasible:
             history.append({"rho": rho, "result": "averaged Riccati infeasible"})
             break
         res = certify.first_order_common_P(loop, rho, r.P, max_eval=max_eval, progress=progress)
-        entry = {"rho": rho, "max_scaled_eigenvalue": res["max_scaled_eigenvalue"],
-                 "evaluations": res["evaluations"]}
+        entry = {"rho": rho, "evaluations": res["evaluations"],
+                 "max_scaled_eigenvalue": res["max_scaled_eigenvalue"]}
         if res["P"] is not None:
-            chk = certify.check_certificate(full, res["P"], rho, margin, relative_margin)
-            entry["check_max_eigenvalue"] = float(chk.max_eigenvalues.max())
-            if chk.passed:
-                best = (rho, res["P"], chk)
+            # the judge: a floating-point proof at every rule (certify.verify_certificate);
+            # the eigenvalues in the original coordinates are reported beside it
+            vchk = certify.verify_certificate(full, res["P"], rho, relative_margin,
+                                              congruence="P", precision="extended")
+            chk = certify.check_certificate(full, res["P"], rho, margin)
+            entry.update(check_max_eigenvalue=float(chk.max_eigenvalues.max()),
+                         verified=bool(vchk.passed),
+                         worst_equilibrated_relative=vchk.worst_relative())
+            if vchk.passed:
+                best = (rho, res["P"], chk, vchk, res["S"], r.P)
         history.append(entry)
         if best is None or best[0] != rho:
             break
@@ -613,27 +639,58 @@ def certify_design(setup: Setup, design: ObserverBasedDesign, vertices=None,
                      "method": "L-BFGS on squared-hinge eigenvalue penalty, scaled by the "
                                "vertex-averaged Riccati P"}
     if best is None:
-        out.update(ok=False, reason="no common P over all vertices passed the eigenvalue "
-                                    f"re-check (tried rho = {history[0]['rho']:.5g})",
-                   seconds=time.perf_counter() - t0)
+        out.update(ok=False, reason="no common P over all rules passed the verified re-check "
+                                    f"(tried rho = {history[0]['rho']:.5g})" if history else
+                   "the averaged Riccati equation has no solution", seconds=time.perf_counter() - t0)
         return out
-    rho, P, chk = best
+    if mismatch is not None:
+        # extend the certificate to the membership-mismatch vertices: an active-set search
+        # from the rules' solution, at the same rho; without success the rules' P stays and
+        # the mismatch is reported as not covered (with the count of proven vertices)
+        t4 = time.perf_counter()
+        rho_m, P_m, _, _, S_m, P0_m = best
+        ext = certify.active_set_common_P(loop, extra, dA, dB, rho_m, P0_m, relative_margin,
+                                          max_eval=mismatch_max_eval, rounds=mismatch_rounds,
+                                          progress=progress, S0=S_m)
+        ok_ext = False
+        # the active set judged in double precision; the claim is judged in extended below
+        if ext["P"] is not None and ext["extra_check"].passed:
+            v2 = certify.verify_certificate(full, ext["P"], rho_m, relative_margin,
+                                            congruence="P", precision="extended")
+            if v2.passed:
+                ok_ext = True
+                best = (rho_m, ext["P"], certify.check_certificate(full, ext["P"], rho_m, margin),
+                        v2, None, None)
+        last = certify.verify_mismatch(blend, g, gh, best[1], rho_m, relative_margin)
+        out["mismatch"] = {
+            "delta": [float(x) for x in mismatch], "premises": list(fuzzy.PREMISE_NAMES),
+            "relevant": [fuzzy.PREMISE_NAMES[q] for q in blend.relevant],
+            "vertices": int(extra.n_vertices), "passed": bool(ok_ext and last.passed),
+            "proven_vertices": int(last.verified.sum()),
+            "worst_equilibrated_relative": last.worst_relative(),
+            "active_set": _jsonable(ext["history"]), "evaluations": int(ext["evaluations"]),
+            "seconds": time.perf_counter() - t4}
+        _progress(progress, f"analysis: mismatch vertices {'proven' if ok_ext else 'NOT proven'}"
+                            f" ({int(last.verified.sum())} of {extra.n_vertices})")
+    rho, P, chk, vchk = best[:4]
     if pairs and len(rules) > 1:
         t3 = time.perf_counter()
         ij = [(i, j) for i in rules for j in rules if i != j]
         pl = certify.lifted_loop(setup, design, vertices=[i for i, _ in ij],
                                  observer_rules=[j for _, j in ij])
-        pc = certify.check_certificate(pl, P, rho, margin, relative_margin)
-        worst = int(np.argmax(pc.max_eigenvalues))
-        out["pairs"] = {"count": len(ij), "passed": bool(pc.passed),
+        pc = certify.check_certificate(pl, P, rho, margin)
+        pv = certify.verify_certificate(pl, P, rho, relative_margin, congruence="P")
+        worst = int(np.argmax(pv.equilibrated_relative))
+        out["pairs"] = {"count": len(ij), "passed": bool(pv.passed),
+                        "proven": int(pv.verified.sum()),
                         "max_eigenvalue": float(pc.max_eigenvalues.max()),
                         "max_relative_to_norm": float(pc.relative_to_norm.max()),
-                        "failed": int(np.sum(pc.max_eigenvalues > -np.maximum(
-                            margin, 0.0))), "worst_pair": list(ij[worst]),
+                        "worst_equilibrated_relative": pv.worst_relative(),
+                        "failed": int(np.sum(~pv.verified)), "worst_pair": list(ij[worst]),
                         "seconds": time.perf_counter() - t3}
-        _progress(progress, f"analysis: double-sum pairs ({len(ij)}): "
-                            f"{'passed' if pc.passed else 'FAILED'}, max eigenvalue "
-                            f"{pc.max_eigenvalues.max():.3e}")
+        _progress(progress, f"analysis: unrestricted double sum ({len(ij)} pairs): "
+                            f"{'proven' if pv.passed else 'NOT proven'} ({int(pv.verified.sum())} "
+                            f"proven), max eigenvalue {pc.max_eigenvalues.max():.3e}")
     pert = certify.perturbation_radius(full, P, rho)
     out["perturbation"] = pert
     out.update(ok=True, P=P, rho=float(rho), check=chk,
@@ -641,6 +698,13 @@ def certify_design(setup: Setup, design: ObserverBasedDesign, vertices=None,
                max_relative_eigenvalue=float(chk.relative.max()),
                max_eigenvalue_relative_to_norm=float(chk.relative_to_norm.max()),
                min_eig_P=float(chk.min_eig_P), tightness=float(rho / lbs.max()),
+               verified={"passed": bool(vchk.passed), "relative_margin": float(relative_margin),
+                         "worst_equilibrated_relative": vchk.worst_relative(),
+                         "max_error_bound_relative": float(vchk.error_bound_relative.max()),
+                         "P_verified": bool(vchk.P_verified),
+                         "method": "Rump's floating-point Cholesky proof in the coordinates "
+                                   "T = P^(-1/2) (then exact power-of-two equilibration), "
+                                   "assembly and transformation errors bounded"},
                seconds=time.perf_counter() - t0)
     return out
 
@@ -662,12 +726,19 @@ def _result(setup, name, label, attack_states, K, L, cert, extra_info, t0):
     return DesignResult(design=design, P=cert["P"], rho=float(cert["rho"]), report=info)
 
 
-TRACKING_WEIGHTS = {"position": 6.34, "velocity": 28.4, "angle": 36.0, "rate": 5.14,
-                    "yaw": 15.8, "thrust_input": 0.0227, "torque_input": 1.5}
+TRACKING_WEIGHTS = {"position": 10.2, "velocity": 326.0, "angle": 56.8, "rate": 0.807,
+                    "yaw": 15.4, "thrust_input": 0.0811, "torque_input": 0.884}
 """LQR weights of the tracking controller K (ours; both shipped designs use the same K):
 diagonal state weights on positions, velocities, roll/pitch, angular rates and yaw, input
 weights on the thrust and the torques. Chosen, with :data:`SECURITY_OBSERVER_WEIGHTS`, by a
-screen on the *nonlinear* plant in the paper's scenario (REPRODUCTION.md, 'Design')."""
+screen on the *nonlinear* plant in the paper's scenario (REPRODUCTION.md, 'Design'); then
+re-screened alone (observer fixed, about 160 candidates, 10-30 runs each, the best 7 on 100
+runs) for the x/y tracking target, which :data:`PREVIOUS_TRACKING_WEIGHTS` missed."""
+
+PREVIOUS_TRACKING_WEIGHTS = {"position": 6.34, "velocity": 28.4, "angle": 36.0, "rate": 5.14,
+                             "yaw": 15.8, "thrust_input": 0.0227, "torque_input": 1.5}
+"""The tracking weights shipped before the re-screen (kept for the ablation table): x / y
+tracking RMS after 10 s 0.171 / 0.164 m against the target 0.15."""
 
 SECURITY_OBSERVER_WEIGHTS = {"disturbance_std": 0.00624, "thrust_increment_std": 0.657,
                              "torque_increment_std": 0.00088,
@@ -679,6 +750,19 @@ roll/pitch-torque and yaw-torque increments delta_a, of delta_s, and the measure
 std assumed on positions and on angles. Slow torque-attack estimation keeps the measurement
 noise out of the cancelled torques; the price is a large certified rho (the worst case is a
 slow torque ramp): see REPRODUCTION.md, 'Design'."""
+
+SECURITY_TARGET_FACTOR = 4.0
+"""Level of the common-P search of ``ours_security`` as a multiple of its rigorous lower bound
+(ours). At 1.25 (the conventional design's level) the search found no P in 3001 evaluations
+(42 min); at 4 it finds one in about 1400 evaluations (about 3 min on one core)."""
+
+CERTIFIED_GRADE_MISMATCH = (0.0, 0.1, 0.1, 0.1, 0.1)
+"""Bound delta_q on the plant/observer premise-grade mismatch |G_q(X) - G_q(X-hat)| that the
+certificate of ``ours_security`` covers (ours; order of :data:`qsec.fuzzy.PREMISE_NAMES`; z2
+moves no local model, so its entry is immaterial). The simulator flies the plant on h(X) and
+the observer on h(X-hat); the paper's proof takes them equal. The unrestricted double sum
+(delta = 1) cannot be certified for these gains (frozen pairs are not mean-square stable);
+the share of flown samples inside delta is measured in ``data/design/scorecard.csv``."""
 
 PREVIOUS_OBSERVER_WEIGHTS = {"disturbance_std": 0.05, "thrust_increment_std": 2.0,
                              "torque_increment_std": 0.1, "yaw_torque_increment_std": 0.1,
@@ -819,9 +903,10 @@ def security_design(setup: Setup | None = None, vertices=None, grid=None, max_ev
         label = ("ours (not the paper's): robust H-infinity filter on the augmented model "
                  "(d attack lags), LQR tracking, estimated actuator attack cancelled; "
                  "common gains certified by one common P over all rules and delay modes")
+    opts = {"target_factor": SECURITY_TARGET_FACTOR, "mismatch": CERTIFIED_GRADE_MISMATCH}
+    opts.update(certify_options or {})
     cert = certify_design(setup, _assemble(setup, True, K, L, "tmp", "tmp"),
-                          vertices=vertices, max_eval=max_eval, progress=progress,
-                          **(certify_options or {}))
+                          vertices=vertices, max_eval=max_eval, progress=progress, **opts)
     info = {"synthesis": {"theta": _jsonable(syn["theta"]), "objective": syn["objective"],
                           "table": _jsonable(syn["table"]), "design_vertices": dv,
                           "seconds": syn["seconds"]},
@@ -977,8 +1062,9 @@ def design_cli(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default="data/gains")
     ap.add_argument("--quick", action="store_true", help="small grids")
     ap.add_argument("--no-save", action="store_true")
-    ap.add_argument("--target-factor", type=float, default=1.25,
-                    help="common-P search at this multiple of the rigorous lower bound (default 1.25)")
+    ap.add_argument("--target-factor", type=float, default=None,
+                    help="common-P search at this multiple of the rigorous lower bound (default: "
+                         "SECURITY_TARGET_FACTOR for ours, 1.25 for the conventional design)")
     ap.add_argument("--max-eval", type=int, default=None,
                     help="evaluation budget of the common-P search (default 3000)")
     ap.add_argument("--tables-only", action="store_true",
@@ -1023,7 +1109,8 @@ def design_cli(argv: list[str] | None = None) -> int:
             save_design_tables(tables, setup, Path(args.out).parent / "design")
             print(f"  stored {Path(args.out).parent / 'design'}")
         return 0
-    if not (np.isfinite(args.target_factor) and args.target_factor >= 1.0):
+    if args.target_factor is not None and not (np.isfinite(args.target_factor)
+                                               and args.target_factor >= 1.0):
         print("--target-factor: must be >= 1", file=sys.stderr)
         return 2
     grid = QUICK_GRID if args.quick else None
@@ -1033,7 +1120,7 @@ def design_cli(argv: list[str] | None = None) -> int:
             print("--max-eval: must be >= 1", file=sys.stderr)
             return 2
         max_eval = args.max_eval
-    opts = {"target_factor": float(args.target_factor)}
+    opts = {} if args.target_factor is None else {"target_factor": float(args.target_factor)}
     status = 0
     todo = ("ours", "conventional") if args.which == "both" else (args.which,)
     for which in todo:

@@ -18,7 +18,7 @@ from . import fuzzy
 from .params import Setup
 from .simulate import SimulationResult
 
-__all__ = ["premise_coverage", "scenario_scorecard", "SCORECARD_TARGETS"]
+__all__ = ["premise_coverage", "grade_mismatch", "scenario_scorecard", "SCORECARD_TARGETS"]
 
 SCORECARD_TARGETS = {
     "diverged": 0,
@@ -63,6 +63,52 @@ def premise_coverage(setup: Setup, x, t, after: float = 1.0) -> dict:
         out[name] = float(inside[:, q].mean())
     out["max_abs"] = {name: float(np.abs(z[:, q]).max())
                       for q, name in enumerate(fuzzy.PREMISE_NAMES)}
+    return out
+
+
+def grade_mismatch(setup: Setup, x, xhat, t, delta=None, after=(1.0, 5.0, 10.0)) -> dict:
+    """How far the observer's memberships are from the plant's along flights.
+
+    The simulator flies the plant on h(X) and the observer (32) on h(X-hat); a certificate
+    covers this double sum only for a bounded mismatch of the premise grades
+    G_q(z) = clip((z_q - z_q^1) / (z_q^2 - z_q^1), 0, 1) (see
+    :func:`qsec.certify.mismatch_grade_vertices`). This measures |G_q(z(X)) - G_q(z(X-hat))|.
+
+    Parameters
+    ----------
+    setup : Setup
+    x : ndarray (runs, steps + 1, 12)
+    xhat : ndarray (runs, steps + 1, >= 12)
+        Observer states (the plant estimate first).
+    t : ndarray (steps + 1,)
+    delta : sequence of 5 floats, optional
+        Certified bounds per premise (order of :data:`qsec.fuzzy.PREMISE_NAMES`).
+    after : sequence of float
+        Times from which samples are counted.
+
+    Returns
+    -------
+    dict
+        Per start time ``'after_<t>s'`` with samples: 'max' per premise and, with ``delta``,
+        'within' (the share of samples whose every premise's mismatch is <= its delta).
+    """
+    pts = np.asarray(setup.fuzzy.premise_points)
+    idx = list(fuzzy.PREMISE_INDICES)
+
+    def grade(z):
+        return np.clip((z - pts[:, 0]) / (pts[:, 1] - pts[:, 0]), 0.0, 1.0)
+
+    dg = np.abs(grade(np.asarray(x)[..., idx]) - grade(np.asarray(xhat)[..., idx]))
+    out = {}
+    for a in after:
+        d = dg[:, np.asarray(t) > a].reshape(-1, len(idx))
+        d = d[np.all(np.isfinite(d), axis=1)]
+        if d.shape[0] == 0:
+            continue
+        entry = {"max": {n: float(d[:, q].max()) for q, n in enumerate(fuzzy.PREMISE_NAMES)}}
+        if delta is not None:
+            entry["within"] = float(np.all(d <= np.asarray(delta, dtype=float), axis=1).mean())
+        out[f"after_{a:g}s"] = entry
     return out
 
 

@@ -35,7 +35,8 @@ def result(small_setup):
                                   lqr_weights="standin",
                                   # margin 1e-9 absolute: this P's eigenvalues sit above
                                   # -1e-10 |Phi| (the shipped default), which is reported
-                                  certify_options={"relative_margin": 0.0})
+                                  certify_options={"relative_margin": 0.0,
+                                                   "target_factor": 1.25, "mismatch": None})
 
 
 def test_pipeline_certifies_reduced_instance(result, small_setup):
@@ -196,7 +197,8 @@ def test_architecture_lower_bound_brackets_a_filter_level():
 def test_hinf_observer_variant_certifies_reduced_instance(small_setup):
     res = design.security_design(small_setup, vertices=RULES, grid=design.QUICK_GRID,
                                  max_eval=300, observer="hinf",
-                                 certify_options={"relative_margin": 0.0})
+                                 certify_options={"relative_margin": 0.0, "target_factor": 1.25,
+                                                  "mismatch": None})
     assert res.ok and res.design.name == "ours_security_hinf"
     loop = certify.lifted_loop(small_setup, res.design, vertices=RULES)
     assert certify.check_certificate(loop, res.P, res.rho, margin=1e-9).passed

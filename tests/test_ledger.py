@@ -49,14 +49,23 @@ def test_stored_certificate_rechecks_by_eigenvalues():
             P, rho = c["P"], float(c["rho"])
         loop = certify.lifted_loop(setup, d, vertices=[0, 10, 21, 31])
         cert = d.info["certificate"]
-        chk = certify.check_certificate(loop, P, rho, margin=1e-9,
-                                        relative_margin=cert["relative_margin"])
-        assert chk.passed and chk.max_eigenvalues.max() <= -1e-9
-        assert chk.relative_to_norm.max() <= -cert["relative_margin"]
-        assert not certify.check_certificate(loop, P, 0.5 * rho, margin=1e-9).passed
+        # the judge: a floating-point proof in the coordinates P^(-1/2), margin relative to the
+        # norm of each assembled matrix
+        ver = certify.verify_certificate(loop, P, rho, cert["relative_margin"], congruence="P",
+                                         precision="extended")
+        assert ver.passed and ver.worst_relative() <= -cert["relative_margin"]
+        assert cert["verified"]["passed"]
+        assert not certify.verify_certificate(loop, P, 0.5 * rho, congruence="P").passed
+        chk = certify.check_certificate(loop, P, rho)
+        assert chk.max_eigenvalues.max() < 0
         # the double sum: plant on one corner rule, observer on the opposite one
         pairs = certify.lifted_loop(setup, d, vertices=[0, 31], observer_rules=[31, 0])
-        assert certify.check_certificate(pairs, P, rho, margin=1e-9).passed == cert["pairs"]["passed"]
+        if cert["pairs"]["passed"]:
+            assert certify.verify_certificate(pairs, P, rho, congruence="P").passed
+        else:       # the stored worst pair is not proven
+            ij = cert["pairs"]["worst_pair"]
+            worst = certify.lifted_loop(setup, d, vertices=[ij[0]], observer_rules=[ij[1]])
+            assert not certify.verify_certificate(worst, P, rho, congruence="P").passed
         checked += 1
     assert checked >= 1
 
