@@ -144,7 +144,7 @@ def design_tables(setup: Setup, runs: int = 100, seed: int = 0, data_dir="data",
         flown = approximation_errors_along(res.x[~res.diverged], setup).measured
         ok = ~res.diverged
         gm = grade_mismatch(setup, res.x[ok], res.xhat[ok], res.t,
-                            delta=design.CERTIFIED_GRADE_MISMATCH)
+                            delta=design.CHECKED_GRADE_MISMATCH)
         row = {"design": name, **sc, **{f"coverage_{k}": v for k, v in cov.items() if k not in
                                        ("all", "max_abs")},
                "eps1_box": box[0], "eps2_box": box[1], "eps1_flown": flown[0], "eps2_flown": flown[1],
@@ -266,13 +266,14 @@ def design_markdown(setup: Setup, data_dir="data") -> str:
         key = f"grade_mismatch_within_after_{after}"
         if key in sc.columns:
             lines.append(f"| samples after {after[:-1]} s with plant/observer grade mismatch within the "
-                         f"certified δ = {list(design.CERTIFIED_GRADE_MISMATCH)} | — | "
+                         f"checked δ = {list(design.CHECKED_GRADE_MISMATCH)} | — | "
                          f"{ledger_number(sc.loc['ours_security', key])} | "
                          f"{ledger_number(sc.loc['conventional', key])} | — |")
     lines.append("")
     lines.append("| design | certified ρ (one P) | rigorous lower bound (mean system) | ρ / bound | "
-                 "paper | proof: worst λ_max / ‖Φ‖, equilibrated (error bound) | membership mismatch "
-                 "covered | unrestricted double sum (δ = 1) | max eigenvalue / ‖Φ‖, original "
+                 "paper | proof at the 32 rules: worst λ_max / ‖Φ‖ in P^(-1/2) coordinates "
+                 "(error bound) | membership mismatch covered | unrestricted double sum "
+                 "(δ = 1) | max eigenvalue / ‖Φ‖, original "
                  "coordinates | survives ‖ΔP‖ / ‖P‖ ≤ |")
     lines.append("|---|---|---|---|---|---|---|---|---|---|")
     for name in ("ours_security", "conventional"):
@@ -286,7 +287,7 @@ def design_markdown(setup: Setup, data_dir="data") -> str:
                          "— | — | — |")
             continue
         pairs = c.get("pairs", {})
-        ptxt = (f"{pairs['count']} pairs: {'passed' if pairs['passed'] else 'FAILED'} "
+        ptxt = (f"{pairs.get('proven', '?')} of {pairs['count']} pairs proven "
                 f"(max eigenvalue {ledger_number(pairs['max_eigenvalue'])})" if pairs else "—")
         pert = c.get("perturbation", {})
         ver = c.get("verified", {})
@@ -294,13 +295,14 @@ def design_markdown(setup: Setup, data_dir="data") -> str:
                 f"{ledger_number(ver.get('worst_equilibrated_relative', float('nan')))} "
                 f"({ledger_number(ver.get('max_error_bound_relative', float('nan')))})" if ver else "—")
         mm = c.get("mismatch")
-        mtxt = (f"δ = {mm['delta']}: {mm['vertices']} vertices, "
-                f"{'proven' if mm['passed'] else 'NOT proven'}" if mm else "none (plant and "
-                "observer on the same rule only)")
+        mtxt = (f"δ = {mm['delta'][1:]} (φ, φ̇, θ, θ̇): {'covered' if mm['passed'] else '**not covered**'}"
+                f", {mm['proven_vertices']} of {mm['vertices']} vertices proven" if mm else
+                "not checked (plant and observer on the same rule only)")
         lines.append(f"| `{name}` | {ledger_number(c['rho'])} | {ledger_number(c['lower_bound'])} | "
                      f"{c['rho'] / c['lower_bound']:.3f} | 10 | {vtxt} | {mtxt} | {ptxt} | "
                      f"{ledger_number(c.get('max_eigenvalue_relative_to_norm', float('nan')))} | "
-                     f"{ledger_number(pert.get('relative', float('nan')))} |")
+                     f"{ledger_number(pert.get('relative', float('nan')))} normwise; "
+                     f"−r P ⪯ ΔP ⪯ r P for r = {ledger_number(pert.get('relative_to_P', float('nan')))} |")
     fz = tables["frozen_stability"]
     lines.append("")
     for name, grp in fz.groupby("design", sort=False):

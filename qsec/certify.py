@@ -89,9 +89,10 @@ __all__ = ["delay_modes", "LiftedLoop", "lifted_loop", "simulate_lifted", "simul
            "vertex_matrix", "check_certificate", "CertificateCheck", "stochastic_lyapunov",
            "riccati_policy_iteration", "vertex_optimum", "mean_system_hinf", "common_certificate",
            "CommonCertificate", "INPUT_NAMES_SECURITY", "INPUT_NAMES_CONVENTIONAL",
-           "SecondMomentOperator", "perturbation_radius", "distinct_rules", "equilibrator",
+           "SecondMomentOperator", "perturbation_radius", "relative_perturbation_radius",
+           "distinct_rules", "equilibrator",
            "verified_positive_definite", "assembly_error_bound", "VerifiedCheck",
-           "verify_certificate", "verify_mismatch", "inverse_sqrt", "relevant_premises", "mismatch_grade_vertices",
+           "verify_certificate", "verify_blends", "inverse_sqrt", "relevant_premises", "mismatch_grade_vertices",
            "BlendedLoops", "select_vertices", "active_set_common_P"]
 
 INPUT_NAMES_SECURITY = (tuple(f"v{i}" for i in range(12)) + tuple(f"n{i}" for i in range(6))
@@ -650,6 +651,47 @@ def perturbation_radius(loop: LiftedLoop, P, rho: float) -> dict:
             best, why = float(r), f"vertex {v}"
     return {"radius": best, "relative": best / float(eP[-1]), "limited_by": why,
             "cond_P": float(eP[-1] / eP[0]) if eP[0] > 0 else float("inf")}
+
+
+def relative_perturbation_radius(loop: LiftedLoop, P, rho: float) -> dict:
+    """Largest perturbation of P, relative to P itself, that the certificate survives.
+
+    In the coordinates xi = P^{-1/2} xi~, w = sqrt(rho) w~ the certificate is P~ = I and
+    Phi~_v(I + D) = Phi~_v(I) + L~_v(D) with ||L~_v(D)|| <= c_v ||D||,
+    c_v = sum_t p_t ||P^{1/2} [A_t T, B_t / sqrt(rho)]||^2 + h ||P^{1/2} W T||^2 + 1. Every
+    symmetric Delta-P with -r P <= Delta-P <= r P keeps every Phi_v negative definite for
+    r = min(1, min_v (-lambda_max(Phi~_v) - e_v) / c_v), with e_v = 2 (N + nw) u ||Phi~_v||
+    allowing for the rounding of the assembly and the eigensolver (an estimate, not a proof:
+    the proof of the certificate itself is :func:`verify_certificate`). The normwise radius in
+    the original coordinates, :func:`perturbation_radius`, is tiny when P is ill-conditioned.
+
+    Returns
+    -------
+    dict
+        'relative_to_P' (r), 'limited_by'.
+    """
+    P = 0.5 * (np.asarray(P, dtype=float) + np.asarray(P, dtype=float).T)
+    ev, Q = np.linalg.eigh(P)
+    if ev[0] <= 0:
+        raise ValueError("P: must be positive definite")
+    R = (Q * np.sqrt(ev)) @ Q.T
+    T = (Q / np.sqrt(ev)) @ Q.T
+    N, nw = loop.n_states, loop.n_inputs
+    D = np.eye(N + nw)
+    D[:N, :N] = T
+    D[N:, N:] /= np.sqrt(rho)
+    wn = loop.h * np.linalg.norm(R @ loop.W @ T, 2) ** 2
+    best, why = 1.0, "P > 0"
+    for v in range(loop.n_vertices):
+        Phi = D.T @ vertex_matrix(loop, v, P, rho) @ D
+        lam = np.linalg.eigvalsh(0.5 * (Phi + Phi.T))
+        e = 2 * (N + nw) * _UNIT_ROUNDOFF * max(abs(lam[0]), abs(lam[-1]))
+        c = sum(p * np.linalg.norm(R @ np.hstack([loop.A[v, t] @ T, loop.B[v, t] / np.sqrt(rho)]),
+                                   2) ** 2 for t, p in enumerate(loop.probabilities)) + wn + 1.0
+        r = max(-lam[-1] - e, 0.0) / c
+        if r < best:
+            best, why = float(r), f"vertex {v}"
+    return {"relative_to_P": best, "limited_by": why}
 
 
 def distinct_rules(loop: LiftedLoop) -> tuple:
@@ -1704,29 +1746,37 @@ def select_vertices(loop: LiftedLoop, index, other: LiftedLoop | None = None,
     return dataclasses.replace(loop, A=A, B=B, vertices=verts)
 
 
-def active_set_common_P(loop: LiftedLoop, extra: LiftedLoop, extra_dA, extra_dB, rho: float,
-                        P0, relative_margin: float = 1e-10, max_eval: int = 1500,
+def active_set_common_P(loop: LiftedLoop, blend: "BlendedLoops", plant_grades, observer_grades,
+                        rho: float, P0, relative_margin: float = 1e-10, max_eval: int = 1500,
                         rounds: int = 6, add_per_round: int = 24, progress=None,
-                        S0=None, congruence="P") -> dict:
-    """One P for the vertices of ``loop`` and of ``extra`` (e.g. mismatch vertices).
+                        S0=None) -> dict:
+    """One P for the vertices of ``loop`` and the blended (mismatch) vertices of ``blend``.
 
     The first-order search (:func:`first_order_common_P`) runs on ``loop`` plus an active set
-    of ``extra``'s vertices; after each search every vertex of ``extra`` is judged by
-    :func:`verify_certificate` and the ``add_per_round`` worst failures join the active set
-    (the search restarts from its last S). Stops when all of ``extra`` is proven, or after
+    of the blended vertices; after each search every blended vertex is judged by
+    :func:`verify_certificate` (double precision, coordinates P^{-1/2}, in chunks so that the
+    blends are never all in memory) and the ``add_per_round`` worst failures join the active set
+    (the search restarts from its last S). Stops when every blended vertex is proven, after
     ``rounds``, or when a search fails.
 
     Returns
     -------
     dict
-        'P' (or None), 'extra_check' (VerifiedCheck of ``extra`` at the last P), 'active'
-        (indices of ``extra`` searched on), 'evaluations', 'history'.
+        'P' (or None), 'extra_check' (VerifiedCheck of the blended vertices at the last P),
+        'active' (their indices searched on), 'evaluations', 'history'.
     """
+    g = np.asarray(plant_grades, dtype=float)
+    gh = np.asarray(observer_grades, dtype=float)
     active = np.zeros(0, dtype=int)
     P, chk = None, None
     history, n_eval = [], 0
     for rnd in range(rounds):
-        search = select_vertices(loop, np.arange(loop.n_vertices), extra, active)
+        if active.size:
+            extra, _, _ = blend.loop(g[active], gh[active])
+            search = select_vertices(loop, np.arange(loop.n_vertices), extra,
+                                     np.arange(extra.n_vertices))
+        else:
+            search = loop
         res = first_order_common_P(search, rho, P0, max_eval=max_eval, progress=progress, S0=S0)
         n_eval += res["evaluations"]
         S0 = res["S"]
@@ -1739,15 +1789,14 @@ def active_set_common_P(loop: LiftedLoop, extra: LiftedLoop, extra_dA, extra_dB,
             P = None
             break
         P = res["P"]
-        chk = verify_certificate(extra, P, rho, relative_margin, extra_dA, extra_dB,
-                                 congruence=congruence)
+        chk = verify_blends(blend, g, gh, P, rho, relative_margin, precision="double")
         bad = np.flatnonzero(~chk.verified)
         entry.update(extra_failed=int(bad.size),
                      extra_worst_relative=float(chk.equilibrated_relative.max()))
         history.append(entry)
         if progress:
             progress(f"active set round {rnd}: {search.n_vertices} vertices searched, "
-                     f"{bad.size} of {extra.n_vertices} extra vertices not proven")
+                     f"{bad.size} of {g.shape[0]} mismatch vertices not proven")
         if bad.size == 0:
             break
         new = bad[np.argsort(-chk.equilibrated_relative[bad])][:add_per_round]
@@ -1756,21 +1805,26 @@ def active_set_common_P(loop: LiftedLoop, extra: LiftedLoop, extra_dA, extra_dB,
             "history": history}
 
 
-def verify_mismatch(blend: BlendedLoops, plant_grades, observer_grades, P, rho: float,
-                    relative_margin: float = 1e-10, chunk: int = 64) -> VerifiedCheck:
-    """:func:`verify_certificate` at blended vertices in extended precision, in chunks.
+def verify_blends(blend: "BlendedLoops", plant_grades, observer_grades, P, rho: float,
+                  relative_margin: float = 1e-10, chunk: int = 64,
+                  precision: str = "extended") -> VerifiedCheck:
+    """:func:`verify_certificate` at blended vertices (coordinates P^{-1/2}), in chunks.
 
-    The blends, their bounds and the vertex matrices are computed in longdouble (a chunk of 64
-    vertices holds about 100 MB); the test is in the coordinates P^{-1/2}.
+    With ``precision`` 'extended' the blends, their bounds and the vertex matrices are
+    computed in longdouble (about 0.1 s per vertex); 'double' is about 10 times faster and its
+    error bounds about 2^11 times larger. A chunk of 64 vertices holds about 100 MB.
     """
     g = np.asarray(plant_grades, dtype=float)
     gh = np.asarray(observer_grades, dtype=float)
     parts = []
     for a in range(0, g.shape[0], chunk):
-        loop, dA, dB = blend.loop(g[a:a + chunk], gh[a:a + chunk], precision="extended")
+        loop, dA, dB = blend.loop(g[a:a + chunk], gh[a:a + chunk], precision=precision)
         parts.append(verify_certificate(loop, P, rho, relative_margin, dA, dB, congruence="P",
-                                        precision="extended"))
-    cat = lambda name: np.concatenate([getattr(c, name) for c in parts])  # noqa: E731
+                                        precision=precision))
+
+    def cat(name):
+        return np.concatenate([getattr(c, name) for c in parts])
+
     ok = cat("verified")
     return VerifiedCheck(passed=bool(parts[0].P_verified and ok.all()), verified=ok,
                          equilibrated_max_eigenvalue=cat("equilibrated_max_eigenvalue"),

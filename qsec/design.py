@@ -1,5 +1,5 @@
 """Our designs (not the paper's): security observer-based tracking, and the conventional
-baseline of the paper's [43], with certificates checked by eigenvalues.
+baseline of the paper's [43], with certificates proven in floating point.
 
 Theorem 3 as printed cannot be satisfied (FINDINGS.md / REPRODUCTION.md), so this module keeps
 the paper's architecture and replaces its LMIs by a two-step synthesis followed by a joint
@@ -36,8 +36,11 @@ robust form.
 Analysis (:func:`certify_design`)
 ---------------------------------
 Rigorous mean-system bound at the distinct rules, one common P (first-order search at
-1.25 x that bound; the per-rule Riccati bisection is optional), independent eigenvalue re-check
-at all rules and at every plant/observer rule pair.
+:data:`SECURITY_TARGET_FACTOR` / :data:`CONVENTIONAL_TARGET_FACTOR` x that bound; the per-rule
+Riccati bisection is optional), a floating-point proof of the certificate at all rules
+(:func:`qsec.certify.verify_certificate`), and checks at the membership-mismatch vertices
+(:data:`CHECKED_GRADE_MISMATCH`) and at every plant/observer rule pair, reported whether or not
+they pass.
 A failed step gives a :class:`DesignFailure` (gains kept as 'uncertified' for diagnosis), never a
 design marked certified.
 
@@ -514,7 +517,7 @@ def certify_design(setup: Setup, design: ObserverBasedDesign, vertices=None,
                    target_factor: float = 1.25, max_eval: int = 3000, margin: float = 1e-9,
                    relative_margin: float = 1e-10, steps: int = 1, pairs: bool = True,
                    n_freq: int = 120, vertex_bisection: bool = False, mismatch=None,
-                   mismatch_rounds: int = 4, mismatch_max_eval: int = 600,
+                   mismatch_rounds: int = 1, mismatch_max_eval: int = 600,
                    progress=None) -> dict:
     """Joint analysis (step 3): lower bounds, per-vertex optimum, one common P, re-checks.
 
@@ -535,6 +538,9 @@ def certify_design(setup: Setup, design: ObserverBasedDesign, vertices=None,
        an active set (:func:`qsec.certify.active_set_common_P`, ``mismatch_rounds`` rounds of
        at most ``mismatch_max_eval`` evaluations) started from the rules' solution; if that
        fails, the rules' certificate stands and the mismatch is reported as not covered.
+       ``mismatch_rounds=1`` (default) only checks the rules' P at the mismatch vertices:
+       further rounds cost minutes each and, for ``ours_security`` at delta = 0.02, failed in
+       round 2 (64 vertices, 600 evaluations; REPRODUCTION.md, 'Design').
     5. The judge: :func:`qsec.certify.verify_certificate` (a floating-point proof with the
        margin ``relative_margin`` relative to the norm of each assembled matrix in the
        coordinates P^{-1/2}) at every requested rule ('ok') and, with ``mismatch``, at every
@@ -606,8 +612,7 @@ def certify_design(setup: Setup, design: ObserverBasedDesign, vertices=None,
         # the vertices of bounded plant/observer membership mismatch (certify.BlendedLoops)
         blend = certify.BlendedLoops(setup, design)
         g, gh = certify.mismatch_grade_vertices(mismatch, blend.relevant)
-        extra, dA, dB = blend.loop(g, gh)
-        _progress(progress, f"analysis: {extra.n_vertices} membership-mismatch vertices "
+        _progress(progress, f"analysis: {g.shape[0]} membership-mismatch vertices "
                             f"(|h-grade(X) - h-grade(X-hat)| <= {list(mismatch)})")
     for step in range(steps):
         r = certify.riccati_policy_iteration(A, B, pr, Q, rho * np.eye(loop.n_inputs), Ws)
@@ -649,7 +654,7 @@ def certify_design(setup: Setup, design: ObserverBasedDesign, vertices=None,
         # the mismatch is reported as not covered (with the count of proven vertices)
         t4 = time.perf_counter()
         rho_m, P_m, _, _, S_m, P0_m = best
-        ext = certify.active_set_common_P(loop, extra, dA, dB, rho_m, P0_m, relative_margin,
+        ext = certify.active_set_common_P(loop, blend, g, gh, rho_m, P0_m, relative_margin,
                                           max_eval=mismatch_max_eval, rounds=mismatch_rounds,
                                           progress=progress, S0=S_m)
         ok_ext = False
@@ -661,17 +666,20 @@ def certify_design(setup: Setup, design: ObserverBasedDesign, vertices=None,
                 ok_ext = True
                 best = (rho_m, ext["P"], certify.check_certificate(full, ext["P"], rho_m, margin),
                         v2, None, None)
-        last = certify.verify_mismatch(blend, g, gh, best[1], rho_m, relative_margin)
+        # the claim is judged in extended precision; a failure is reported from the
+        # active set's double-precision check (the counts differ only in rounding bounds)
+        last = (certify.verify_blends(blend, g, gh, best[1], rho_m, relative_margin)
+                if ok_ext else ext["extra_check"])
         out["mismatch"] = {
             "delta": [float(x) for x in mismatch], "premises": list(fuzzy.PREMISE_NAMES),
             "relevant": [fuzzy.PREMISE_NAMES[q] for q in blend.relevant],
-            "vertices": int(extra.n_vertices), "passed": bool(ok_ext and last.passed),
+            "vertices": int(g.shape[0]), "passed": bool(ok_ext and last.passed),
             "proven_vertices": int(last.verified.sum()),
             "worst_equilibrated_relative": last.worst_relative(),
             "active_set": _jsonable(ext["history"]), "evaluations": int(ext["evaluations"]),
             "seconds": time.perf_counter() - t4}
         _progress(progress, f"analysis: mismatch vertices {'proven' if ok_ext else 'NOT proven'}"
-                            f" ({int(last.verified.sum())} of {extra.n_vertices})")
+                            f" ({int(last.verified.sum())} of {g.shape[0]})")
     rho, P, chk, vchk = best[:4]
     if pairs and len(rules) > 1:
         t3 = time.perf_counter()
@@ -692,6 +700,7 @@ def certify_design(setup: Setup, design: ObserverBasedDesign, vertices=None,
                             f"{'proven' if pv.passed else 'NOT proven'} ({int(pv.verified.sum())} "
                             f"proven), max eigenvalue {pc.max_eigenvalues.max():.3e}")
     pert = certify.perturbation_radius(full, P, rho)
+    pert.update(certify.relative_perturbation_radius(full, P, rho))
     out["perturbation"] = pert
     out.update(ok=True, P=P, rho=float(rho), check=chk,
                max_eigenvalue=float(chk.max_eigenvalues.max()),
@@ -751,18 +760,24 @@ std assumed on positions and on angles. Slow torque-attack estimation keeps the 
 noise out of the cancelled torques; the price is a large certified rho (the worst case is a
 slow torque ramp): see REPRODUCTION.md, 'Design'."""
 
+CONVENTIONAL_TARGET_FACTOR = 2.0
+"""Level of the common-P search of ``conventional`` as a multiple of its rigorous lower bound
+(ours). With the re-screened tracking gain, 1.25 stopped at a max scaled eigenvalue of +1.7e-6
+after 3001 evaluations (130 s)."""
+
 SECURITY_TARGET_FACTOR = 4.0
 """Level of the common-P search of ``ours_security`` as a multiple of its rigorous lower bound
 (ours). At 1.25 (the conventional design's level) the search found no P in 3001 evaluations
 (42 min); at 4 it finds one in about 1400 evaluations (about 3 min on one core)."""
 
-CERTIFIED_GRADE_MISMATCH = (0.0, 0.1, 0.1, 0.1, 0.1)
-"""Bound delta_q on the plant/observer premise-grade mismatch |G_q(X) - G_q(X-hat)| that the
-certificate of ``ours_security`` covers (ours; order of :data:`qsec.fuzzy.PREMISE_NAMES`; z2
-moves no local model, so its entry is immaterial). The simulator flies the plant on h(X) and
-the observer on h(X-hat); the paper's proof takes them equal. The unrestricted double sum
-(delta = 1) cannot be certified for these gains (frozen pairs are not mean-square stable);
-the share of flown samples inside delta is measured in ``data/design/scorecard.csv``."""
+CHECKED_GRADE_MISMATCH = (1.0, 0.1, 0.1, 0.1, 0.1)
+"""Bound delta_q on the plant/observer premise-grade mismatch |G_q(X) - G_q(X-hat)| at which
+the certificate of ``ours_security`` is checked (ours; order of
+:data:`qsec.fuzzy.PREMISE_NAMES`; z2 moves no local model, so any mismatch of it is immaterial:
+1.0). The simulator flies the plant on h(X) and the observer on h(X-hat); the paper's proof
+takes them equal. 0.1 contains every flown sample after 10 s (100 runs; the share is stored in
+``data/design/scorecard.csv``). The unrestricted double sum (delta = 1) cannot be certified for
+these gains: some frozen plant/observer pairs are not mean-square stable."""
 
 PREVIOUS_OBSERVER_WEIGHTS = {"disturbance_std": 0.05, "thrust_increment_std": 2.0,
                              "torque_increment_std": 0.1, "yaw_torque_increment_std": 0.1,
@@ -890,7 +905,8 @@ def security_design(setup: Setup | None = None, vertices=None, grid=None, max_ev
         name = name or "ours_security"
         label = ("ours (not the paper's): Kalman observer on the augmented model (d attack lags),"
                  " LQR tracking, estimated actuator attack cancelled; common gains certified by"
-                 " one common P over all rules, plant/observer rule pairs and delay modes")
+                 " one common P over all rules and delay modes (plant and observer on the same"
+                 " rule; membership mismatch checked, see the certificate report)")
     else:
         _progress(progress, "synthesis: H-infinity filter x LQR grid (security, attack states)")
         syn = synthesize(setup, True, grid=grid, vertices=dv, progress=progress)
@@ -903,7 +919,7 @@ def security_design(setup: Setup | None = None, vertices=None, grid=None, max_ev
         label = ("ours (not the paper's): robust H-infinity filter on the augmented model "
                  "(d attack lags), LQR tracking, estimated actuator attack cancelled; "
                  "common gains certified by one common P over all rules and delay modes")
-    opts = {"target_factor": SECURITY_TARGET_FACTOR, "mismatch": CERTIFIED_GRADE_MISMATCH}
+    opts = {"target_factor": SECURITY_TARGET_FACTOR, "mismatch": CHECKED_GRADE_MISMATCH}
     opts.update(certify_options or {})
     cert = certify_design(setup, _assemble(setup, True, K, L, "tmp", "tmp"),
                           vertices=vertices, max_eval=max_eval, progress=progress, **opts)
@@ -919,7 +935,7 @@ def security_design(setup: Setup | None = None, vertices=None, grid=None, max_ev
 
 def conventional_design(setup: Setup | None = None, vertices=None, level_factor: float = 1.5,
                         max_eval: int = 3000, progress=None, observer: str = "kalman",
-                        disturbance_std: float = 0.05, lqr_weights=None):
+                        disturbance_std: float = 0.05, lqr_weights=None, certify_options=None):
     """The conventional baseline ([43]): observer without attack states, delays ignored.
 
     Synthesis on the delay-free 12-state plant, no cancellation (K1 = 0), the same LQR gain as
@@ -933,7 +949,9 @@ def conventional_design(setup: Setup | None = None, vertices=None, level_factor:
       not the default.
 
     Certified afterwards, for the loop *with* delays, against w = [v, n, f_a, f_s, r] (the
-    attacks' own energy: against delta_a, delta_s no finite bound exists for this loop).
+    attacks' own energy: against delta_a, delta_s no finite bound exists for this loop), by
+    :func:`certify_design` with ``certify_options`` (default: ``target_factor`` =
+    :data:`CONVENTIONAL_TARGET_FACTOR`).
 
     Returns
     -------
@@ -967,8 +985,10 @@ def conventional_design(setup: Setup | None = None, vertices=None, level_factor:
                "delays_in_design": False}
         label = ("conventional baseline after [43] (ours): H-infinity filter without attack "
                  "states, LQR tracking, no cancellation, designed without delays")
+    opts = {"target_factor": CONVENTIONAL_TARGET_FACTOR}
+    opts.update(certify_options or {})
     cert = certify_design(setup, _assemble(setup, False, K, L, "tmp", "tmp"),
-                          vertices=vertices, max_eval=max_eval, progress=progress)
+                          vertices=vertices, max_eval=max_eval, progress=progress, **opts)
     info = {"synthesis": syn,
             "certified_signals": "w = [v, n, f_a, f_s, r] (attacks as disturbances); z = "
                                  "[Q1^1/2 (X - Xhat), Q2^1/2 (X - X_r)]; mean-square, with delays"}
@@ -1018,6 +1038,10 @@ def save_result(result, setup: Setup, out_dir="data/gains") -> Path:
                                                   "setup_hash": setup.hash(),
                                                   "report": result.report}), indent=2) + "\n")
             return path
+        # a certificate of earlier gains must not stay beside gains it does not certify
+        stale = out_dir / f"{design.name}_certificate.npz"
+        if stale.exists():
+            stale.unlink()
         cert = result.report.get("certificate", {})
         extra = {"solver": _SOLVER_TEXT, "rho": None, "certificate_status": "failed",
                  "failure": {"stage": result.stage, "reason": result.reason},
@@ -1133,9 +1157,15 @@ def design_cli(argv: list[str] | None = None) -> int:
                                       observer=args.observer)
         if res.ok:
             c = res.report["certificate"]
+            v = c["verified"]
+            mm = c.get("mismatch")
             print(f"{res.design.name}: certified rho = {res.rho:.5g} (lower bound "
-                  f"{c['lower_bound']:.5g}, ratio {c['tightness']:.3f}), max eigenvalue "
-                  f"{c['max_eigenvalue']:.3e} <= -margin {c['margin']:.1e}")
+                  f"{c['lower_bound']:.5g}, ratio {c['tightness']:.3f}); proven at every rule, "
+                  f"worst lambda_max / norm {v['worst_equilibrated_relative']:.2e} in P^(-1/2) "
+                  f"coordinates (error bound {v['max_error_bound_relative']:.1e})"
+                  + ("" if mm is None else f"; membership mismatch {mm['delta']}: "
+                     f"{'covered' if mm['passed'] else 'NOT covered'} ({mm['proven_vertices']} "
+                     f"of {mm['vertices']} vertices proven)"))
         else:
             print(f"{res.name}: FAILED at {res.stage}: {res.reason}")
             status = 1

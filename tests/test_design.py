@@ -157,6 +157,21 @@ def test_saved_design_roundtrip(result, small_setup, tmp_path):
     assert path.exists()
 
 
+def test_uncertified_result_removes_a_stale_certificate(result, small_setup, tmp_path):
+    # gains stored as uncertified must not keep the P of earlier, certified gains beside them
+    design.save_result(result, small_setup, tmp_path)
+    stale = tmp_path / f"{result.design.name}_certificate.npz"
+    assert stale.exists()
+    failed = design.DesignFailure(name=result.design.name, stage="certificate", reason="test",
+                                  gains={"design": design._assemble(
+                                      small_setup, True, result.design.K2[0][:, :12],
+                                      result.design.L[0], result.design.name, "test")},
+                                  report={})
+    design.save_result(failed, small_setup, tmp_path)
+    assert not stale.exists()
+    assert load_design(tmp_path / result.design.name, small_setup).status == "uncertified"
+
+
 def test_hinf_filter_level_is_achieved():
     setup = paper_setup()
     m, Ac, Bc, U, V, sigma, G, D, Cz = design._filter_data(setup, True)

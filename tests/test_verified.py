@@ -154,3 +154,22 @@ def test_design_tables_run_and_round_trip(tmp_path):
     ablation.save_design_tables(tables, setup, tmp_path)
     back = ablation.load_design_tables(setup, tmp_path)
     assert list(back["scorecard"].columns) == list(sc.reset_index().columns)
+
+
+def test_verify_blends_agrees_with_the_rules_it_blends(conventional):
+    # at zero mismatch the blended vertices are the rules themselves: the chunked,
+    # extended-precision check of the blends and the plain check of the rules agree, and a
+    # mismatch the conventional P was not built for is not proven (stored: 240 pairs fail)
+    setup, d, P, rho = conventional
+    bl = certify.BlendedLoops(setup, d)
+    g, gh = certify.mismatch_grade_vertices([0.0] * 5, bl.relevant)
+    assert g.shape == (16, 5)
+    vb = certify.verify_blends(bl, g, gh, P, rho, chunk=5)
+    rt = fuzzy.rule_table()
+    rules = [int(np.flatnonzero((rt == r).all(axis=1))[0]) for r in g.astype(int)]
+    vr = certify.verify_certificate(certify.lifted_loop(setup, d, vertices=rules), P, rho,
+                                    congruence="P", precision="extended")
+    assert vb.passed and vr.passed
+    np.testing.assert_allclose(vb.equilibrated_relative, vr.equilibrated_relative, rtol=1e-6)
+    g1, gh1 = certify.mismatch_grade_vertices([1.0] * 5, bl.relevant)
+    assert not certify.verify_blends(bl, g1[:40], gh1[:40], P, rho, precision="double").passed
