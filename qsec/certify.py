@@ -1433,7 +1433,8 @@ class VerifiedCheck:
         The same divided by ||D Phi_v D||_2: the margin relative to the norm of the
         equilibrated assembled matrix.
     error_bound_relative : ndarray (V,)
-        ||D E_v D||_F / ||D Phi_v D||_2, E_v the assembly error bound.
+        ||D E_v D||_F / ||D Phi_v D||_2, E_v the assembly error bound; NaN where the computed
+        eigenvalue already exceeds the margin (no proof possible, bound not computed).
     P_verified : bool
     relative_margin : float
     """
@@ -1561,15 +1562,34 @@ def verify_certificate(loop: LiftedLoop, P, rho: float, relative_margin: float =
             Tl = That.astype(_LD)
     for v in range(V):
         if not ext:
-            Phi = vertex_matrix(loop, v, P, rho)
+            Phi0 = vertex_matrix(loop, v, P, rho)
+            Phi = Phi0
+            if congruence is not None:
+                Phi = That.T @ Phi0 @ That
+                Phi = 0.5 * (Phi + Phi.T)
+        else:
+            Phl0 = _vertex_matrix_ld(loop, v, Pl, rho)
+            Phl = Phl0
+            if congruence is not None:
+                Phl = (Tl.T @ Phl0) @ Tl
+                Phl = (Phl + Phl.T) / 2
+            Phi = Phl.astype(float)
+        d = equilibrator(Phi)
+        Ps = Phi * d[:, None] * d[None, :]
+        ev = np.linalg.eigvalsh(Ps)
+        nrm = max(abs(ev[0]), abs(ev[-1]))
+        lam[v], rel[v] = ev[-1], ev[-1] / nrm
+        if ev[-1] >= -relative_margin * nrm:
+            # a computed eigenvalue above the required margin: no proof can succeed, so the
+            # error bound is not computed (reported as NaN)
+            err[v] = np.nan
+            continue
+        if not ext:
             E = assembly_error_bound(loop, v, P, rho, dA, dB)
             if congruence is not None:
-                E = (_gamma(2 * n + 2) * aT.T @ np.abs(Phi) @ aT + aT.T @ E @ aT) * (1 + 1e-10)
-                Phi = That.T @ Phi @ That
-                Phi = 0.5 * (Phi + Phi.T)
+                E = (_gamma(2 * n + 2) * aT.T @ np.abs(Phi0) @ aT + aT.T @ E @ aT) * (1 + 1e-10)
                 E = E + _UNIT_ROUNDOFF * np.abs(Phi)          # the symmetrization
         else:
-            Phl = _vertex_matrix_ld(loop, v, Pl, rho)
             # the double bound's S with the extended gamma (S itself from the same terms)
             E = assembly_error_bound(loop, v, P, rho, dA, dB) * (_gamma_ld(k_asm) / _gamma(k_asm))
             if dA is not None:
@@ -1578,18 +1598,10 @@ def verify_certificate(loop: LiftedLoop, P, rho: float, relative_margin: float =
                 E = E + (assembly_error_bound(loop, v, P, rho, dA, dB)
                          - assembly_error_bound(loop, v, P, rho)) * (1 + 1e-6)
             if congruence is not None:
-                aPhi = np.abs(Phl.astype(float))
+                aPhi = np.abs(Phl0.astype(float))
                 E = (_gamma_ld(2 * n + 2) * aT.T @ aPhi @ aT + aT.T @ E @ aT) * (1 + 1e-6)
-                Phl = (Tl.T @ Phl) @ Tl
-                Phl = (Phl + Phl.T) / 2
-                E = E + 2 * _UNIT_ROUNDOFF_LD * np.abs(Phl.astype(float))
-            Phi = Phl.astype(float)
+                E = E + 2 * _UNIT_ROUNDOFF_LD * np.abs(Phi)
             E = E + 1.001 * _UNIT_ROUNDOFF * np.abs(Phi)      # the rounding to double
-        d = equilibrator(Phi)
-        Ps = Phi * d[:, None] * d[None, :]
-        ev = np.linalg.eigvalsh(Ps)
-        nrm = max(abs(ev[0]), abs(ev[-1]))
-        lam[v], rel[v] = ev[-1], ev[-1] / nrm
         eb = float(np.linalg.norm(E * d[:, None] * d[None, :]))
         err[v] = eb / nrm
         # the scaled matrix is passed unscaled to the prover: -Ps - m I, radius eb

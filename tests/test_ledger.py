@@ -27,7 +27,12 @@ def test_stored_designs_load_with_their_certificate_status():
         cert_file = ROOT / "data" / "gains" / f"{name}_certificate.npz"
         if d.status == "certified":
             assert manifest["certificate_status"] == "passed" and cert_file.exists()
-            assert manifest["max_eigenvalue"] <= -manifest["margin"]
+            # the judge is the floating-point proof (margin relative to the norm in P^(-1/2)
+            # coordinates); the original-coordinate eigenvalue is only reported, and negative
+            ver = d.info["certificate"]["verified"]
+            assert ver["passed"] and ver["P_verified"]
+            assert ver["worst_equilibrated_relative"] <= -ver["relative_margin"]
+            assert manifest["max_eigenvalue"] < 0
         else:
             assert d.status == "uncertified" and manifest["certificate_status"] == "failed"
             assert manifest["failure"]["reason"] and not cert_file.exists()
