@@ -50,14 +50,21 @@ def gains(setup, point):
                                         {k: point[k] for k in LQR_KEYS})[0]
 
 
-def score(setup, point, runs=10):
+def measure(setup, point, runs):
+    """Corner bound and Section V scorecard of one weight point (None: lost runs or no bound)."""
     g = gains(setup, point)
     bound = ablation.corner_lower_bound(setup, g)
     res = qsec.simulate(setup, g, runs=runs, seed=0, trajectories=True)
     sc = scorecard.scenario_scorecard(res)
     sc.pop("coverage")
-    if sc["diverged"] or not np.isfinite(bound):
-        return 10.0 * sc["diverged"] + 5.0, bound, sc
+    lost = 10.0 * sc["diverged"] + 5.0 if sc["diverged"] or not np.isfinite(bound) else None
+    return bound, sc, lost
+
+
+def score(setup, point, runs=10):
+    bound, sc, lost = measure(setup, point, runs)
+    if lost is not None:
+        return lost, bound, sc
     keys = [k for k, _, sense in ablation.SCORECARD_ROWS if sense == "≤" and k != "diverged"]
     miss = sum(max(0.0, sc[k] / scorecard.SCORECARD_TARGETS[k] - 1.0) for k in keys)
     return miss + 0.05 * np.log10(bound), bound, sc
@@ -65,13 +72,9 @@ def score(setup, point, runs=10):
 
 def tracking_score(setup, point, runs=30, start_bound=None):
     """Score of the LQR-only re-screen: largest tracking RMS + misses of the other targets."""
-    g = gains(setup, point)
-    bound = ablation.corner_lower_bound(setup, g)
-    res = qsec.simulate(setup, g, runs=runs, seed=0, trajectories=True)
-    sc = scorecard.scenario_scorecard(res)
-    sc.pop("coverage")
-    if sc["diverged"] or not np.isfinite(bound):
-        return 10.0 * sc["diverged"] + 5.0, bound, sc
+    bound, sc, lost = measure(setup, point, runs)
+    if lost is not None:
+        return lost, bound, sc
     keys = [k for k, _, sense in ablation.SCORECARD_ROWS
             if sense == "≤" and k != "diverged" and not k.startswith("tracking")]
     j = max(sc[f"tracking_rms_after_10s_{a}"] for a in "xyz")
