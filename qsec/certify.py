@@ -1728,17 +1728,20 @@ class BlendedLoops:
         hh = _product_memberships(np.asarray(observer_grades, dtype=dt))
         P, O = self.plant, self.observer
         PA, PB, OA, OB = (x.astype(dt) for x in (P.A, P.B, O.A, O.B))
-        A = (np.einsum("vi,itjk->vtjk", h, PA) + np.einsum("vi,itjk->vtjk", hh, OA)
-             - PA[0][None])
-        B = (np.einsum("vi,itjk->vtjk", h, PB) + np.einsum("vi,itjk->vtjk", hh, OB)
-             - PB[0][None])
+
+        def mix(w, X):          # sum_i w[v, i] X[i] as one matrix product (BLAS for double)
+            return np.tensordot(w, X, axes=(1, 0))
+
+        A = mix(h, PA) + mix(hh, OA) - PA[0][None]
+        B = mix(h, PB) + mix(hh, OB) - PB[0][None]
         h, hh = h.astype(float), hh.astype(float)
         k = 2 * h.shape[1] + 8
         g = _gamma(k) if precision == "double" else _gamma_ld(k)
-        dA = g * (np.einsum("vi,itjk->vtjk", h, np.abs(P.A))
-                  + np.einsum("vi,itjk->vtjk", hh, np.abs(O.A)) + np.abs(P.A[0])[None])
-        dB = g * (np.einsum("vi,itjk->vtjk", h, np.abs(P.B))
-                  + np.einsum("vi,itjk->vtjk", hh, np.abs(O.B)) + np.abs(P.B[0])[None])
+        if not hasattr(self, "_abs"):
+            self._abs = tuple(np.abs(x) for x in (P.A, O.A, P.B, O.B))
+        aPA, aOA, aPB, aOB = self._abs
+        dA = g * (mix(h, aPA) + mix(hh, aOA) + aPA[0][None])
+        dB = g * (mix(h, aPB) + mix(hh, aOB) + aPB[0][None])
         import dataclasses
         out = dataclasses.replace(P, A=A, B=B, vertices=-np.ones(A.shape[0], dtype=int))
         return out, dA, dB
