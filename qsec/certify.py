@@ -1292,7 +1292,8 @@ def first_order_common_P(loop: LiftedLoop, rho: float, P0, target: float = 1e-4,
         h1 = np.maximum(lam + target, 0.0)
         h2 = np.maximum(target - ls, 0.0)
         f = float(np.sum(h1 ** 2) + np.sum(h2 ** 2))
-        Gs = np.einsum("vij,vj,vkj->vik", vec, 2 * h1, vec)
+        # sum_j 2 (lambda_j + target)_+ u_j u_j^T per vertex, as one batched matrix product
+        Gs = (vec * (2 * h1)[:, None, :]) @ np.swapaxes(vec, 1, 2)
         grad = fam.adjoint(Gs) - (vs * (2 * h2)) @ vs.T
         return f, grad.ravel()
 
