@@ -83,6 +83,7 @@ import scipy.linalg as sla
 from .augmented import AugmentedModels, augmented_models
 from .gains import ObserverBasedDesign
 from .params import Setup
+from .fuzzy import FuzzyBases
 from .quadrotor import sensor_attack_matrix
 
 __all__ = ["delay_modes", "LiftedLoop", "lifted_loop", "simulate_lifted", "simulate_direct",
@@ -1382,7 +1383,8 @@ def verified_positive_definite(A, radius: float = 0.0) -> bool:
     return True
 
 
-def assembly_error_bound(loop: LiftedLoop, v: int, P, rho: float, dA=None, dB=None):
+def assembly_error_bound(loop: LiftedLoop, v: int, P, rho: float, dA=None, dB=None,
+                         extended: bool = False):
     """Entrywise bound on |fl(Phi_v) - Phi_v| for :func:`vertex_matrix`'s assembly.
 
     Phi_v = sum_t p_t M_t^T P M_t + diag(h W^T P W + C_z^T C_z - P, -rho I), M_t = [A_t B_t]:
@@ -1392,7 +1394,9 @@ def assembly_error_bound(loop: LiftedLoop, v: int, P, rho: float, dA=None, dB=No
     ``dB`` (entrywise bounds on the error of the vertex data themselves, e.g. from blending
     vertex matrices) the first-order and second-order terms sum_t p_t (|dM|^T |P| |M| +
     |M|^T |P| |dM| + |dM|^T |P| |dM|) are added. S is computed in floating point with
-    nonnegative terms and is enlarged by a relative 1e-10 for its own rounding.
+    nonnegative terms and is enlarged by a relative 1e-10 for its own rounding. ``extended``:
+    the bound of an assembly in numpy's longdouble (gamma_k with u = 2^-64; the terms of
+    ``dA``, ``dB`` are not rounding of the assembly and stay whole).
 
     Returns
     -------
@@ -1414,7 +1418,7 @@ def assembly_error_bound(loop: LiftedLoop, v: int, P, rho: float, dA=None, dB=No
     S[:N, :N] += loop.h * aW.T @ aP @ aW + np.abs(loop.Cz).T @ np.abs(loop.Cz) + aP
     S[N:, N:] += rho * np.eye(nw)
     k = 2 * (N + nw) + len(loop.probabilities) + 8
-    return (_gamma(k) * S + extra) * (1 + 1e-10)
+    return ((_gamma_ld(k) if extended else _gamma(k)) * S + extra) * (1 + 1e-10)
 
 
 @dataclass
@@ -1558,7 +1562,6 @@ def verify_certificate(loop: LiftedLoop, P, rho: float, relative_margin: float =
     ext = precision == "extended"
     if ext:
         Pl = P.astype(_LD)
-        k_asm = 2 * (loop.n_states + loop.n_inputs) + len(loop.probabilities) + 8
         if congruence is not None:
             Tl = That.astype(_LD)
     for v in range(V):
@@ -1591,13 +1594,7 @@ def verify_certificate(loop: LiftedLoop, P, rho: float, relative_margin: float =
                 E = (_gamma(2 * n + 2) * aT.T @ np.abs(Phi0) @ aT + aT.T @ E @ aT) * (1 + 1e-10)
                 E = E + _UNIT_ROUNDOFF * np.abs(Phi)          # the symmetrization
         else:
-            # the double bound's S with the extended gamma (S itself from the same terms)
-            E = assembly_error_bound(loop, v, P, rho, dA, dB) * (_gamma_ld(k_asm) / _gamma(k_asm))
-            if dA is not None:
-                # the blending terms of assembly_error_bound are not rounding of this
-                # assembly: keep them whole (recomputed without the gamma scaling)
-                E = E + (assembly_error_bound(loop, v, P, rho, dA, dB)
-                         - assembly_error_bound(loop, v, P, rho)) * (1 + 1e-6)
+            E = assembly_error_bound(loop, v, P, rho, dA, dB, extended=True)
             if congruence is not None:
                 aPhi = np.abs(Phl0.astype(float))
                 E = (_gamma_ld(2 * n + 2) * aT.T @ aPhi @ aT + aT.T @ E @ aT) * (1 + 1e-6)
@@ -1685,13 +1682,6 @@ def mismatch_grade_vertices(delta, relevant) -> tuple:
     return g, gh
 
 
-def _product_memberships(grades) -> np.ndarray:
-    from .fuzzy import rule_table
-    rt = rule_table()
-    g = np.asarray(grades, dtype=float)
-    return np.where(rt[None] == 1, g[:, None, :], 1.0 - g[:, None, :]).prod(axis=-1)
-
-
 class BlendedLoops:
     """Lifted loops at blended memberships: plant h(X), observer h-hat(X-hat), any mix.
 
@@ -1714,6 +1704,9 @@ class BlendedLoops:
         self.observer = lifted_loop(setup, design, models, vertices=np.zeros(n, dtype=int),
                                     observer_rules=np.arange(n))
         self.relevant = relevant_premises(models)
+        self.bases = FuzzyBases(setup)
+        self._abs = tuple(np.abs(x) for x in (self.plant.A, self.observer.A,
+                                               self.plant.B, self.observer.B))
 
     def loop(self, plant_grades, observer_grades, precision: str = "double") -> tuple:
         """LiftedLoop at the given grade vertices and the entrywise bounds (dA, dB) of blending.
@@ -1725,8 +1718,8 @@ class BlendedLoops:
         if precision not in ("double", "extended"):
             raise ValueError(f"precision: 'double' or 'extended', got {precision!r}")
         dt = _LD if precision == "extended" else float
-        h = _product_memberships(np.asarray(plant_grades, dtype=dt))
-        hh = _product_memberships(np.asarray(observer_grades, dtype=dt))
+        h = self.bases.from_grades(np.asarray(plant_grades, dtype=dt))
+        hh = self.bases.from_grades(np.asarray(observer_grades, dtype=dt))
         P, O = self.plant, self.observer
         PA, PB, OA, OB = (x.astype(dt) for x in (P.A, P.B, O.A, O.B))
 
@@ -1738,8 +1731,6 @@ class BlendedLoops:
         h, hh = h.astype(float), hh.astype(float)
         k = 2 * h.shape[1] + 8
         g = _gamma(k) if precision == "double" else _gamma_ld(k)
-        if not hasattr(self, "_abs"):
-            self._abs = tuple(np.abs(x) for x in (P.A, O.A, P.B, O.B))
         aPA, aOA, aPB, aOB = self._abs
         dA = g * (mix(h, aPA) + mix(hh, aOA) + aPA[0][None])
         dB = g * (mix(h, aPB) + mix(hh, aOB) + aPB[0][None])

@@ -298,16 +298,8 @@ def hinf_filter_gain(A, B, C, D, Cz, rho):
 
 
 def optimal_filter_level(A, B, C, D, Cz, lo=1e-3, hi=1e8, rel_tol=1e-3):
-    """Smallest achievable filter level rho_o* by bisection on :func:`hinf_filter_gain`."""
-    if hinf_filter_gain(A, B, C, D, Cz, hi)[0] is None:
-        return np.inf
-    while hi / lo > 1 + rel_tol:
-        mid = np.sqrt(lo * hi)
-        if hinf_filter_gain(A, B, C, D, Cz, mid)[0] is None:
-            lo = mid
-        else:
-            hi = mid
-    return hi
+    """Smallest achievable filter level rho_o*: the feasible end of :func:`filter_level_bracket`."""
+    return filter_level_bracket(A, B, C, D, Cz, lo, hi, rel_tol)[1]
 
 
 def filter_level_bracket(A, B, C, D, Cz, lo=1e-3, hi=1e8, rel_tol=1e-4):

@@ -73,9 +73,17 @@ class FuzzyBases:
         # column of [G^1_1..G^1_5, G^2_1..G^2_5] that premise q contributes to rule i
         self.pick = rule_table() * n + np.arange(n)[None, :]   # (32, 5)
 
-    def __call__(self, z) -> np.ndarray:
-        g2 = np.clip((np.asarray(z, dtype=float) - self.lower) * self.inverse_span, 0.0, 1.0)
+    def grades(self, z) -> np.ndarray:
+        """G^2_q(z_q), shape (..., 5): the grade of each premise's second operating point."""
+        return np.clip((np.asarray(z, dtype=float) - self.lower) * self.inverse_span, 0.0, 1.0)
+
+    def from_grades(self, g2) -> np.ndarray:
+        """h_i from the grades G^2_q (any float dtype; used for blended memberships too)."""
+        g2 = np.asarray(g2)
         return np.concatenate([1.0 - g2, g2], axis=-1)[..., self.pick].prod(axis=-1)
+
+    def __call__(self, z) -> np.ndarray:
+        return self.from_grades(self.grades(z))
 
 
 def memberships(z, setup: Setup) -> np.ndarray:

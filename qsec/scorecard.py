@@ -92,12 +92,8 @@ def grade_mismatch(setup: Setup, x, xhat, t, delta=None, after=(1.0, 5.0, 10.0))
         Per start time ``'after_<t>s'`` with samples: 'max' per premise and, with ``delta``,
         'within' (the share of samples whose every premise's mismatch is <= its delta).
     """
-    pts = np.asarray(setup.fuzzy.premise_points)
+    grade = fuzzy.FuzzyBases(setup).grades
     idx = list(fuzzy.PREMISE_INDICES)
-
-    def grade(z):
-        return np.clip((z - pts[:, 0]) / (pts[:, 1] - pts[:, 0]), 0.0, 1.0)
-
     dg = np.abs(grade(np.asarray(x)[..., idx]) - grade(np.asarray(xhat)[..., idx]))
     out = {}
     for a in after:
