@@ -48,10 +48,9 @@ Computation
 * :func:`vertex_optimum`: the smallest rho of one vertex, by policy iteration on the
   stochastic H-infinity Riccati equation (each step one stochastic Lyapunov equation, solved
   by a fixed point around the mean mode) and bisection.
-* :func:`common_certificate`: one P for all vertices from one *robust* Riccati equation:
-  the vertex spread A_theta^i - A_theta^c = U Delta V^T is an extra, norm-bounded input per
-  delay mode (S-procedure with multiplier lambda), so its stabilizing solution satisfies
-  (MS-BRL) at every vertex.
+* :func:`first_order_common_P`: one P for all vertices by a first-order search on the
+  eigenvalues of the vertex matrices (L-BFGS on a squared hinge), started from the Riccati
+  solution of the vertex-averaged loop.
 * :func:`check_certificate`: assembles Phi_i at the returned P and rho and takes its largest
   eigenvalue (and a Cholesky factorization of -Phi_i), at every vertex; its margin is relative
   to ||Phi_i||, which rho and ||P|| dominate.
@@ -88,13 +87,13 @@ from .quadrotor import sensor_attack_matrix
 
 __all__ = ["delay_modes", "LiftedLoop", "lifted_loop", "simulate_lifted", "simulate_direct",
            "vertex_matrix", "check_certificate", "CertificateCheck", "stochastic_lyapunov",
-           "riccati_policy_iteration", "vertex_optimum", "mean_system_hinf", "common_certificate",
-           "CommonCertificate", "INPUT_NAMES_SECURITY", "INPUT_NAMES_CONVENTIONAL",
+           "riccati_policy_iteration", "vertex_optimum", "mean_system_hinf",
+           "first_order_common_P", "INPUT_NAMES_SECURITY", "INPUT_NAMES_CONVENTIONAL",
            "SecondMomentOperator", "perturbation_radius", "relative_perturbation_radius",
-           "distinct_rules", "equilibrator",
-           "verified_positive_definite", "assembly_error_bound", "VerifiedCheck",
-           "verify_certificate", "verify_blends", "inverse_sqrt", "relevant_premises", "mismatch_grade_vertices",
-           "BlendedLoops", "select_vertices", "active_set_common_P"]
+           "distinct_rules", "equilibrator", "verified_positive_definite", "assembly_error_bound",
+           "VerifiedCheck", "verify_certificate", "verify_blends", "inverse_sqrt",
+           "relevant_premises", "mismatch_grade_vertices", "BlendedLoops", "select_vertices",
+           "active_set_common_P"]
 
 INPUT_NAMES_SECURITY = (tuple(f"v{i}" for i in range(12)) + tuple(f"n{i}" for i in range(6))
                         + tuple(f"delta_a{i + 1}" for i in range(4)) + ("delta_s",)
@@ -1048,136 +1047,6 @@ def vertex_optimum(loop: LiftedLoop, v: int, rho_lo: float | None = None, rel_to
 
 
 # ----------------------------------------------------------------------------- common P
-
-@dataclass
-class CommonCertificate:
-    """One P for all vertices (robust Riccati) and its independent check."""
-
-    P: np.ndarray | None
-    rho: float
-    kappa: float
-    check: CertificateCheck | None
-    feasible: bool
-    evaluations: int
-    seconds: float
-    history: list = field(default_factory=list)
-
-
-def _uncertainty_factors(loop: LiftedLoop, center: np.ndarray, tol=1e-12):
-    """Per mode t: U_t, V_t, sigma_t with A_t^v - C_t = U_t Delta V_t^T, ||Delta|| <= sigma_t."""
-    out = []
-    for t in range(len(loop.modes)):
-        D = loop.A[:, t] - center[t][None]                      # (V, N, N)
-        rows = np.flatnonzero(np.abs(D).max(axis=(0, 2)) > 0)
-        cols_stack = D[:, rows, :].reshape(-1, D.shape[2])     # all vertices stacked vertically
-        if rows.size == 0:
-            out.append(None)
-            continue
-        _, s, Vt = np.linalg.svd(cols_stack, full_matrices=False)
-        r = int(np.sum(s > tol * s[0]))
-        Vr = Vt[:r].T                                          # (N, r)
-        U = np.zeros((D.shape[1], rows.size))
-        U[rows, np.arange(rows.size)] = 1.0
-        sig = max(np.linalg.norm(D[v][rows] @ Vr, 2) for v in range(D.shape[0]))
-        out.append((U, Vr, sig))
-    return out
-
-
-def common_certificate(loop: LiftedLoop, rho_start: float, kappas=(0.0, 0.1, 0.3, 1.0),
-                       rel_tol: float = 0.005, eps: float = 1e-8, margin: float = 1e-9,
-                       max_factor: float = 64.0, progress=None) -> CommonCertificate:
-    """One common P for all vertices: candidate P from a Riccati equation, judged by eigenvalues.
-
-    Candidate: the stabilizing solution of the mean-square H-infinity Riccati equation of the
-    vertex-mean loop C_t = mean_v A_t^v (state weight C_z^T C_z + eps I), with, per delay mode,
-    the spread A_t^v - C_t = U_t Delta V_t^T, ||Delta|| <= sigma_t, added as a fictitious input
-    p_t (weight rho) and output kappa sigma_t V_t^T xi (the S-procedure with multiplier rho
-    and the spread scaled by kappa; kappa = 1 would be a guarantee, smaller kappa a
-    regularization). Feasibility of a level rho = the candidate exists AND
-    :func:`check_certificate` passes at every vertex with ``margin``. The smallest feasible
-    rho is bisected for each kappa; the best (rho, P) is returned with its check.
-
-    Returns
-    -------
-    CommonCertificate
-        ``feasible`` False (and P None) when no tested level passed the check.
-    """
-    t0 = time.perf_counter()
-    center = loop.A.mean(axis=0)
-    centerB = loop.B.mean(axis=0)
-    fac = _uncertainty_factors(loop, center)
-    N, nw = loop.n_states, loop.n_inputs
-    probs = loop.probabilities
-    Ws = (np.sqrt(loop.h) * loop.W,)
-    blocks = []
-    off = nw
-    for t, f in enumerate(fac):
-        if f is None:
-            continue
-        U, Vr, sig = f
-        blocks.append((t, off, U, Vr, sig))
-        off += U.shape[1]
-    ntot = off
-    history = []
-    n_eval = 0
-    best = None
-
-    def candidate(rho, kappa):
-        Q = loop.Cz.T @ loop.Cz + eps * np.eye(N)
-        Bx = np.zeros((len(probs), N, ntot if kappa > 0 else nw))
-        Bx[:, :, :nw] = centerB
-        if kappa > 0:
-            for t, o, U, Vr, sig in blocks:
-                Bx[t, :, o:o + U.shape[1]] = U
-                Q = Q + rho * probs[t] * (kappa * sig) ** 2 * Vr @ Vr.T
-        Rw = rho * np.eye(Bx.shape[2])
-        for t, o, U, Vr, sig in blocks:
-            if kappa > 0:
-                Rw[o:o + U.shape[1], o:o + U.shape[1]] = rho * probs[t] * np.eye(U.shape[1])
-        r = riccati_policy_iteration(center, Bx, probs, Q, Rw, Ws)
-        return r.P if r.feasible else None
-
-    def feasible(rho, kappa):
-        P = candidate(rho, kappa)
-        if P is None:
-            return None, None
-        chk = check_certificate(loop, P, rho, margin)
-        return (P, chk) if chk.passed else (None, chk)
-
-    for kappa in kappas:
-        lo, hi = rho_start, rho_start * 1.1
-        found = None
-        while hi <= rho_start * max_factor:
-            P, chk = feasible(hi, kappa)
-            n_eval += 1
-            if P is not None:
-                found = (hi, P, chk)
-                break
-            lo, hi = hi, hi * 1.5
-        entry = {"kappa": float(kappa), "rho": None}
-        if found is not None:
-            hi = found[0]
-            while hi - lo > rel_tol * hi:
-                mid = 0.5 * (lo + hi)
-                P, chk = feasible(mid, kappa)
-                n_eval += 1
-                if P is not None:
-                    hi, found = mid, (mid, P, chk)
-                else:
-                    lo = mid
-            entry["rho"] = float(found[0])
-            if best is None or found[0] < best[0]:
-                best = (found[0], found[1], kappa, found[2])
-        history.append(entry)
-        if progress:
-            progress(f"common P: kappa={kappa:g} -> rho "
-                     f"{'none' if entry['rho'] is None else format(entry['rho'], '.5g')}")
-    if best is None:
-        return CommonCertificate(None, np.inf, np.nan, None, False, n_eval,
-                                 time.perf_counter() - t0, history)
-    return CommonCertificate(best[1], best[0], best[2], best[3], True, n_eval,
-                             time.perf_counter() - t0, history)
-
 
 # ----------------------------------------------------------------------------- first-order common P
 
