@@ -13,7 +13,7 @@ import sys
 import time
 
 from qsec import design
-from qsec.params import paper_setup
+from qsec.model.params import paper_setup
 
 
 def main(argv=None):

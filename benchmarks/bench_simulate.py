@@ -6,7 +6,7 @@ Cases (the paper's 60 s scenario, 6000 steps, stored ``ours_security`` design):
   3./4. 1000 Monte Carlo runs (no trajectories kept) of each.
 Columns: the engine; today's numpy engine of commit d57192d (``git archive`` into a temporary
 directory and run in a subprocess, so the package keeps one engine); the python-control nlsys
-reference (``qsec.nlsys_loop``, not batched: its Monte Carlo time is one run x runs). The old
+reference (``qsec.simulation.nlsys_loop``, not batched: its Monte Carlo time is one run x runs). The old
 engine's per-rule Monte Carlo is measured on ``--old-mc-runs`` runs and scaled.
 
 Targets (issue 9): one run >= 40x the nlsys reference, 1000 runs <= 10 s, for both gain kinds.
@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 import qsec
-from qsec import nlsys_loop
+from qsec.simulation import nlsys_loop
 from qsec.gains import ObserverBasedDesign, load_design
 
 ROOT = Path(__file__).resolve().parents[1]

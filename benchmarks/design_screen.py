@@ -4,8 +4,8 @@ Not a unit test and not run by CI (tens of minutes): a random search in log spac
 Kalman weights of the security design, scored on the *nonlinear* plant in the paper's scenario
 (10 seeded runs each), followed by a local search around the best point; the winner is re-measured
 on 100 runs. The score is the sum of the relative misses of the issue-8 targets
-(:data:`qsec.scorecard.SCORECARD_TARGETS`) plus 0.05 log10 of the corner lower bound on rho
-(:func:`qsec.ablation.corner_lower_bound`), and 10 per lost run.
+(:data:`qsec.report.scorecard.SCORECARD_TARGETS`) plus 0.05 log10 of the corner lower bound on rho
+(:func:`qsec.report.ablation.corner_lower_bound`), and 10 per lost run.
 
 Run from the repository root:
 
@@ -33,7 +33,8 @@ import json
 import numpy as np
 
 import qsec
-from qsec import ablation, design, scorecard
+from qsec.report import ablation, scorecard
+from qsec import design
 
 RANGES = {"position": (0.3, 30), "velocity": (0.1, 60), "angle": (1, 100), "rate": (0.1, 10),
           "yaw": (10, 1000), "thrust_input": (0.01, 1), "torque_input": (0.1, 10),

@@ -3,7 +3,7 @@
 Solves the as-printed LMIs (36)-(39) for the smallest faithful instances (M = 1, hover
 model): without attack states, with attack states at d = 0 and at the paper's d = 3,
 plus the two synthetic instances used by the tests. Each instance runs in its own
-process (so the recorded peak memory is its own) through ``python -m qsec.theorem3``
+process (so the recorded peak memory is its own) through ``python -m qsec theorem3``
 and writes ``data/theorem3/scs_<name>.json``.
 
 Usage (2 shared cores here: one thread each, in the background)::
@@ -36,7 +36,7 @@ def main(names):
     for name in names or list(INSTANCES):
         if name not in INSTANCES:
             raise SystemExit(f"unknown instance {name!r}; choose from {list(INSTANCES)}")
-        cmd = [sys.executable, "-m", "qsec.theorem3", *INSTANCES[name],
+        cmd = [sys.executable, "-m", "qsec", "theorem3", *INSTANCES[name],
                "--out", str(OUT / f"scs_{name}.json")]
         print(" ".join(cmd), flush=True)
         subprocess.run(cmd, check=True, env=env, cwd=ROOT)

@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 
 from qsec import certify, design
-from qsec.augmented import augmented_models
+from qsec.cli.design import design_cli
+from qsec.model.augmented import augmented_models
 from qsec.gains import ObserverBasedDesign, load_design
-from qsec.params import paper_setup
-from qsec.standin import standin_conventional_design, standin_security_design
+from qsec.model.params import paper_setup
+from qsec.design.standin import standin_conventional_design, standin_security_design
 
 RULES = [10, 11]
 
@@ -20,7 +21,7 @@ RULES = [10, 11]
 def small_setup():
     # the pipeline on a reduced instance: d = 0 and the printed operating-point box (rules 10 and
     # 11 then differ little, so a common P exists at 1.25 x the bound within 300 evaluations)
-    from qsec.params import FuzzyParams
+    from qsec.model.params import FuzzyParams
     return paper_setup().with_changes(attacks__actuator_coefficients=(1.0,),
                                       attacks__sensor_coefficients=(1.0,),
                                       fuzzy=FuzzyParams.printed())
@@ -190,8 +191,8 @@ def test_hinf_filter_level_is_achieved():
 
 
 def test_cli_rejects_bad_options(capsys):
-    assert design.design_cli(["--lag", "-1", "--no-save"]) == 2
-    assert design.design_cli(["--rules", "a,b", "--no-save"]) == 2
+    assert design_cli(["--lag", "-1", "--no-save"]) == 2
+    assert design_cli(["--rules", "a,b", "--no-save"]) == 2
 
 
 def test_architecture_lower_bound_brackets_a_filter_level():

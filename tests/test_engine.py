@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 import qsec
-from qsec import quadrotor
+from qsec.model import quadrotor
 from qsec.gains import ObserverBasedDesign
-from qsec.simulate import BlendedOperator, _plant_constants, _plant_step
+from qsec.simulation.engine import BlendedOperator, _plant_constants, _plant_step
 
 sys.path.insert(0, str(pathlib.Path(__file__).parent / "data"))
 import engine_reference  # noqa: E402
@@ -74,7 +74,7 @@ def test_blended_operator_equals_plain_sum():
 
 def test_chunking_does_not_change_runs():
     setup = qsec.paper_setup()
-    from qsec import standin
+    from qsec.design import standin
     design = standin.standin_security_design(setup)
     whole = qsec.simulate(setup, design, runs=5, seed=3, steps=300, chunk=5)
     parts = qsec.simulate(setup, design, runs=5, seed=3, steps=300, chunk=2)

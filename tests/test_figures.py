@@ -1,4 +1,4 @@
-"""Figures 3-13 (qsec.figures) and the reproduction pipeline (qsec.reproduce)."""
+"""Figures 3-13 (qsec.report.figures) and the reproduction pipeline (qsec.report.reproduce)."""
 
 import json
 import sys
@@ -9,10 +9,10 @@ import pytest
 from matplotlib.figure import Figure
 
 import qsec
-from qsec import figures
+from qsec.report import figures
 from qsec.gains import save_design
-from qsec.reproduce import TABLE_NAMES, load_table, reproduce, verify_reproduction
-from qsec.standin import standin_conventional_design, standin_security_design
+from qsec.report.reproduce import TABLE_NAMES, load_table, reproduce, verify_reproduction
+from qsec.design.standin import standin_conventional_design, standin_security_design
 
 STEPS = 300
 

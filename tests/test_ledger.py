@@ -76,7 +76,7 @@ def test_stored_certificate_rechecks_by_eigenvalues():
 
 
 def test_stored_design_tables_match_their_manifest():
-    from qsec import ablation
+    from qsec.report import ablation
     tables = ablation.load_design_tables(qsec.paper_setup(), ROOT / "data" / "design")
     sc = tables["scorecard"].set_index("design")
     # the shipped design flies every run of the stored Monte Carlo (issue 8, target 1)
@@ -87,7 +87,8 @@ def test_stored_design_tables_match_their_manifest():
 def test_stored_frozen_stability_is_recomputed():
     # the decision of qsec.certify.SecondMomentOperator, against data/design/frozen_stability.csv
     # (written by qsec design): one stored-unstable pair and its same-rule loop
-    from qsec import ablation, certify
+    from qsec.report import ablation
+    from qsec import certify
     setup = qsec.paper_setup()
     fz = ablation.load_design_tables(setup, ROOT / "data" / "design")["frozen_stability"]
     assert fz[fz.plant_rule == fz.observer_rule].ms_stable.all()

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from qsec import attacks, augmented, fuzzy, quadrotor, reference
-from qsec.params import paper_setup
+from qsec.model import attacks, augmented, fuzzy, quadrotor, reference
+from qsec.model.params import paper_setup
 
 
 @pytest.fixture(scope="module")

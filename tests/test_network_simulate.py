@@ -4,9 +4,10 @@ import numpy as np
 import pytest
 
 import qsec
-from qsec import metrics, nlsys_loop, standin
+from qsec.simulation import metrics, nlsys_loop
+from qsec.design import standin
 from qsec.gains import ObserverBasedDesign
-from qsec.network import ChannelRealization, apply_channel, draw_channel
+from qsec.model.network import ChannelRealization, apply_channel, draw_channel
 
 
 @pytest.fixture(scope="module")

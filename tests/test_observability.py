@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import qsec
-from qsec.observability import observability_report, pbh_test, theorem2_conditions
+from qsec.model.observability import observability_report, pbh_test, theorem2_conditions
 
 
 def test_pbh_hand_cases():
@@ -44,7 +44,7 @@ def test_theorem2_can_hold():
     # Coefficients that do not sum to 1 move the attack-model eigenvalues off 1
     # (A_fa: 0.64, -0.14; A_fs: 0.41, -0.12, hand-computed roots of z^2 - c0 z - c1);
     # with a damped copy of the hover plant (eigenvalues 0.9 ... ) all five conditions hold.
-    from qsec.fuzzy import hover_linearization
+    from qsec.model.fuzzy import hover_linearization
     s = qsec.paper_setup().with_changes(attacks__actuator_coefficients=(0.5, 0.1),
                                         attacks__sensor_coefficients=(0.3, 0.05),
                                         attacks__allow_unnormalized=True)

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from qsec.params import (AttackParams, HorizonParams, NetworkParams, QuadrotorParams,
+from qsec.model.params import (AttackParams, HorizonParams, NetworkParams, QuadrotorParams,
                          ReferenceParams, paper_setup)
 
 

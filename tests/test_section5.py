@@ -18,9 +18,10 @@ import pandas as pd
 import pytest
 
 import qsec
-from qsec import attacks, fuzzy, quadrotor, reference, section5
-from qsec.params import deviation_table
-from qsec.reproduce import (REFERENCE_RTOL, claims_markdown, compare_with_reference,
+from qsec.model import attacks, fuzzy, quadrotor, reference
+from qsec.report import section5
+from qsec.model.params import deviation_table
+from qsec.report.reproduce import (REFERENCE_RTOL, claims_markdown, compare_with_reference,
                             load_table, reproduce, tables_agree)
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -77,7 +78,7 @@ def test_spiral_is_eq_40(setup, t):
 
 def test_operating_points_are_the_printed_ones(setup):
     # Sec. V: z_op,2 = 0.499, 9.8; phi_op,1, theta_op,1 = -+0.05; phi_op,2, theta_op,2 = -+0.015
-    from qsec.params import PAPER_PREMISE_POINTS, FuzzyParams
+    from qsec.model.params import PAPER_PREMISE_POINTS, FuzzyParams
     printed = ((0.499, 9.8), (-0.05, 0.05), (-0.015, 0.015), (-0.05, 0.05), (-0.015, 0.015))
     assert PAPER_PREMISE_POINTS == printed
     assert FuzzyParams.printed().premise_points == printed
@@ -213,7 +214,7 @@ def test_tables_agree_by_value_not_by_bytes():
 
 def test_refresh_ledger_writes_the_block_once(tmp_path):
     # qsec reproduce --ledger: the block from the stored claims, then REPRODUCTION.md assembled
-    from qsec.reproduce import refresh_ledger
+    from qsec.report.reproduce import refresh_ledger
     shutil.copytree(DATA / "reproduction", tmp_path / "data" / "reproduction")
     docs = tmp_path / "docs" / "reproduction"
     docs.mkdir(parents=True)
@@ -233,13 +234,13 @@ def test_refresh_ledger_writes_the_block_once(tmp_path):
 
 
 def test_execute_notebooks_names_a_missing_notebook(tmp_path):
-    from qsec.reproduce import execute_notebooks
+    from qsec.report.reproduce import execute_notebooks
     with pytest.raises(ValueError, match="no such notebooks"):
         execute_notebooks(tmp_path, names=["09_none.ipynb"], progress=None)
 
 
 def test_mise_figures_shade_the_monte_carlo_band(short_flight):
-    from qsec import figures
+    from qsec.report import figures
     setup = short_flight.setup
     design = short_flight.designs["security"][0]
     mc = qsec.simulate(setup, design, runs=3, seed=0, steps=200, trajectories=False)

@@ -5,7 +5,8 @@ import pandas as pd
 import pytest
 
 import qsec
-from qsec import standin, sweeps
+from qsec.design import standin
+from qsec.report import sweeps
 
 GRID = {"noise__measurement_noise_std": [0.01, 0.03],
         "network__uplink_delay_probability": [0.05, 0.5]}

@@ -10,8 +10,8 @@ import pytest
 from scipy.linalg import block_diag
 
 from qsec import lmi
-from qsec.params import paper_setup
-from qsec.standin import standin_security_design
+from qsec.model.params import paper_setup
+from qsec.design.standin import standin_security_design
 from qsec.theorem3 import (INTERPRETATIONS, Theorem3Constants, build_theorem3_lmis,
                            closed_loop_step, infeasibility_test, mean_delay_free_matrix,
                            paper_constants, paper_size, rule_matrices, solve_with_scs,

@@ -9,9 +9,10 @@ longdouble) assembly of the vertex matrix.
 import numpy as np
 import pytest
 
-from qsec import certify, fuzzy
+from qsec import certify
+from qsec.model import fuzzy
 from qsec.gains import load_design
-from qsec.params import paper_setup
+from qsec.model.params import paper_setup
 
 
 def test_verified_positive_definite_on_known_spectra():
@@ -143,7 +144,7 @@ def test_congruence_makes_the_proof_about_the_same_inequality(conventional):
 def test_design_tables_run_and_round_trip(tmp_path):
     # a short run of the generator of data/design (100 runs x 6000 steps in `qsec design`):
     # it must produce every table the manifest lists and load back through its digests
-    from qsec import ablation
+    from qsec.report import ablation
     setup = paper_setup()
     tables = ablation.design_tables(setup, runs=2, steps=300)
     for name in ablation.DESIGN_TABLES:

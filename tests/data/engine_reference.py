@@ -14,7 +14,7 @@ import pathlib
 import numpy as np
 
 import qsec
-from qsec import standin
+from qsec.design import standin
 from qsec.gains import ObserverBasedDesign
 
 OUT = pathlib.Path(__file__).with_name("engine_reference.npz")
@@ -26,7 +26,7 @@ def reference_setup():
     """The paper setup of d57192d: the printed operating-point box (widened since, D18)."""
     base = qsec.paper_setup()
     try:
-        from qsec.params import FuzzyParams
+        from qsec.model.params import FuzzyParams
         return base.with_changes(fuzzy=FuzzyParams.printed())
     except (ImportError, AttributeError):      # d57192d itself: the printed box is the default
         return base

@@ -8,7 +8,7 @@ so a run's numbers do not depend on how the runs are chunked or on how many work
 are; the table is the same bit for bit.
 
 :func:`noise_delay_sweep` is the sweep behind ``notebooks/09_sweeps.ipynb`` and its stored
-table ``data/sweeps/noise_delay.csv`` (regenerate with ``python -m qsec.sweeps --regenerate``).
+table ``data/sweeps/noise_delay.csv`` (regenerate with ``qsec sweep --regenerate``).
 """
 
 from __future__ import annotations
@@ -21,9 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .gains import ObserverBasedDesign
-from .params import Setup
-from .simulate import simulate
+from qsec.gains import ObserverBasedDesign
+from qsec.model.params import Setup
+from qsec.simulation.engine import simulate
 
 __all__ = ["sweep", "grid_setups", "noise_sweep", "noise_delay_sweep", "noise_delay_maps",
            "load_sweep_table", "save_sweep_table", "regenerate_noise_delay",
@@ -110,7 +110,7 @@ def _point_seed(seed: int, point: int) -> np.random.SeedSequence:
 def _run_chunk(setup: Setup, design: ObserverBasedDesign, seed, first: int, count: int,
                steps: int | None):
     """Summary columns of runs ``first .. first + count - 1`` of one grid point."""
-    from .simulate import draw_realization
+    from qsec.simulation.engine import draw_realization
     rz = draw_realization(setup, count, seed, steps, first_run=first)
     table = simulate(setup, design, realization=rz, trajectories=False).summary()
     out = {col: table[col].to_numpy() for col in SUMMARY_COLUMNS}
@@ -262,7 +262,7 @@ def _sha256(path: Path) -> str:
 
 
 def _stored_designs(setup: Setup, names, gains_dir):
-    from .gains import load_design
+    from qsec.gains import load_design
     designs, hashes = [], {}
     for name in names:
         designs.append(load_design(Path(gains_dir) / name, setup))
@@ -295,7 +295,7 @@ def noise_delay_sweep(runs: int = NOISE_DELAY_RUNS, seed: int = NOISE_DELAY_SEED
         The :func:`sweep` tables of the designs, one after the other.
     """
     import pandas as pd
-    from .params import paper_setup
+    from qsec.model.params import paper_setup
     setup = paper_setup()
     grid = NOISE_DELAY_GRID if grid is None else grid
     loaded, _ = _stored_designs(setup, designs, gains_dir)
@@ -334,7 +334,7 @@ def load_sweep_table(path):
         If the manifest is missing, the sha256 or the columns/row count do not match.
     """
     import pandas as pd
-    from .gains import checked_manifest
+    from qsec.gains import checked_manifest
     path = Path(path)
     manifest = checked_manifest(path, path.with_suffix(".json"), "csv_sha256")
     table = pd.read_csv(path, float_precision="round_trip")
@@ -348,21 +348,21 @@ def regenerate_noise_delay(path=NOISE_DELAY_TABLE, gains_dir="data/gains", clien
     """Recompute the stored noise x delay table and its manifest (one call; minutes).
 
     Run it whenever the designs in ``gains_dir`` change:
-    ``python -m qsec.sweeps --regenerate [--workers N]``.
+    ``qsec sweep --regenerate [--workers N]``.
     """
-    from .params import paper_setup
+    from qsec.model.params import paper_setup
     table = noise_delay_sweep(gains_dir=gains_dir, client=client, progress=progress)
     _, hashes = _stored_designs(paper_setup(), NOISE_DELAY_DESIGNS, gains_dir)
     manifest = {"grid": NOISE_DELAY_GRID, "runs": NOISE_DELAY_RUNS, "seed": NOISE_DELAY_SEED,
                 "designs": list(NOISE_DELAY_DESIGNS), "design_npz_sha256": hashes,
                 "setup_hash": paper_setup().hash(), "steps": paper_setup().horizon.steps,
-                "generated_by": "python -m qsec.sweeps --regenerate (qsec.sweeps.regenerate_noise_delay)"}
+                "generated_by": "qsec sweep --regenerate (qsec.report.sweeps.regenerate_noise_delay)"}
     return save_sweep_table(table, path, manifest)
 
 
 def stored_table_is_current(manifest: dict, gains_dir="data/gains") -> bool:
     """Whether a stored noise x delay table was made with today's designs, grid and setup."""
-    from .params import paper_setup
+    from qsec.model.params import paper_setup
     setup = paper_setup()
     _, hashes = _stored_designs(setup, manifest["designs"], gains_dir)
     return (manifest.get("design_npz_sha256") == hashes and manifest.get("grid") == NOISE_DELAY_GRID
@@ -432,35 +432,3 @@ def recheck_first_runs(table, runs: int = 10, gains_dir="data/gains", client=Non
                                    new.divergence_step.to_numpy()))
     return fresh, {"runs": runs, "rows": int(len(new)), "max_relative_difference": rel,
                    "same_divergence": same_div, "agrees": bool(same_nan and same_div and rel <= rtol)}
-
-
-def _main(argv=None) -> int:
-    import argparse
-    parser = argparse.ArgumentParser(prog="python -m qsec.sweeps",
-                                     description="regenerate data/sweeps/noise_delay.csv")
-    parser.add_argument("--regenerate", action="store_true", required=True)
-    parser.add_argument("--workers", type=int, default=None,
-                        help="local dask worker processes (default: in-process)")
-    parser.add_argument("--out", default=str(NOISE_DELAY_TABLE))
-    parser.add_argument("--gains-dir", default="data/gains")
-    args = parser.parse_args(argv)
-    import sys
-    from .sweep_cli import _progress
-    client = cluster = None
-    if args.workers:
-        from distributed import Client, LocalCluster
-        cluster = LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
-                               host="127.0.0.1", dashboard_address=None)
-        client = Client(cluster)
-    try:
-        js = regenerate_noise_delay(args.out, args.gains_dir, client=client, progress=_progress)
-    finally:
-        if client is not None:
-            client.close()
-            cluster.close()
-    print(f"wrote {args.out} and {js}", file=sys.stdout)
-    return 0
-
-
-if __name__ == "__main__":  # pragma: no cover
-    raise SystemExit(_main())

@@ -20,9 +20,9 @@ from __future__ import annotations
 import control
 import numpy as np
 
-from .augmented import augmented_models
-from .gains import ObserverBasedDesign
-from .params import Setup
+from qsec.model.augmented import augmented_models
+from qsec.gains import ObserverBasedDesign
+from qsec.model.params import Setup
 
 __all__ = ["lqr_tracking_gain", "standin_security_design", "standin_conventional_design",
            "DEFAULT_STATE_WEIGHTS", "DEFAULT_INPUT_WEIGHTS"]

@@ -44,8 +44,8 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
-from .quadrotor import INPUT_NAMES, STATE_NAMES
-from .simulate import SimulationResult
+from qsec.model.quadrotor import INPUT_NAMES, STATE_NAMES
+from qsec.simulation.engine import SimulationResult
 
 __all__ = [
     "attack_estimates_figure", "path_3d_figure", "position_velocity_figure",

@@ -28,10 +28,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from . import __version__, figures
-from .ablation import design_markdown, ledger_number
-from .params import Setup, paper_setup
-from .section5 import (DESIGN_FILES, PAPER_MISE_RATIO, SETTLING_TIME_S, _check_int, _quiet,
+from qsec._version import __version__
+from qsec.report import figures
+from qsec.report.ablation import design_markdown, ledger_number
+from qsec.model.params import Setup, paper_setup
+from qsec.report.section5 import (DESIGN_FILES, PAPER_MISE_RATIO, SETTLING_TIME_S, _check_int, _quiet,
                        claims_table, flight_tables, fly_section5, monte_carlo,
                        monte_carlo_tables)
 

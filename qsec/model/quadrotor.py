@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .params import AttackParams, QuadrotorParams
+from qsec.model.params import AttackParams, QuadrotorParams
 
 __all__ = [
     "STATE_NAMES", "INPUT_NAMES", "OUTPUT_NAMES", "OUTPUT_INDICES", "N_STATES", "N_INPUTS",

@@ -14,9 +14,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import fuzzy
-from .params import Setup
-from .simulate import SimulationResult
+from qsec.model import fuzzy
+from qsec.model.params import Setup
+from qsec.simulation.engine import SimulationResult
 
 __all__ = ["premise_coverage", "grade_mismatch", "scenario_scorecard", "SCORECARD_TARGETS"]
 

@@ -17,12 +17,13 @@ from __future__ import annotations
 import control
 import numpy as np
 
-from . import attacks as attack_signals
-from . import fuzzy, quadrotor
-from .augmented import augmented_models
-from .gains import ObserverBasedDesign
-from .params import Setup
-from .simulate import Realization, initial_states, scenario_signals
+from qsec.model import attacks as attack_signals
+from qsec.model import fuzzy
+from qsec.model import quadrotor
+from qsec.model.augmented import augmented_models
+from qsec.gains import ObserverBasedDesign
+from qsec.model.params import Setup
+from qsec.simulation.engine import Realization, initial_states, scenario_signals
 
 __all__ = ["closed_loop_nlsys", "nlsys_inputs", "simulate_nlsys"]
 

@@ -21,8 +21,10 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from . import attacks, fuzzy, quadrotor
-from .params import Setup
+from qsec.model import attacks
+from qsec.model import fuzzy
+from qsec.model import quadrotor
+from qsec.model.params import Setup
 
 __all__ = ["AugmentedModels", "augmented_models", "DISTURBANCE_NAMES", "N_DISTURBANCES"]
 

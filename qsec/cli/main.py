@@ -40,7 +40,7 @@ def _int_at_least(minimum: int):
 
 
 def _reproduce(args) -> int:
-    from .reproduce import execute_notebooks, refresh_ledger, reproduce
+    from qsec.report.reproduce import execute_notebooks, refresh_ledger, reproduce
     summary = reproduce(out_dir=args.out, data_dir=args.data, seed=args.seed,
                         runs_mc=args.runs_mc, recompute_designs=args.recompute_designs,
                         steps=args.steps)
@@ -56,13 +56,13 @@ def _reproduce(args) -> int:
 
 
 def _design(argv) -> int:
-    from .design import design_cli
+    from qsec.cli.design import design_cli
     return int(design_cli(argv) or 0)
 
 
 def _observability(args) -> int:
-    from .observability import observability_report
-    from .params import paper_setup
+    from qsec.model.observability import observability_report
+    from qsec.model.params import paper_setup
     report = observability_report(paper_setup())
     for key, value in report.summary().items():
         print(f"{key}: {value}")
@@ -74,9 +74,10 @@ STANDIN_DESIGN = "standin"
 
 
 def _simulate(args) -> int:
-    from . import simulate, standin
-    from .gains import load_design
-    from .params import paper_setup
+    from qsec.simulation import simulate
+    from qsec.design import standin
+    from qsec.gains import load_design
+    from qsec.model.params import paper_setup
     setup = paper_setup()
     gains = Path(args.data) / "gains"
     if args.design == STANDIN_DESIGN:
@@ -115,10 +116,10 @@ def main(argv=None) -> int:
     if argv and argv[0] == "design":
         return _design(argv[1:])
     if argv and argv[0] == "sweep":
-        from .sweep_cli import main as sweep_main
+        from qsec.cli.sweep import main as sweep_main
         return sweep_main(argv[1:])
     if argv and argv[0] == "theorem3":
-        from .theorem3 import main as theorem3_main
+        from qsec.cli.theorem3 import main as theorem3_main
         return int(theorem3_main(argv[1:]) or 0)
     parser = _Parser(prog="qsec", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)

@@ -27,12 +27,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from . import figures
-from .gains import ObserverBasedDesign, load_design
-from .params import Setup, paper_setup
-from .quadrotor import INPUT_NAMES, STATE_NAMES
-from .network import ChannelRealization
-from .simulate import Realization, SimulationResult, draw_realization, simulate
+from qsec.report import figures
+from qsec.gains import ObserverBasedDesign, load_design
+from qsec.model.params import Setup, paper_setup
+from qsec.model.quadrotor import INPUT_NAMES, STATE_NAMES
+from qsec.model.network import ChannelRealization
+from qsec.simulation.engine import Realization, SimulationResult, draw_realization, simulate
 
 __all__ = ["load_designs", "fly_section5", "Section5Flight", "flight_tables", "monte_carlo",
            "MonteCarlo", "monte_carlo_tables", "run_statistics", "claims_table", "significant",
@@ -92,7 +92,7 @@ def load_designs(setup: Setup | None = None, data_dir="data", recompute_designs:
     say = _quiet(progress)
     if recompute_designs:
         return _recompute_designs(setup, say)
-    from . import standin
+    from qsec.design import standin
     fallbacks = {"security": standin.standin_security_design,
                  "conventional": standin.standin_conventional_design}
     out = {}
@@ -117,7 +117,7 @@ def load_designs(setup: Setup | None = None, data_dir="data", recompute_designs:
 
 def _recompute_designs(setup: Setup, say) -> dict:
     try:
-        from . import design as design_step
+        from qsec import design as design_step
     except ImportError as exc:  # pragma: no cover - depends on the design floor
         raise NotImplementedError(f"recompute_designs: qsec.design is not importable ({exc})")
     out = {}

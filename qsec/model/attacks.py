@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .params import AttackParams
+from qsec.model.params import AttackParams
 
 __all__ = ["SmoothedAttackModel", "smoothed_attack_model", "actuator_attack_model",
            "sensor_attack_model", "thrust_attack", "sensor_attack", "actuator_attack",

@@ -79,11 +79,11 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as sla
 
-from .augmented import AugmentedModels, augmented_models
-from .gains import ObserverBasedDesign
-from .params import Setup
-from .fuzzy import FuzzyBases
-from .quadrotor import sensor_attack_matrix
+from qsec.model.augmented import AugmentedModels, augmented_models
+from qsec.gains import ObserverBasedDesign
+from qsec.model.params import Setup
+from qsec.model.fuzzy import FuzzyBases
+from qsec.model.quadrotor import sensor_attack_matrix
 
 __all__ = ["delay_modes", "LiftedLoop", "lifted_loop", "simulate_lifted", "simulate_direct",
            "vertex_matrix", "check_certificate", "CertificateCheck", "stochastic_lyapunov",
@@ -1492,7 +1492,7 @@ def relevant_premises(models: AugmentedModels) -> list:
     A premise on which no (A-bar_i, B-bar_i) depends (z2 here: it enters only through the
     linear drag) needs no mismatch vertices: any grade gives the same matrices.
     """
-    from .fuzzy import rule_table
+    from qsec.model.fuzzy import rule_table
     rt = rule_table()
     out = []
     for q in range(rt.shape[1]):

@@ -63,14 +63,15 @@ from pathlib import Path
 
 import numpy as np
 
-from . import certify, fuzzy
-from .augmented import augmented_models
-from .gains import ObserverBasedDesign, save_design
-from .params import Setup, paper_setup
+from qsec import certify
+from qsec.model import fuzzy
+from qsec.model.augmented import augmented_models
+from qsec.gains import ObserverBasedDesign, save_design
+from qsec.model.params import Setup, paper_setup
 
 __all__ = ["DesignResult", "DesignFailure", "model_spread", "design_vertices",
            "observer_lmi", "certify_design", "filter_level_bracket", "architecture_lower_bound", "security_design", "conventional_design",
-           "standin_certificate", "design_cli",
+           "standin_certificate",
            "TRACKING_WEIGHTS", "SECURITY_OBSERVER_WEIGHTS", "PREVIOUS_OBSERVER_WEIGHTS",
            "tracking_weights", "kalman_security_gains"]
 
@@ -201,7 +202,7 @@ def observer_lmi(setup: Setup, attack_states: bool = True, robust: bool = False,
     dict with 'L' (n, 6), 'rho' (squared level), 'lambda', 'status', 'seconds', 'size'.
     """
     import cvxpy as cp
-    from .quadrotor import sensor_attack_matrix
+    from qsec.model.quadrotor import sensor_attack_matrix
     t0 = time.perf_counter()
     h = setup.h
     m = augmented_models(setup, attack_states=attack_states, rules="fuzzy")
@@ -375,7 +376,7 @@ def architecture_lower_bound(setup: Setup, rules=None) -> dict:
 
 def _filter_data(setup: Setup, attack_states: bool):
     """Centre model and disturbance maps of the observer-error system (no delays)."""
-    from .quadrotor import sensor_attack_matrix
+    from qsec.model.quadrotor import sensor_attack_matrix
     m = augmented_models(setup, attack_states=attack_states, rules="fuzzy")
     n = m.n_states
     q1, _ = certify._weights(setup, n)
@@ -425,7 +426,7 @@ def tracking_gain(setup: Setup, input_scale: float = 1.0, state_weights=None):
     :data:`~qsec.standin.DEFAULT_INPUT_WEIGHTS`), the input weights scaled by ``input_scale``.
     """
     import control
-    from .standin import DEFAULT_INPUT_WEIGHTS, DEFAULT_STATE_WEIGHTS
+    from qsec.design.standin import DEFAULT_INPUT_WEIGHTS, DEFAULT_STATE_WEIGHTS
     m = augmented_models(setup, attack_states=False, rules="fuzzy")
     Ac = 0.5 * (m.A.max(axis=0) + m.A.min(axis=0))
     Bc = 0.5 * (m.B.max(axis=0) + m.B.min(axis=0))
@@ -798,7 +799,7 @@ def tracking_weights(weights=None):
     ``weights='standin'`` gives the stand-in's :data:`qsec.standin.DEFAULT_STATE_WEIGHTS` and
     :data:`qsec.standin.DEFAULT_INPUT_WEIGHTS` (the first shipped design's controller).
     """
-    from . import standin      # same floor: the stand-in's weights
+    from qsec.design import standin  # same floor: the stand-in's weights
     if isinstance(weights, str):
         if weights != "standin":
             raise ValueError(f"lqr_weights: a dict of overrides or 'standin', got {weights!r}")
@@ -826,7 +827,7 @@ def kalman_security_gains(setup: Setup, kalman_weights=None, lqr_weights=None):
         The stand-in construction (``control.dlqr`` x ``control.dlqe`` on the hover models)
         with these weights, and the checked observer weights.
     """
-    from . import standin      # same floor: the stand-in's Riccati gain routines
+    from qsec.design import standin  # same floor: the stand-in's Riccati gain routines
     w = _checked_weights(SECURITY_OBSERVER_WEIGHTS, kalman_weights, "kalman_weights")
     state_w, input_w = tracking_weights(lqr_weights)
     t_std, y_std = w["torque_increment_std"], w["yaw_torque_increment_std"]
@@ -949,7 +950,7 @@ def conventional_design(setup: Setup | None = None, vertices=None, level_factor:
     -------
     DesignResult or DesignFailure
     """
-    from . import standin      # same floor: the stand-in's Riccati gain routines
+    from qsec.design import standin  # same floor: the stand-in's Riccati gain routines
     t0 = time.perf_counter()
     setup = paper_setup() if setup is None else setup
     if observer not in ("kalman", "hinf"):
@@ -990,7 +991,7 @@ def conventional_design(setup: Setup | None = None, vertices=None, level_factor:
 
 def standin_certificate(setup: Setup | None = None, vertices=None, progress=None) -> dict:
     """Certify the stand-in Riccati design of :mod:`qsec.standin` with the same machinery."""
-    from .standin import standin_security_design
+    from qsec.design.standin import standin_security_design
     setup = paper_setup() if setup is None else setup
     d = standin_security_design(setup)
     return certify_design(setup, d, vertices=vertices, progress=progress)
@@ -1059,114 +1060,3 @@ def save_result(result, setup: Setup, out_dir="data/gains") -> Path:
 _SOLVER_TEXT = ("scipy.linalg.solve_discrete_are (H-infinity filter, bisection), control.dlqr; "
                 "mean-square Riccati policy iteration (vertex optima); L-BFGS (scipy) on an "
                 "eigenvalue hinge (common P); numpy.linalg.eigvalsh/cholesky re-check")
-
-
-# ----------------------------------------------------------------------------- CLI
-
-def design_cli(argv: list[str] | None = None) -> int:
-    """``qsec design``: run the designs, print progress and results, store them.
-
-    Options: ``--which {ours,conventional,both}``, ``--rules`` (comma-separated rule indices,
-    default all), ``--lag`` (d of the attack models), ``--out`` (directory, default
-    data/gains), ``--quick`` (small synthesis and kappa grids), ``--no-save``.
-    Returns 0 when every requested design is certified, 1 otherwise.
-    """
-    ap = argparse.ArgumentParser(prog="qsec design", description=__doc__.splitlines()[0])
-    ap.add_argument("--which", choices=("ours", "conventional", "both"), default="both")
-    ap.add_argument("--rules", default=None, help="comma-separated rule indices (default: all 32)")
-    ap.add_argument("--lag", type=int, default=None, help="lag order d of the attack models")
-    ap.add_argument("--out", default="data/gains")
-    ap.add_argument("--quick", action="store_true", help="small grids")
-    ap.add_argument("--no-save", action="store_true")
-    ap.add_argument("--target-factor", type=float, default=None,
-                    help="common-P search at this multiple of the rigorous lower bound (default: "
-                         "SECURITY_TARGET_FACTOR for ours, 1.25 for the conventional design)")
-    ap.add_argument("--max-eval", type=int, default=None,
-                    help="evaluation budget of the common-P search (default 3000)")
-    ap.add_argument("--tables-only", action="store_true",
-                    help="only recompute data/design (ablation, scorecard, bound) from the "
-                         "stored gains")
-    ap.add_argument("--observer", choices=("kalman", "hinf"), default="kalman",
-                    help="security observer: Kalman weights that fly the nonlinear plant "
-                         "(default) or the H-infinity filter grid synthesis")
-    args = ap.parse_args(argv)
-    setup = paper_setup()
-    if args.lag is not None:
-        if args.lag < 0:
-            print("--lag: must be >= 0", file=sys.stderr)
-            return 2
-        d = args.lag
-        a = (1.0,) + (0.0,) * d if d > 0 else (1.0,)
-        base_a = setup.attacks.actuator_coefficients
-        base_b = setup.attacks.sensor_coefficients
-        if d != setup.lag:
-            a_coef = tuple(base_a[:d + 1]) if d + 1 <= len(base_a) else a
-            b_coef = tuple(base_b[:d + 1]) if d + 1 <= len(base_b) else a
-            a_coef = tuple(np.array(a_coef) / sum(a_coef))
-            b_coef = tuple(np.array(b_coef) / sum(b_coef))
-            setup = setup.with_changes(attacks__actuator_coefficients=a_coef,
-                                       attacks__sensor_coefficients=b_coef)
-    rules = None
-    if args.rules:
-        try:
-            rules = [int(x) for x in args.rules.split(",")]
-        except ValueError:
-            print("--rules: comma-separated integers", file=sys.stderr)
-            return 2
-    t0 = time.perf_counter()
-
-    def progress(msg):
-        print(f"[{time.perf_counter() - t0:7.1f} s] {msg}", flush=True)
-
-    if args.tables_only:
-        from .ablation import design_tables, save_design_tables
-        tables = design_tables(setup, data_dir=Path(args.out).parent, progress=progress)
-        if not args.no_save:
-            save_design_tables(tables, setup, Path(args.out).parent / "design")
-            print(f"  stored {Path(args.out).parent / 'design'}")
-        return 0
-    if args.target_factor is not None and not (np.isfinite(args.target_factor)
-                                               and args.target_factor >= 1.0):
-        print("--target-factor: must be >= 1", file=sys.stderr)
-        return 2
-    grid = QUICK_GRID if args.quick else None
-    max_eval = 300 if args.quick else 3000
-    if args.max_eval is not None:
-        if args.max_eval < 1:
-            print("--max-eval: must be >= 1", file=sys.stderr)
-            return 2
-        max_eval = args.max_eval
-    opts = {} if args.target_factor is None else {"target_factor": float(args.target_factor)}
-    status = 0
-    todo = ("ours", "conventional") if args.which == "both" else (args.which,)
-    for which in todo:
-        if which == "ours":
-            res = security_design(setup, vertices=rules, grid=grid, max_eval=max_eval,
-                                  progress=progress, observer=args.observer,
-                                  certify_options=opts)
-        else:
-            res = conventional_design(setup, vertices=rules, max_eval=max_eval, progress=progress,
-                                      observer=args.observer)
-        if res.ok:
-            c = res.report["certificate"]
-            v = c["verified"]
-            mm = c.get("mismatch")
-            print(f"{res.design.name}: certified rho = {res.rho:.5g} (lower bound "
-                  f"{c['lower_bound']:.5g}, ratio {c['tightness']:.3f}); proven at every rule, "
-                  f"worst lambda_max / norm {v['worst_equilibrated_relative']:.2e} in P^(-1/2) "
-                  f"coordinates (error bound {v['max_error_bound_relative']:.1e})"
-                  + ("" if mm is None else f"; membership mismatch {mm['delta']}: "
-                     f"{'covered' if mm['passed'] else 'NOT covered'} ({mm['proven_vertices']} "
-                     f"of {mm['vertices']} vertices proven)"))
-        else:
-            print(f"{res.name}: FAILED at {res.stage}: {res.reason}")
-            status = 1
-        if not args.no_save:
-            path = save_result(res, setup, args.out)
-            print(f"  stored {path}")
-    if status == 0 and not args.no_save and args.which == "both" and args.observer == "kalman":
-        from .ablation import design_tables, save_design_tables
-        tables = design_tables(setup, data_dir=Path(args.out).parent, progress=progress)
-        save_design_tables(tables, setup, Path(args.out).parent / "design")
-        print(f"  stored {Path(args.out).parent / 'design'} (ablation, scorecard, bound)")
-    return status

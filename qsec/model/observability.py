@@ -18,10 +18,11 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from . import attacks, quadrotor
-from .augmented import AugmentedModels, augmented_models
-from .fuzzy import local_linearizations
-from .params import Setup
+from qsec.model import attacks
+from qsec.model import quadrotor
+from qsec.model.augmented import AugmentedModels, augmented_models
+from qsec.model.fuzzy import local_linearizations
+from qsec.model.params import Setup
 
 __all__ = ["pbh_test", "PBHResult", "theorem2_conditions", "ObservabilityReport",
            "observability_report"]

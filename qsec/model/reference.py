@@ -7,7 +7,7 @@ from __future__ import annotations
 import control
 import numpy as np
 
-from .params import QuadrotorParams, ReferenceParams, Setup
+from qsec.model.params import QuadrotorParams, ReferenceParams, Setup
 
 __all__ = ["spiral", "reference_thrust", "attitude_reference", "reference_input",
            "reference_model", "reference_trajectory", "initial_reference_state"]

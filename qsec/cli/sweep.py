@@ -16,7 +16,7 @@ import importlib.util
 import sys
 from pathlib import Path
 
-__all__ = ["add_parser", "run", "main", "parse_grid"]
+__all__ = ["add_parser", "run", "main", "parse_grid", "regenerate"]
 
 
 class _OneLineParser(argparse.ArgumentParser):
@@ -113,7 +113,7 @@ def _check(args):
 
 
 def _load_design(args, setup):
-    from .gains import load_design
+    from qsec.gains import load_design
     name = Path(args.design)
     path = name if name.parent != Path(".") else Path(args.gains_dir) / name
     if not path.with_suffix(".json").exists():
@@ -133,8 +133,8 @@ def _progress(done, total):
 
 def run(args) -> int:
     """Run a parsed ``qsec sweep``; returns the exit status (2 for bad arguments)."""
-    from .params import paper_setup
-    from .sweeps import grid_setups, sweep
+    from qsec.model.params import paper_setup
+    from qsec.report.sweeps import grid_setups, sweep
     try:
         _check(args)
         grid = parse_grid(args.grid)
@@ -188,8 +188,38 @@ def run(args) -> int:
     return 0
 
 
+def regenerate(argv) -> int:
+    """``qsec sweep --regenerate [--workers N]``: rewrite the stored noise x delay sweep."""
+    from qsec.report.sweeps import NOISE_DELAY_TABLE, regenerate_noise_delay
+    parser = argparse.ArgumentParser(prog="qsec sweep --regenerate",
+                                     description="regenerate data/sweeps/noise_delay.csv")
+    parser.add_argument("--regenerate", action="store_true", required=True)
+    parser.add_argument("--workers", type=int, default=None,
+                        help="local dask worker processes (default: in-process)")
+    parser.add_argument("--out", default=str(NOISE_DELAY_TABLE))
+    parser.add_argument("--gains-dir", default="data/gains")
+    args = parser.parse_args(argv)
+    client = cluster = None
+    if args.workers:
+        from distributed import Client, LocalCluster
+        cluster = LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
+                               host="127.0.0.1", dashboard_address=None)
+        client = Client(cluster)
+    try:
+        js = regenerate_noise_delay(args.out, args.gains_dir, client=client, progress=_progress)
+    finally:
+        if client is not None:
+            client.close()
+            cluster.close()
+    print(f"wrote {args.out} and {js}", file=sys.stdout)
+    return 0
+
+
 def main(argv=None) -> int:
     """Entry point of ``qsec sweep ...`` (``argv`` without the word ``sweep``)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if "--regenerate" in argv:
+        return regenerate(argv)
     parser = add_parser()
-    args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
+    args = parser.parse_args(argv)
     return run(args)

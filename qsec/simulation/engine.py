@@ -28,12 +28,15 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from . import attacks as attack_signals
-from . import fuzzy, metrics, quadrotor, reference
-from .augmented import augmented_models
-from .gains import ObserverBasedDesign
-from .network import ChannelRealization, draw_channel
-from .params import Setup
+from qsec.model import attacks as attack_signals
+from qsec.model import fuzzy
+from qsec.simulation import metrics
+from qsec.model import quadrotor
+from qsec.model import reference
+from qsec.model.augmented import augmented_models
+from qsec.gains import ObserverBasedDesign
+from qsec.model.network import ChannelRealization, draw_channel
+from qsec.model.params import Setup
 
 __all__ = ["Realization", "draw_realization", "disturbance", "SimulationResult", "simulate",
            "BlendedOperator", "DEFAULT_DIVERGENCE_BOUND", "initial_states", "scenario_signals"]

@@ -32,8 +32,8 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from . import quadrotor
-from .params import Setup
+from qsec.model import quadrotor
+from qsec.model.params import Setup
 
 __all__ = ["PREMISE_NAMES", "PREMISE_INDICES", "N_RULES", "rule_table", "premise_variables",
            "memberships", "FuzzyBases", "operating_points", "linearize", "local_linearizations",

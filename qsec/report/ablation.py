@@ -12,11 +12,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import certify, design
-from .params import Setup
-from .params import FuzzyParams
-from .scorecard import grade_mismatch, premise_coverage, scenario_scorecard
-from .simulate import simulate
+from qsec import certify
+from qsec import design
+from qsec.model.params import Setup
+from qsec.model.params import FuzzyParams
+from qsec.report.scorecard import grade_mismatch, premise_coverage, scenario_scorecard
+from qsec.simulation.engine import simulate
 
 __all__ = ["ablation_designs", "corner_lower_bound", "ablation_table", "design_tables",
            "save_design_tables", "load_design_tables", "DESIGN_TABLES", "design_markdown",
@@ -127,9 +128,9 @@ def design_tables(setup: Setup, runs: int = 100, seed: int = 0, data_dir="data",
     (:func:`qsec.design.architecture_lower_bound`, a dict).
     """
     import pandas as pd
-    from .fuzzy import approximation_errors, approximation_errors_along
-    from .gains import load_design
-    from .scorecard import SCORECARD_TARGETS
+    from qsec.model.fuzzy import approximation_errors, approximation_errors_along
+    from qsec.gains import load_design
+    from qsec.report.scorecard import SCORECARD_TARGETS
     say = progress or (lambda msg: None)
     say("design tables: ablation")
     tables = {"ablation": ablation_table(setup, runs=runs, seed=seed, steps=steps)}
@@ -244,7 +245,7 @@ def design_markdown(setup: Setup, data_dir="data") -> str:
     Reads ``data/design`` (:func:`load_design_tables`) and the certificate reports stored in
     the manifests of ``data/gains`` (:func:`qsec.gains.load_design`).
     """
-    from .gains import load_design
+    from qsec.gains import load_design
     tables = load_design_tables(setup, f"{data_dir}/design")
     sc = tables["scorecard"].set_index("design")
     lines = ["| quantity (issue 8 target) | target | `ours_security` | `conventional` | met (ours) |",

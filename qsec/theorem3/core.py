@@ -17,7 +17,7 @@ Floor 5. What is here
 * :func:`infeasibility_test`: a solver-free proof of infeasibility from the structure of
   (76) (:class:`ObstructionResult`), which says so when it does *not* apply.
 * :func:`solve_with_scs`: the numerical confirmation with our own re-check of SCS's
-  certificate; ``python -m qsec.theorem3`` runs it and writes JSON.
+  certificate; ``qsec theorem3`` (:mod:`qsec.cli.theorem3`) runs it and writes JSON.
 
 Notation: n-bar = dim X-bar, n = 3 n-bar = dim X-tilde = [X-bar; e; X-bar_r], m outputs,
 n_u inputs, n_w = dim v-bar (23), n_r = dim r (12), n_v = n_w + n_r = dim v-tilde_1.
@@ -36,18 +36,18 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from . import lmi
-from .augmented import AugmentedModels, augmented_models
-from .fuzzy import PAPER_EPSILON
-from .gains import ObserverBasedDesign
-from .params import Setup, paper_setup
+from qsec import lmi
+from qsec.model.augmented import AugmentedModels, augmented_models
+from qsec.model.fuzzy import PAPER_EPSILON
+from qsec.gains import ObserverBasedDesign
+from qsec.model.params import Setup, paper_setup
 
 __all__ = ["INTERPRETATIONS", "Theorem3Data", "theorem3_data", "synthetic_data",
            "Theorem3Constants", "paper_constants", "RuleMatrices", "rule_matrices",
            "uncertainty_structures", "closed_loop_step", "mean_delay_free_matrix",
            "Theorem3Size", "theorem3_size", "paper_size", "data_size", "Theorem3Program",
            "build_theorem3_lmis", "ObstructionResult", "infeasibility_test",
-           "solve_with_scs", "main"]
+           "solve_with_scs"]
 
 INTERPRETATIONS = (
     "Dimensions: X-tilde = [X-bar; e; X-bar_r] with X-bar_r = [X_r; 0] of size n-bar (eq. (16)), so "
@@ -1308,62 +1308,3 @@ def _jsonable(obj):
     if isinstance(obj, complex):
         return [obj.real, obj.imag]
     return obj
-
-
-def _instance(lag: int, attack_states: bool, synthetic: str | None = None):
-    """Data and constants of a CLI instance. For lag d < 3 the first d+1 of Section V's
-    extrapolation coefficients are renormalized to sum to 1 (Remark 5)."""
-    setup = paper_setup()
-    if synthetic == "attack":
-        return synthetic_data(plant_pole=0.2, attack_mode=1.0), Theorem3Constants(h=setup.h)
-    if synthetic == "stable":
-        return synthetic_data(plant_pole=0.2), Theorem3Constants(h=setup.h)
-    if lag != setup.lag:
-        a = np.array(setup.attacks.actuator_coefficients[:lag + 1])
-        b = np.array(setup.attacks.sensor_coefficients[:lag + 1])
-        setup = setup.with_changes(attacks__actuator_coefficients=tuple(a / a.sum()),
-                                   attacks__sensor_coefficients=tuple(b / b.sum()))
-    return theorem3_data(setup, attack_states=attack_states, rules="hover"), paper_constants(setup)
-
-
-def main(argv=None) -> int:
-    """CLI: ``python -m qsec.theorem3 --lag 3 [--no-attack-states] --out file.json``.
-
-    Builds the as-printed LMIs for M = 1 (hover model), solves them with SCS, re-checks
-    the answer and writes a JSON record (with the analytic obstruction next to it).
-    """
-    p = argparse.ArgumentParser(prog="qsec.theorem3", description=main.__doc__)
-    p.add_argument("--lag", type=int, default=3)
-    p.add_argument("--no-attack-states", action="store_true")
-    p.add_argument("--synthetic", choices=["attack", "stable"], default=None)
-    p.add_argument("--out", required=True)
-    p.add_argument("--max-iters", type=int, default=None)
-    a = p.parse_args(argv)
-    data, consts = _instance(a.lag, not a.no_attack_states, a.synthetic)
-    t0 = time.perf_counter()
-    prog = build_theorem3_lmis(data, consts)
-    t_build = time.perf_counter() - t0
-    settings = {} if a.max_iters is None else {"max_iters": a.max_iters}
-    rec = solve_with_scs(prog, settings)
-    obs = infeasibility_test(data, consts)
-    rec.update({"instance": data.label, "lag": a.lag if a.synthetic is None else None,
-                "attack_states": (not a.no_attack_states) if a.synthetic is None else None,
-                "n_rules": data.n_rules, "lmi36_side": prog.size.lmi36_side,
-                "scalar_variables": prog.size.scalar_variables,
-                "estimated_memory_bytes": prog.size.memory_scs,
-                "build_time_s": round(t_build, 1), "constants": asdict(consts),
-                "analytic": {"infeasible": obs.infeasible, "arguments": list(obs.arguments),
-                             "eigenvalue_bound": obs.eigenvalue_bound,
-                             "fixed_spectral_radius": obs.fixed_spectral_radius,
-                             "K_cap": obs.K_cap, "K_required": obs.K_required,
-                             "L_cap": obs.L_cap, "L_required": obs.L_required},
-                "omp_num_threads": __import__("os").environ.get("OMP_NUM_THREADS")})
-    with open(a.out, "w") as fh:
-        json.dump(_jsonable(rec), fh, indent=1, allow_nan=False)
-    print(json.dumps({k: rec[k] for k in ("instance", "status", "iterations", "solve_time_s",
-                                          "peak_rss_bytes")}))
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,0 +1,126 @@
+"""``qsec design``: run both designs, certify them, store the gains and ``data/design``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from qsec.design.core import (CONVENTIONAL_TARGET_FACTOR, QUICK_GRID, SECURITY_TARGET_FACTOR,
+                              conventional_design, save_result, security_design)
+from qsec.model.params import paper_setup
+from qsec.report.ablation import design_tables, save_design_tables
+
+__all__ = ["design_cli"]
+
+
+def design_cli(argv: list[str] | None = None) -> int:
+    """``qsec design``: run the designs, print progress and results, store them.
+
+    Options: ``--which {ours,conventional,both}``, ``--rules`` (comma-separated rule indices,
+    default all), ``--lag`` (d of the attack models), ``--out`` (directory, default
+    data/gains), ``--quick`` (small synthesis and kappa grids), ``--no-save``.
+    Returns 0 when every requested design is certified, 1 otherwise.
+    """
+    ap = argparse.ArgumentParser(prog="qsec design", description=design_cli.__doc__.splitlines()[0])
+    ap.add_argument("--which", choices=("ours", "conventional", "both"), default="both")
+    ap.add_argument("--rules", default=None, help="comma-separated rule indices (default: all 32)")
+    ap.add_argument("--lag", type=int, default=None, help="lag order d of the attack models")
+    ap.add_argument("--out", default="data/gains")
+    ap.add_argument("--quick", action="store_true", help="small grids")
+    ap.add_argument("--no-save", action="store_true")
+    ap.add_argument("--target-factor", type=float, default=None,
+                    help="common-P search at this multiple of the rigorous lower bound (default: "
+                         f"SECURITY_TARGET_FACTOR = {SECURITY_TARGET_FACTOR:g} for ours, "
+                         f"CONVENTIONAL_TARGET_FACTOR = {CONVENTIONAL_TARGET_FACTOR:g} for the "
+                         "conventional design)")
+    ap.add_argument("--max-eval", type=int, default=None,
+                    help="evaluation budget of the common-P search (default 3000)")
+    ap.add_argument("--tables-only", action="store_true",
+                    help="only recompute data/design (ablation, scorecard, bound) from the "
+                         "stored gains")
+    ap.add_argument("--observer", choices=("kalman", "hinf"), default="kalman",
+                    help="security observer: Kalman weights that fly the nonlinear plant "
+                         "(default) or the H-infinity filter grid synthesis")
+    args = ap.parse_args(argv)
+    setup = paper_setup()
+    if args.lag is not None:
+        if args.lag < 0:
+            print("--lag: must be >= 0", file=sys.stderr)
+            return 2
+        d = args.lag
+        a = (1.0,) + (0.0,) * d if d > 0 else (1.0,)
+        base_a = setup.attacks.actuator_coefficients
+        base_b = setup.attacks.sensor_coefficients
+        if d != setup.lag:
+            a_coef = tuple(base_a[:d + 1]) if d + 1 <= len(base_a) else a
+            b_coef = tuple(base_b[:d + 1]) if d + 1 <= len(base_b) else a
+            a_coef = tuple(np.array(a_coef) / sum(a_coef))
+            b_coef = tuple(np.array(b_coef) / sum(b_coef))
+            setup = setup.with_changes(attacks__actuator_coefficients=a_coef,
+                                       attacks__sensor_coefficients=b_coef)
+    rules = None
+    if args.rules:
+        try:
+            rules = [int(x) for x in args.rules.split(",")]
+        except ValueError:
+            print("--rules: comma-separated integers", file=sys.stderr)
+            return 2
+    t0 = time.perf_counter()
+
+    def progress(msg):
+        print(f"[{time.perf_counter() - t0:7.1f} s] {msg}", flush=True)
+
+    if args.tables_only:
+        tables = design_tables(setup, data_dir=Path(args.out).parent, progress=progress)
+        if not args.no_save:
+            save_design_tables(tables, setup, Path(args.out).parent / "design")
+            print(f"  stored {Path(args.out).parent / 'design'}")
+        return 0
+    if args.target_factor is not None and not (np.isfinite(args.target_factor)
+                                               and args.target_factor >= 1.0):
+        print("--target-factor: must be >= 1", file=sys.stderr)
+        return 2
+    grid = QUICK_GRID if args.quick else None
+    max_eval = 300 if args.quick else 3000
+    if args.max_eval is not None:
+        if args.max_eval < 1:
+            print("--max-eval: must be >= 1", file=sys.stderr)
+            return 2
+        max_eval = args.max_eval
+    opts = {} if args.target_factor is None else {"target_factor": float(args.target_factor)}
+    status = 0
+    todo = ("ours", "conventional") if args.which == "both" else (args.which,)
+    for which in todo:
+        if which == "ours":
+            res = security_design(setup, vertices=rules, grid=grid, max_eval=max_eval,
+                                  progress=progress, observer=args.observer,
+                                  certify_options=opts)
+        else:
+            res = conventional_design(setup, vertices=rules, max_eval=max_eval, progress=progress,
+                                      observer=args.observer)
+        if res.ok:
+            c = res.report["certificate"]
+            v = c["verified"]
+            mm = c.get("mismatch")
+            print(f"{res.design.name}: certified rho = {res.rho:.5g} (lower bound "
+                  f"{c['lower_bound']:.5g}, ratio {c['tightness']:.3f}); proven at every rule, "
+                  f"worst lambda_max / norm {v['worst_equilibrated_relative']:.2e} in P^(-1/2) "
+                  f"coordinates (error bound {v['max_error_bound_relative']:.1e})"
+                  + ("" if mm is None else f"; membership mismatch {mm['delta']}: "
+                     f"{'covered' if mm['passed'] else 'NOT covered'} ({mm['proven_vertices']} "
+                     f"of {mm['vertices']} vertices proven)"))
+        else:
+            print(f"{res.name}: FAILED at {res.stage}: {res.reason}")
+            status = 1
+        if not args.no_save:
+            path = save_result(res, setup, args.out)
+            print(f"  stored {path}")
+    if status == 0 and not args.no_save and args.which == "both" and args.observer == "kalman":
+        tables = design_tables(setup, data_dir=Path(args.out).parent, progress=progress)
+        save_design_tables(tables, setup, Path(args.out).parent / "design")
+        print(f"  stored {Path(args.out).parent / 'design'} (ablation, scorecard, bound)")
+    return status
