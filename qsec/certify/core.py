@@ -82,6 +82,7 @@ import scipy.linalg as sla
 from qsec.model.augmented import AugmentedModels, augmented_models
 from qsec.gains import ObserverBasedDesign
 from qsec.model.params import Setup
+from qsec.model.network import delay_modes
 from qsec.model.fuzzy import FuzzyBases
 from qsec.model.quadrotor import sensor_attack_matrix
 
@@ -102,29 +103,6 @@ INPUT_NAMES_CONVENTIONAL = (tuple(f"v{i}" for i in range(12)) + tuple(f"n{i}" fo
                             + tuple(f"f_a{i + 1}" for i in range(4)) + ("f_s",)
                             + tuple(f"r{i}" for i in range(12)))
 CHANNELS = {"v": slice(0, 12), "n": slice(12, 18), "attack": slice(18, 23), "r": slice(23, 35)}
-
-
-def delay_modes(setup: Setup):
-    """The i.i.d. delay modes theta = (tau_1, tau_2) of eqs. (4)-(5) and their probabilities.
-
-    Returns
-    -------
-    list of (tau_1, tau_2, probability)
-        Probabilities sum to 1; modes of probability 0 are dropped.
-    """
-    net = setup.network
-
-    def channel(p, bounds):
-        lo, hi = bounds
-        out = {}
-        for tau in range(lo, hi + 1):
-            out[tau] = out.get(tau, 0.0) + p / (hi - lo + 1)
-        out[0] = out.get(0, 0.0) + (1.0 - p)
-        return {t: q for t, q in out.items() if q > 0}
-
-    d1 = channel(net.downlink_delay_probability, net.downlink_delay_bounds)
-    d2 = channel(net.uplink_delay_probability, net.uplink_delay_bounds)
-    return [(t1, t2, q1 * q2) for t1, q1 in sorted(d1.items()) for t2, q2 in sorted(d2.items())]
 
 
 @dataclass(frozen=True, eq=False)

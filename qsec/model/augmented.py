@@ -141,7 +141,8 @@ def _assemble(Ad, Bd, setup: Setup, attack_states: bool):
     return A, B, np.repeat(Cbar[None], M, axis=0), G, D, Ebar
 
 
-def augmented_models(setup: Setup, attack_states: bool = True, rules: str = "fuzzy") -> AugmentedModels:
+def augmented_models(setup: Setup, attack_states: bool = True, rules: str = "fuzzy",
+                     linearizations=None) -> AugmentedModels:
     """Augmented local models A-bar_i, B-bar_i, C-bar_i, G-bar, D-bar of (25).
 
     Parameters
@@ -152,6 +153,11 @@ def augmented_models(setup: Setup, attack_states: bool = True, rules: str = "fuz
         conventional observer of [43]).
     rules : {'fuzzy', 'hover'}
         'fuzzy': the 32 local models; 'hover': one model at hover (premises zero).
+    linearizations : tuple of ndarray, optional
+        (A_i, B_i) of :func:`qsec.model.fuzzy.local_linearizations` (or of
+        :func:`~qsec.model.fuzzy.hover_linearization` with a leading axis of 1 for 'hover'),
+        already computed for this setup; default computed here. Lets
+        :func:`qsec.model.models.design_models` linearize once for every model it builds.
 
     Returns
     -------
@@ -159,19 +165,21 @@ def augmented_models(setup: Setup, attack_states: bool = True, rules: str = "fuz
 
     Examples
     --------
-    >>> from qsec.params import paper_setup
+    >>> from qsec.model.params import paper_setup
     >>> m = augmented_models(paper_setup())
     >>> m.A.shape, m.G.shape
     ((32, 32, 32), (32, 23))
     """
     h = setup.h
-    if rules == "fuzzy":
+    if rules not in ("fuzzy", "hover"):
+        raise ValueError(f"rules: must be 'fuzzy' or 'hover', got {rules!r}")
+    if linearizations is not None:
+        A, B = linearizations
+    elif rules == "fuzzy":
         A, B = fuzzy.local_linearizations(setup)
-    elif rules == "hover":
+    else:
         A0, B0 = fuzzy.hover_linearization(setup)
         A, B = A0[None], B0[None]
-    else:
-        raise ValueError(f"rules: must be 'fuzzy' or 'hover', got {rules!r}")
     Ad = np.eye(12)[None] + h * A
     Bd = h * B
     Ab, Bb, Cb, G, D, E = _assemble(Ad, Bd, setup, attack_states)

@@ -1,0 +1,108 @@
+"""The models a design needs, built once from a :class:`~qsec.model.params.Setup`.
+
+Linearizing the plant at the 32 operating points (23) is the expensive part of every model
+of the package; :func:`design_models` does it once and assembles from it the augmented
+models (25) of both observers, the hover models of the stand-in and the delay modes of
+(4)-(5). The design, the certificate, the ablation and the scorecard take this value and
+pass it down instead of rebuilding from the setup.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from qsec.model import fuzzy
+from qsec.model.augmented import AugmentedModels, augmented_models
+from qsec.model.network import delay_modes
+from qsec.model.params import Setup
+
+__all__ = ["DesignModels", "design_models"]
+
+
+@dataclass(frozen=True, eq=False)
+class DesignModels:
+    """The models of one setup: local linearizations, augmented models, delay modes.
+
+    Attributes
+    ----------
+    setup : Setup
+        The setup the models were built from (the design's model, not necessarily the
+        plant that is flown).
+    linearizations : tuple of ndarray
+        (A_i, B_i) of (23), shapes (32, 12, 12) and (32, 12, 4), continuous time.
+    security, conventional : AugmentedModels
+        The 32 augmented models (25) with and without the smoothed attack states.
+    hover_security, hover_conventional : AugmentedModels
+        One model at hover (premises zero), with and without attack states.
+    delay_modes : tuple of (int, int, float)
+        The delay modes (tau_1, tau_2, probability) of (4)-(5).
+    """
+
+    setup: Setup
+    linearizations: tuple
+    security: AugmentedModels
+    conventional: AugmentedModels
+    hover_security: AugmentedModels
+    hover_conventional: AugmentedModels
+    delay_modes: tuple
+
+    def augmented(self, attack_states: bool, rules: str = "fuzzy") -> AugmentedModels:
+        """The augmented models of (25) for one observer.
+
+        Parameters
+        ----------
+        attack_states : bool
+            With the smoothed attack states (security observer) or without (conventional).
+        rules : {'fuzzy', 'hover'}
+
+        Returns
+        -------
+        AugmentedModels
+        """
+        if rules == "fuzzy":
+            return self.security if attack_states else self.conventional
+        if rules == "hover":
+            return self.hover_security if attack_states else self.hover_conventional
+        raise ValueError(f"rules: must be 'fuzzy' or 'hover', got {rules!r}")
+
+    def check_setup(self, setup: Setup) -> None:
+        """Raise ``ValueError`` unless ``setup`` is the setup these models were built from."""
+        if setup is not self.setup and setup.hash() != self.setup.hash():
+            raise ValueError("models: built from another setup (setup hash "
+                             f"{self.setup.hash()[:12]}, given {setup.hash()[:12]})")
+
+
+def design_models(setup: Setup) -> DesignModels:
+    """Build every model a design of ``setup`` needs, linearizing the plant once.
+
+    Parameters
+    ----------
+    setup : Setup
+
+    Returns
+    -------
+    DesignModels
+
+    Examples
+    --------
+    >>> from qsec.model.params import paper_setup
+    >>> m = design_models(paper_setup())
+    >>> m.security.A.shape, m.conventional.A.shape, len(m.delay_modes)
+    ((32, 32, 32), (32, 12, 12), 9)
+    """
+    lin = fuzzy.local_linearizations(setup)
+    A0, B0 = fuzzy.hover_linearization(setup)
+    hover = (A0[None], B0[None])
+
+    def build(attack_states, rules, linearizations):
+        return augmented_models(setup, attack_states=attack_states, rules=rules,
+                                linearizations=linearizations)
+
+    return DesignModels(setup=setup, linearizations=lin,
+                        security=build(True, "fuzzy", lin),
+                        conventional=build(False, "fuzzy", lin),
+                        hover_security=build(True, "hover", hover),
+                        hover_conventional=build(False, "hover", hover),
+                        delay_modes=tuple(delay_modes(setup)))
