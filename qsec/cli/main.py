@@ -17,6 +17,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from qsec.cli.paths import PathError, checked_input_dir, checked_output_dir, checked_output_file
+
 
 class _Parser(argparse.ArgumentParser):
     """An argument parser whose errors are one line on stderr and exit status 2."""
@@ -39,8 +41,20 @@ def _int_at_least(minimum: int):
     return convert
 
 
+def _fail(command: str, exc: Exception) -> int:
+    print(f"qsec {command}: error: {exc}", file=sys.stderr)
+    return 2
+
+
 def _reproduce(args) -> int:
+    # lazy: the pipeline imports the whole package; `qsec --help` should not wait for it
     from qsec.report.reproduce import execute_notebooks, refresh_ledger, reproduce
+    try:
+        checked_input_dir(args.data, "--data", must_contain=("gains",))
+        checked_output_dir(args.out, "--out", force=args.force,
+                           allowed=(_REPO / "paper_figures", Path("paper_figures")))
+    except PathError as exc:
+        return _fail("reproduce", exc)
     summary = reproduce(out_dir=args.out, data_dir=args.data, seed=args.seed,
                         runs_mc=args.runs_mc, recompute_designs=args.recompute_designs,
                         steps=args.steps)
@@ -69,6 +83,8 @@ def _observability(args) -> int:
     return 0
 
 
+_REPO = Path(__file__).resolve().parents[2]
+
 STANDIN_DESIGN = "standin"
 """Name under which ``qsec simulate --design`` flies the stand-in of :mod:`qsec.standin`."""
 
@@ -78,6 +94,11 @@ def _simulate(args) -> int:
     from qsec.design import standin
     from qsec.gains import load_design
     from qsec.model.params import paper_setup
+    try:
+        csv = None if args.csv is None else checked_output_file(args.csv, "--csv", args.force)
+        checked_input_dir(args.data, "--data", must_contain=("gains",))
+    except PathError as exc:
+        return _fail("simulate", exc)
     setup = paper_setup()
     gains = Path(args.data) / "gains"
     if args.design == STANDIN_DESIGN:
@@ -103,9 +124,9 @@ def _simulate(args) -> int:
     # a design without attack states estimates no attack: no MISE_a to show
     shown = ["MISE_T", "MISE_O"] + (["MISE_a"] if design.attack_states else [])
     print(table[shown].describe().round(3).to_string())
-    if args.csv:
+    if csv is not None:
         table.insert(0, "design", design.name)
-        table.to_csv(args.csv, index=False)
+        table.to_csv(csv, index=False)
         print(f"per-run table written to {args.csv}")
     return 0
 
@@ -127,9 +148,14 @@ def main(argv=None) -> int:
     p = sub.add_parser("reproduce", help="regenerate every figure (Figs. 3-13) and their numbers")
     p.add_argument("--out", default="paper_figures", help="figure directory (default paper_figures)")
     p.add_argument("--data", default="data", help="data directory (default data)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the realization (default 0)")
-    p.add_argument("--runs-mc", type=int, default=100, help="Monte Carlo runs (default 100)")
-    p.add_argument("--steps", type=int, default=None, help="steps (default: the paper's 6000)")
+    p.add_argument("--seed", type=_int_at_least(0), default=0,
+                   help="seed of the realization (default 0)")
+    p.add_argument("--runs-mc", type=_int_at_least(1), default=100,
+                   help="Monte Carlo runs (default 100)")
+    p.add_argument("--steps", type=_int_at_least(1), default=None,
+                   help="steps (default: the paper's 6000)")
+    p.add_argument("--force", action="store_true",
+                   help="allow --out inside data/ or the package")
     p.add_argument("--recompute-designs", action="store_true",
                    help="run the design (minutes) instead of loading data/gains")
     p.add_argument("--ledger", action="store_true",
@@ -150,7 +176,10 @@ def main(argv=None) -> int:
     p.add_argument("--seed", type=_int_at_least(0), default=0, help="seed (default 0)")
     p.add_argument("--steps", type=_int_at_least(1), default=None,
                    help="steps (default: the paper's 6000)")
-    p.add_argument("--csv", default=None, help="write the per-run table to this CSV file")
+    p.add_argument("--csv", default=None,
+                   help="write the per-run table to this new CSV file (not inside data/)")
+    p.add_argument("--force", action="store_true",
+                   help="allow --csv over an existing file or inside data/")
     p.set_defaults(func=_simulate)
     args = parser.parse_args(argv)
     return args.func(args)

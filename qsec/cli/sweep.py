@@ -16,6 +16,8 @@ import importlib.util
 import sys
 from pathlib import Path
 
+from qsec.cli.paths import checked_output_file
+
 __all__ = ["add_parser", "run", "main", "parse_grid", "regenerate"]
 
 
@@ -31,6 +33,8 @@ class UsageError(ValueError):
 
 
 def _value(text: str):
+    if ":" in text:            # a pair (or tuple) field: 0:2 -> (0, 2)
+        return tuple(_value(part) for part in text.split(":"))
     low = text.strip().lower()
     if low in ("true", "false"):
         return low == "true"
@@ -43,12 +47,15 @@ def _value(text: str):
 
 
 def parse_grid(items) -> dict:
-    """``["field=v1,v2", ...]`` to ``{field: [v1, v2]}`` (ints, floats, true/false, strings).
+    """``["field=v1,v2", ...]`` to ``{field: [v1, v2]}`` (ints, floats, true/false, strings;
+    ``a:b`` is the tuple ``(a, b)``, for pair fields such as delay bounds).
 
     Examples
     --------
     >>> parse_grid(["noise__measurement_noise_std=0.01,0.1"])
     {'noise__measurement_noise_std': [0.01, 0.1]}
+    >>> parse_grid(["network__downlink_delay_bounds=0:2,0:3"])
+    {'network__downlink_delay_bounds': [(0, 2), (0, 3)]}
     """
     grid = {}
     for item in items or []:
@@ -87,7 +94,10 @@ def add_parser(subparsers=None) -> argparse.ArgumentParser:
                        help="dask.distributed scheduler, e.g. tcp://10.0.0.5:8786")
     where.add_argument("--workers", type=int, default=None,
                        help="start a local dask cluster with N worker processes")
-    p.add_argument("--out", default=None, help="table file: .csv, or .parquet (needs pyarrow)")
+    p.add_argument("--out", default=None,
+                   help="new table file: .csv, or .parquet (needs pyarrow); not inside data/")
+    p.add_argument("--force", action="store_true",
+                   help="allow --out over an existing file or inside data/")
     p.add_argument("--gains-dir", default="data/gains", help="where designs are stored")
     return p
 
@@ -110,6 +120,7 @@ def _check(args):
         if suffix == ".parquet" and importlib.util.find_spec("pyarrow") is None:
             raise UsageError(f"--out {args.out}: writing parquet needs pyarrow, which is not "
                              "installed; use a .csv file")
+        checked_output_file(args.out, "--out", args.force)
 
 
 def _load_design(args, setup):
@@ -173,7 +184,6 @@ def run(args) -> int:
         if cluster is not None:
             cluster.close()
     if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         if args.out.lower().endswith(".parquet"):
             table.to_parquet(args.out, index=False)
         else:
@@ -198,7 +208,14 @@ def regenerate(argv) -> int:
                         help="local dask worker processes (default: in-process)")
     parser.add_argument("--out", default=str(NOISE_DELAY_TABLE))
     parser.add_argument("--gains-dir", default="data/gains")
+    parser.add_argument("--force", action="store_true",
+                        help="needed to rewrite the stored table (it is inside data/)")
     args = parser.parse_args(argv)
+    try:
+        checked_output_file(args.out, "--out", args.force)
+    except ValueError as exc:
+        print(f"qsec sweep: error: {exc}", file=sys.stderr)
+        return 2
     client = cluster = None
     if args.workers:
         from distributed import Client, LocalCluster
