@@ -129,8 +129,11 @@ class NetworkParams:
                 _fail(o, name, f"probability must lie in [0, 1], got {p}")
         for name in ("downlink_delay_bounds", "uplink_delay_bounds"):
             b = getattr(self, name)
-            if len(b) != 2 or any(int(v) != v for v in b):
-                _fail(o, name, f"must be two integers (d_m, d_M) in samples, got {b}")
+            if (not isinstance(b, (tuple, list)) or len(b) != 2
+                    or not all(isinstance(v, (int, np.integer)) or
+                               (isinstance(v, (float, np.floating)) and float(v).is_integer())
+                               for v in b)):
+                _fail(o, name, f"must be two integers (d_m, d_M) in samples, got {b!r}")
             lo, hi = int(b[0]), int(b[1])
             if lo < 0:
                 _fail(o, name, f"d_m must be >= 0, got {lo}")
