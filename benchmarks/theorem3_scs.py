@@ -37,7 +37,7 @@ def main(names):
         if name not in INSTANCES:
             raise SystemExit(f"unknown instance {name!r}; choose from {list(INSTANCES)}")
         cmd = [sys.executable, "-m", "qsec", "theorem3", *INSTANCES[name],
-               "--out", str(OUT / f"scs_{name}.json")]
+               "--out", str(OUT / f"scs_{name}.json"), "--force"]
         print(" ".join(cmd), flush=True)
         subprocess.run(cmd, check=True, env=env, cwd=ROOT)
 

@@ -10,10 +10,11 @@ from dataclasses import asdict
 
 import numpy as np
 
+from qsec.cli.paths import PathError, checked_output_file
 from qsec.model.params import paper_setup
-from qsec.theorem3.core import (Theorem3Constants, _jsonable, build_theorem3_lmis,
-                                infeasibility_test, paper_constants, solve_with_scs,
-                                synthetic_data, theorem3_data)
+from qsec.theorem3 import (Theorem3Constants, build_theorem3_lmis, infeasibility_test,
+                           paper_constants, solve_with_scs, synthetic_data, theorem3_data)
+from qsec.theorem3.solve import _jsonable
 
 __all__ = ["main"]
 
@@ -34,19 +35,39 @@ def _instance(lag: int, attack_states: bool, synthetic: str | None = None):
     return theorem3_data(setup, attack_states=attack_states, rules="hover"), paper_constants(setup)
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line on stderr and exit status 2."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
 def main(argv=None) -> int:
-    """``qsec theorem3 --lag 3 [--no-attack-states] --out file.json``.
+    """``qsec theorem3 [--lag 3] [--no-attack-states] [--out file.json]``.
 
     Builds the as-printed LMIs for M = 1 (hover model), solves them with SCS, re-checks
-    the answer and writes a JSON record (with the analytic obstruction next to it).
+    the answer, prints a summary and, with ``--out``, writes a JSON record (with the
+    analytic obstruction next to it).
     """
-    p = argparse.ArgumentParser(prog="qsec theorem3", description=main.__doc__)
-    p.add_argument("--lag", type=int, default=3)
+    p = _Parser(prog="qsec theorem3", description=main.__doc__)
+    p.add_argument("--lag", type=int, default=3,
+                   help="lag order d of the attack models, 0 <= d <= 3 (default 3)")
     p.add_argument("--no-attack-states", action="store_true")
     p.add_argument("--synthetic", choices=["attack", "stable"], default=None)
-    p.add_argument("--out", required=True)
+    p.add_argument("--out", default=None, help="write the JSON record to this new file")
+    p.add_argument("--force", action="store_true",
+                   help="allow --out over an existing file or inside data/")
     p.add_argument("--max-iters", type=int, default=None)
     a = p.parse_args(argv)
+    setup_lag = paper_setup().lag
+    if not 0 <= a.lag <= setup_lag:
+        p.error(f"argument --lag: must be an integer in [0, {setup_lag}], got {a.lag}")
+    if a.max_iters is not None and a.max_iters < 1:
+        p.error(f"argument --max-iters: must be an integer >= 1, got {a.max_iters}")
+    try:
+        out = None if a.out is None else checked_output_file(a.out, "--out", a.force)
+    except PathError as exc:
+        p.error(str(exc))
     data, consts = _instance(a.lag, not a.no_attack_states, a.synthetic)
     t0 = time.perf_counter()
     prog = build_theorem3_lmis(data, consts)
@@ -66,8 +87,9 @@ def main(argv=None) -> int:
                              "K_cap": obs.K_cap, "K_required": obs.K_required,
                              "L_cap": obs.L_cap, "L_required": obs.L_required},
                 "omp_num_threads": os.environ.get("OMP_NUM_THREADS")})
-    with open(a.out, "w") as fh:
-        json.dump(_jsonable(rec), fh, indent=1, allow_nan=False)
+    if out is not None:
+        with open(out, "w") as fh:
+            json.dump(_jsonable(rec), fh, indent=1, allow_nan=False)
     print(json.dumps({k: rec[k] for k in ("instance", "status", "iterations", "solve_time_s",
                                           "peak_rss_bytes")}))
     return 0

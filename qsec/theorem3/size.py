@@ -1,0 +1,140 @@
+"""The size of (36)-(39) for any (M, d), computed before building anything.
+
+:func:`theorem3_size` counts the side and number of every LMI of Theorem 3, the scalar
+variables and the memory a solver needs. (36) has side 5n + 2 n_v (Lambda-tilde*) + 7n
+(W-tilde_1) + 3n (W-tilde_2) = 15 n + 2 n_v and is imposed for every rule (i, j, l, v),
+M^4 times; so are the slacks N1, N2, O1, O2, Y1, Y2, Y3 and (39). (37)-(38) depend on one
+rule index each (see :data:`qsec.theorem3.data.INTERPRETATIONS`). :func:`paper_size` is
+the paper's example (n-bar = 12 + 5(d+1) with attack states), :func:`data_size` any
+:class:`~qsec.theorem3.data.Theorem3Data`. The SCS memory estimate is what
+:func:`qsec.theorem3.lmis.build_theorem3_lmis` checks against its budget.
+
+Notation as in :mod:`qsec.theorem3.data` (n = 3 n-bar, n_v = n_w + n_r).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from qsec import lmi
+from qsec.theorem3.data import Theorem3Data
+
+__all__ = ["Theorem3Size", "theorem3_size", "paper_size", "data_size"]
+
+
+def _tri(s: int) -> int:
+    return s * (s + 1) // 2
+
+
+@dataclass(frozen=True)
+class Theorem3Size:
+    """Size of (36)-(39) for one (M, n-bar, ...), computed without building anything.
+
+    ``lmis`` maps a name to (side, count); ``scalar_variables`` counts W, S1..S4, M1..M8,
+    the per-rule N1, N2, O1, O2, Y1, Y2, Y3 (symmetric) and the gains K1, K2, L.
+    """
+
+    n_rules: int
+    nb: int
+    n: int
+    nv: int
+    lmi36_side: int
+    n_lmi36: int
+    lmis: dict
+    scalar_variables: int
+    cone_entries: int
+    memory_scs: float
+    memory_clarabel: float
+
+    def as_row(self) -> dict:
+        """A flat dict for tables."""
+        return {"M": self.n_rules, "n_bar": self.nb, "side (36)": self.lmi36_side,
+                "LMIs (36)": self.n_lmi36,
+                "all LMIs": int(sum(c for _, c in self.lmis.values())),
+                "scalar variables": self.scalar_variables,
+                "SCS memory (GiB)": self.memory_scs / 2**30}
+
+
+def theorem3_size(n_rules: int, nb: int, nu: int = 4, m: int = 6, nw: int = 23,
+                  nr: int = 12) -> Theorem3Size:
+    """Side and number of every LMI of (36)-(39), scalar variables, solver memory.
+
+    Parameters
+    ----------
+    n_rules : int
+        M.
+    nb : int
+        n-bar = dim X-bar (12 + 5(d+1) with attack states, 12 without).
+    nu, m, nw, nr : int
+        Inputs, outputs, dim v-bar, dim r.
+
+    Returns
+    -------
+    Theorem3Size
+        (36) has side 5n + 2 n_v (Lambda-tilde*) + 7n (W-tilde_1) + 3n (W-tilde_2)
+        = 15 n + 2 n_v with n = 3 n-bar.
+    """
+    for name, val in (("n_rules", n_rules), ("nb", nb), ("nu", nu), ("m", m), ("nw", nw),
+                      ("nr", nr)):
+        if int(val) != val or val < 1:
+            raise ValueError(f"{name}: must be a positive integer, got {val}")
+    M = int(n_rules)
+    n, nv, nx = 3 * nb, nw + nr, 2 * nb + m
+    ng = 3 * nu
+    side36 = 15 * n + 2 * nv
+    M4 = M ** 4
+    lmis = {
+        "(36)": (side36, M4),
+        "(37) M1, M3, M4 Schur": (nx + n, 3 * M),
+        "(37) M2 Schur": (nv + n, M),
+        "(37) Theta_P": (2 * n, 1),
+        "(37) M_k <= Theta_k I, k=1..4": (None, 4),
+        "(38) M5, M7, M8 Schur": (nx + n, 3 * M),
+        "(38) M6 Schur": (nv + n, M),
+        "(38) M_k <= Theta_k I, k=5..8": (None, 4),
+        "(39) Y1, Y2": (n + 2 * ng, 2 * M4),
+        "(39) Y3": (2 * n, M4),
+        "W, S1..S4 > 0": (n, 5),
+        "M1..M8 > 0": (None, 8),
+        "N1, N2, O1, O2 > 0": (n, 4 * M4),
+    }
+    msides = [nx, nv, nx, nx, nx, nv, nx, nx]
+    entries = 0
+    for name, (side, count) in lmis.items():
+        if side is None:
+            if "k=1..4" in name:
+                entries += sum(_tri(s) for s in msides[:4])
+            elif "k=5..8" in name:
+                entries += sum(_tri(s) for s in msides[4:])
+            else:
+                entries += sum(_tri(s) for s in msides)
+        else:
+            entries += count * _tri(side)
+    variables = (5 * _tri(n) + sum(_tri(s) for s in msides) + 7 * M4 * _tri(n)
+                 + M * (2 * nu * nb + nb * m))
+    lmis_out = {k: (v[0] if v[0] is not None else "M_k side", v[1]) for k, v in lmis.items()}
+    return Theorem3Size(n_rules=M, nb=nb, n=n, nv=nv, lmi36_side=side36, n_lmi36=M4,
+                        lmis=lmis_out, scalar_variables=int(variables), cone_entries=int(entries),
+                        memory_scs=entries * lmi.SCS_BYTES_PER_CONE_ENTRY,
+                        memory_clarabel=float(sum(
+                            c * 8.0 * _tri(s) ** 2 for s, c in lmis.values() if s is not None)))
+
+
+def paper_size(n_rules: int, lag: int, attack_states: bool = True) -> Theorem3Size:
+    """:func:`theorem3_size` for the paper's example: n-bar = 12 + 5(d+1) (or 12), m = 6,
+    n_u = 4, n_w = 23, n_r = 12.
+
+    Examples
+    --------
+    >>> paper_size(1, 3).lmi36_side
+    1510
+    """
+    if int(lag) != lag or lag < 0:
+        raise ValueError(f"lag: must be an integer >= 0, got {lag}")
+    nb = 12 + 5 * (lag + 1) if attack_states else 12
+    return theorem3_size(n_rules, nb)
+
+
+def data_size(data: Theorem3Data) -> Theorem3Size:
+    """:func:`theorem3_size` for a :class:`Theorem3Data`."""
+    return theorem3_size(data.n_rules, data.nb, data.nu, data.m, data.nw, data.nr)
