@@ -25,8 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["ObserverBasedDesign", "save_design", "load_design", "checked_manifest",
-           "STATUS_VALUES"]
+__all__ = ["ObserverBasedDesign", "save_design", "load_design", "load_certificate",
+           "checked_manifest", "read_manifest", "seal_manifest", "write_manifest",
+           "STATUS_VALUES", "SEAL_KEY"]
 
 STATUS_VALUES = ("certified", "uncertified", "failed")
 
@@ -125,7 +126,92 @@ def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def checked_manifest(data_file, manifest_file, hash_key: str) -> dict:
+SEAL_KEY = "field_sha256"
+"""Manifest entry holding the sha256 of every other entry (canonical JSON), so that an edited
+field of a stored manifest is named when it is loaded."""
+
+DESIGN_KEYS = ("name", "status", "attack_states", "lag", "setup_hash", "npz_sha256")
+"""Entries every design manifest must have."""
+
+
+def _canonical(value) -> bytes:
+    return json.dumps(value, sort_keys=True, separators=(",", ":"), default=float).encode()
+
+
+def seal_manifest(manifest: dict) -> dict:
+    """``manifest`` with :data:`SEAL_KEY`: the sha256 of each other entry's canonical JSON.
+
+    Parameters
+    ----------
+    manifest : dict
+        JSON-able.
+
+    Returns
+    -------
+    dict
+        A new dict; the manifest's own values are unchanged.
+    """
+    body = {k: v for k, v in manifest.items() if k != SEAL_KEY}
+    # round-trip first, so that the seal is over what a reader of the file will see
+    body = json.loads(json.dumps(body, default=float))
+    return {**body, SEAL_KEY: {k: hashlib.sha256(_canonical(v)).hexdigest()
+                               for k, v in sorted(body.items())}}
+
+
+def write_manifest(manifest: dict, path) -> Path:
+    """Seal ``manifest`` (:func:`seal_manifest`) and write it to ``path`` as indented JSON."""
+    path = Path(path)
+    path.write_text(json.dumps(seal_manifest(manifest), indent=2, sort_keys=True,
+                               default=float) + "\n")
+    return path
+
+
+def read_manifest(path, required=()) -> dict:
+    """A stored JSON manifest, after checking its seal and its required entries.
+
+    Parameters
+    ----------
+    path : str or Path
+    required : sequence of str
+        Entries that must be present.
+
+    Returns
+    -------
+    dict
+        The manifest without its seal.
+
+    Raises
+    ------
+    ValueError
+        Naming the file and the entry: a missing file, invalid JSON, a missing seal or
+        entry, an entry added, removed or edited since the manifest was written.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise ValueError(f"{path}: no such manifest")
+    try:
+        manifest = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}: not valid JSON ({exc.msg}, line {exc.lineno})") from None
+    if not isinstance(manifest, dict):
+        raise ValueError(f"{path}: a manifest must be a JSON object")
+    seal = manifest.pop(SEAL_KEY, None)
+    if not isinstance(seal, dict):
+        raise ValueError(f"{path}: {SEAL_KEY}: missing; the manifest is not sealed")
+    for key in sorted(set(seal) | set(manifest)):
+        if key not in manifest:
+            raise ValueError(f"{path}: {key}: removed since the manifest was written")
+        if key not in seal:
+            raise ValueError(f"{path}: {key}: added since the manifest was written")
+        if hashlib.sha256(_canonical(manifest[key])).hexdigest() != seal[key]:
+            raise ValueError(f"{path}: {key}: edited since the manifest was written")
+    for key in required:
+        if key not in manifest:
+            raise ValueError(f"{path}: {key}: missing")
+    return manifest
+
+
+def checked_manifest(data_file, manifest_file, hash_key: str, required=()) -> dict:
     """The JSON manifest of a stored data file, after checking the file's sha256 against it.
 
     Parameters
@@ -133,21 +219,24 @@ def checked_manifest(data_file, manifest_file, hash_key: str) -> dict:
     data_file, manifest_file : str or Path
     hash_key : str
         Manifest entry holding the sha256 of ``data_file`` (e.g. ``'npz_sha256'``).
+    required : sequence of str
+        Further entries the manifest must have (:func:`read_manifest`).
 
     Raises
     ------
     ValueError
-        If either file is missing or the hash differs (the file was changed).
+        If either file is missing, the manifest fails :func:`read_manifest`, or the hash
+        differs (the file was changed).
     """
     data_file, manifest_file = Path(data_file), Path(manifest_file)
     if not data_file.exists() or not manifest_file.exists():
         raise ValueError(f"{data_file.with_suffix('')}: need both {data_file.name} and "
                          f"{manifest_file.name}")
-    manifest = json.loads(manifest_file.read_text())
+    manifest = read_manifest(manifest_file, required=(hash_key, *required))
     digest = _sha256(data_file)
-    if digest != manifest.get(hash_key):
+    if digest != manifest[hash_key]:
         raise ValueError(f"{data_file}: sha256 {digest[:12]}... does not match the manifest's "
-                         f"{str(manifest.get(hash_key))[:12]}...; the file was changed")
+                         f"{str(manifest[hash_key])[:12]}...; the file was changed")
     return manifest
 
 
@@ -177,9 +266,7 @@ def save_design(design: ObserverBasedDesign, path, setup, manifest_extra: dict |
     }
     if manifest_extra:
         manifest.update(manifest_extra)
-    js = path.with_suffix(".json")
-    js.write_text(json.dumps(manifest, indent=2, sort_keys=True, default=float) + "\n")
-    return js
+    return write_manifest(manifest, path.with_suffix(".json"))
 
 
 def load_design(path, setup, check_setup: bool = True) -> ObserverBasedDesign:
@@ -193,9 +280,9 @@ def load_design(path, setup, check_setup: bool = True) -> ObserverBasedDesign:
     """
     path = Path(path)
     npz, js = path.with_suffix(".npz"), path.with_suffix(".json")
-    manifest = checked_manifest(npz, js, "npz_sha256")
-    if check_setup and manifest.get("setup_hash") != setup.hash():
-        raise ValueError(f"{js}: stored for setup {str(manifest.get('setup_hash'))[:12]}..., "
+    manifest = checked_manifest(npz, js, "npz_sha256", required=DESIGN_KEYS)
+    if check_setup and manifest["setup_hash"] != setup.hash():
+        raise ValueError(f"{js}: stored for setup {str(manifest['setup_hash'])[:12]}..., "
                          f"current setup is {setup.hash()[:12]}...; recompute the design "
                          "(qsec design) or load with the setup it was made for")
     with np.load(npz, allow_pickle=False) as data:
@@ -204,3 +291,37 @@ def load_design(path, setup, check_setup: bool = True) -> ObserverBasedDesign:
                                lag=manifest["lag"], status=manifest["status"],
                                label=manifest.get("label", ""), info=manifest.get("info", {}),
                                **arrays)
+
+
+def load_certificate(path) -> tuple[np.ndarray, float]:
+    """The stored certificate (P, rho) of a design, checked against the design's manifest.
+
+    Parameters
+    ----------
+    path : str or Path
+        The design without suffix, e.g. ``data/gains/ours_security``; the certificate is
+        the manifest's ``certificate_file`` beside it.
+
+    Returns
+    -------
+    P : ndarray
+    rho : float
+
+    Raises
+    ------
+    ValueError
+        If the design has no certificate, or the file's sha256 differs from the manifest's
+        ``certificate_sha256``, or the stored rho differs from the manifest's.
+    """
+    path = Path(path)
+    js = path.with_suffix(".json")
+    manifest = read_manifest(js, required=DESIGN_KEYS)
+    if manifest.get("certificate_file") is None:
+        raise ValueError(f"{js}: certificate_file: missing; the design has no certificate")
+    cert = path.parent / manifest["certificate_file"]
+    checked = checked_manifest(cert, js, "certificate_sha256")
+    with np.load(cert, allow_pickle=False) as data:
+        P, rho = data["P"], float(data["rho"])
+    if rho != checked.get("rho"):
+        raise ValueError(f"{cert}: rho {rho!r} differs from the manifest's {checked.get('rho')!r}")
+    return P, rho

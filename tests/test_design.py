@@ -13,6 +13,8 @@ from qsec.model.augmented import augmented_models
 from qsec.gains import ObserverBasedDesign, load_design
 from qsec.model.params import paper_setup
 from qsec.design.standin import standin_conventional_design, standin_security_design
+from qsec.design.filters import _filter_data
+from qsec.design.results import _assemble
 
 RULES = [10, 11]
 
@@ -164,7 +166,7 @@ def test_uncertified_result_removes_a_stale_certificate(result, small_setup, tmp
     stale = tmp_path / f"{result.design.name}_certificate.npz"
     assert stale.exists()
     failed = design.DesignFailure(name=result.design.name, stage="certificate", reason="test",
-                                  gains={"design": design._assemble(
+                                  gains={"design": _assemble(
                                       small_setup, True, result.design.K2[0][:, :12],
                                       result.design.L[0], result.design.name, "test")},
                                   report={})
@@ -175,7 +177,7 @@ def test_uncertified_result_removes_a_stale_certificate(result, small_setup, tmp
 
 def test_hinf_filter_level_is_achieved():
     setup = paper_setup()
-    m, Ac, Bc, U, V, sigma, G, D, Cz = design._filter_data(setup, True)
+    m, Ac, Bc, U, V, sigma, G, D, Cz = _filter_data(setup, True)
     rho_opt = design.optimal_filter_level(Ac, G, m.C[0], D, Cz, rel_tol=1e-2)
     L, why = design.hinf_filter_gain(Ac, G, m.C[0], D, Cz, 1.5 * rho_opt)
     assert L is not None, why
@@ -191,8 +193,10 @@ def test_hinf_filter_level_is_achieved():
 
 
 def test_cli_rejects_bad_options(capsys):
-    assert design_cli(["--lag", "-1", "--no-save"]) == 2
-    assert design_cli(["--rules", "a,b", "--no-save"]) == 2
+    for argv in (["--lag", "-1", "--no-save"], ["--rules", "a,b", "--no-save"]):
+        with pytest.raises(SystemExit) as exc:
+            design_cli(argv)
+        assert exc.value.code == 2
 
 
 def test_architecture_lower_bound_brackets_a_filter_level():
@@ -201,9 +205,9 @@ def test_architecture_lower_bound_brackets_a_filter_level():
     out = design.architecture_lower_bound(setup, rules=[0])
     lo, hi = out["per_rule"][0]
     assert 0 < lo < hi <= lo * (1 + 2e-4)
-    m, *_ = design._filter_data(setup, True)
-    from qsec import certify as cf
-    q1, _ = cf._weights(setup, m.n_states)
+    m, *_ = _filter_data(setup, True)
+    from qsec.certify.lifted import _weights
+    q1, _ = _weights(setup, m.n_states)
     args = (m.A[0], m.G[:, :23], m.C[0], m.D[:, :23], np.diag(np.sqrt(q1)))
     assert design.hinf_filter_gain(*args, hi)[0] is not None
     assert design.hinf_filter_gain(*args, lo)[0] is None

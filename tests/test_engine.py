@@ -10,7 +10,7 @@ import pytest
 import qsec
 from qsec.model import quadrotor
 from qsec.gains import ObserverBasedDesign
-from qsec.simulation.engine import BlendedOperator, _plant_constants, _plant_step
+from qsec.simulation.kernel import BlendedOperator, plant_constants, plant_step
 
 sys.path.insert(0, str(pathlib.Path(__file__).parent / "data"))
 import engine_reference  # noqa: E402
@@ -47,13 +47,13 @@ def test_engine_equals_stored_numpy_engine(reference, case):
 def test_plant_step_equals_reference_step():
     rng = np.random.default_rng(1)
     q, h = qsec.paper_setup().quadrotor, 0.01
-    consts = _plant_constants(q, h)
+    consts = plant_constants(q, h)
     for _ in range(5):
         x, u, v, dw = rng.normal(size=12), 10 * rng.normal(size=4), rng.normal(size=12), rng.normal()
         hv = h * v
         hv[5] -= h * q.gravity
         out = np.empty(12)
-        _plant_step(x, u, hv, q.wiener_gain * dw, consts, out)
+        plant_step(x, u, hv, q.wiener_gain * dw, consts, out)
         assert np.allclose(out, quadrotor.euler_maruyama_step(x, u, v, dw, q, h), rtol=0, atol=1e-13)
 
 

@@ -89,6 +89,7 @@ def test_stored_frozen_stability_is_recomputed():
     # (written by qsec design): one stored-unstable pair and its same-rule loop
     from qsec.report import ablation
     from qsec import certify
+    from qsec.certify.bounds import _vertex_data
     setup = qsec.paper_setup()
     fz = ablation.load_design_tables(setup, ROOT / "data" / "design")["frozen_stability"]
     assert fz[fz.plant_rule == fz.observer_rule].ms_stable.all()
@@ -97,5 +98,5 @@ def test_stored_frozen_stability_is_recomputed():
     for _, row in rows[~rows.ms_stable].head(1).iterrows():
         for j, expected in ((int(row.observer_rule), False), (int(row.plant_rule), True)):
             one = certify.lifted_loop(setup, d, vertices=[int(row.plant_rule)], observer_rules=[j])
-            A, _, _, Ws, pr = certify._vertex_data(one, 0, 0.0)
+            A, _, _, Ws, pr = _vertex_data(one, 0, 0.0)
             assert certify.SecondMomentOperator(A, pr, Ws).is_mean_square_stable()[0] is expected

@@ -1,7 +1,67 @@
-"""Our certificate: the lifted delayed loop, lower bounds, the common-P search and the
-floating-point proof."""
+"""Mean-square H-infinity certificate of the networked observer-based loop (ours, not the paper's).
 
-from qsec.certify import core as _core
+For fixed common gains the delayed, attacked closed loop of the simulator is lifted to one
+linear stochastic system per local model (a "vertex"), and a certificate is a P > 0 and a
+level rho that satisfy the mean-square bounded-real inequality (MS-BRL) at every vertex:
+mean-square stability and E sum |z|^2 <= rho sum |w|^2 from rest. The search proposes P, a
+floating-point proof judges it.
 
-# TEMPORARY (the split of core.py replaces this with an explicit face)
-globals().update({k: v for k, v in vars(_core).items() if not k.startswith('__')})
+=====================================  ==========================================================
+Module                                 Holds
+=====================================  ==========================================================
+:mod:`qsec.certify.lifted`             the lifted loop (coordinates xi, delay modes, (MS-BRL)):
+                                       :class:`LiftedLoop`, :func:`lifted_loop`,
+                                       :func:`vertex_matrix`
+:mod:`qsec.certify.trajectories`       :func:`simulate_lifted`, :func:`simulate_direct` (the
+                                       lifting checked by simulation)
+:mod:`qsec.certify.lyapunov`           :class:`SecondMomentOperator`,
+                                       :func:`stochastic_lyapunov` (mean-square stability)
+:mod:`qsec.certify.rounding`           unit roundoffs and gamma_k (floating-point error analysis)
+:mod:`qsec.certify.bounds`             :func:`riccati_policy_iteration`, :func:`vertex_optimum`,
+                                       :func:`mean_system_hinf` (rho of one vertex, lower bound)
+:mod:`qsec.certify.check`              :func:`check_certificate` (eigenvalue re-check),
+                                       perturbation radii, :func:`distinct_rules`
+:mod:`qsec.certify.proof`              :func:`verify_certificate` (the judge: Rump's test,
+                                       :func:`assembly_error_bound`, :func:`equilibrator`,
+                                       :func:`inverse_sqrt`)
+:mod:`qsec.certify.blends`             membership mismatch: :class:`BlendedLoops`,
+                                       :func:`mismatch_grade_vertices`, :func:`verify_blends`
+:mod:`qsec.certify.search`             one P for all vertices: :func:`first_order_common_P`,
+                                       :func:`active_set_common_P`, :func:`select_vertices`
+=====================================  ==========================================================
+
+The layers (pyproject.toml, contract "certify layers"): search > blends > check | proof |
+bounds | trajectories > lifted | lyapunov | rounding. The subpackage imports only from
+:mod:`qsec.model`, :mod:`qsec.gains`, :mod:`qsec.simulation` and :mod:`qsec.lmi`, and never
+imports cvxpy or an SDP solver. :func:`delay_modes` (of :mod:`qsec.model.network`) is
+re-exported here.
+"""
+
+from qsec.certify.blends import (BlendedLoops, mismatch_grade_vertices, relevant_premises,
+                                 verify_blends)
+from qsec.certify.bounds import mean_system_hinf, riccati_policy_iteration, vertex_optimum
+from qsec.certify.check import (CertificateCheck, check_certificate, distinct_rules,
+                                perturbation_radius, relative_perturbation_radius)
+from qsec.certify.lifted import (INPUT_NAMES_CONVENTIONAL, INPUT_NAMES_SECURITY, LiftedLoop,
+                                 lifted_loop, vertex_matrix)
+from qsec.certify.lyapunov import SecondMomentOperator, stochastic_lyapunov
+from qsec.certify.proof import (VerifiedCheck, assembly_error_bound, equilibrator, inverse_sqrt,
+                                verified_positive_definite, verify_certificate)
+from qsec.certify.search import active_set_common_P, first_order_common_P, select_vertices
+from qsec.certify.trajectories import simulate_direct, simulate_lifted
+from qsec.model.network import delay_modes
+
+# private helpers that qsec.design, qsec.report and notebook 03 reach through this face
+# (``certify._weights``, ``certify._vertex_data``): here, but not in __all__
+from qsec.certify.bounds import _vertex_data  # noqa: F401
+from qsec.certify.lifted import _weights  # noqa: F401
+
+__all__ = ["delay_modes", "LiftedLoop", "lifted_loop", "simulate_lifted", "simulate_direct",
+           "vertex_matrix", "check_certificate", "CertificateCheck", "stochastic_lyapunov",
+           "riccati_policy_iteration", "vertex_optimum", "mean_system_hinf",
+           "first_order_common_P", "INPUT_NAMES_SECURITY", "INPUT_NAMES_CONVENTIONAL",
+           "SecondMomentOperator", "perturbation_radius", "relative_perturbation_radius",
+           "distinct_rules", "equilibrator", "verified_positive_definite", "assembly_error_bound",
+           "VerifiedCheck", "verify_certificate", "verify_blends", "inverse_sqrt",
+           "relevant_premises", "mismatch_grade_vertices", "BlendedLoops", "select_vertices",
+           "active_set_common_P"]

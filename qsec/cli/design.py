@@ -3,18 +3,92 @@
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from qsec.design.core import (CONVENTIONAL_TARGET_FACTOR, QUICK_GRID, SECURITY_TARGET_FACTOR,
-                              conventional_design, save_result, security_design)
+from qsec.cli.paths import PathError, checked_output_dir
+from qsec.design import (CONVENTIONAL_TARGET_FACTOR, QUICK_GRID, SECURITY_TARGET_FACTOR,
+                         conventional_design, save_result, security_design)
 from qsec.model.params import paper_setup
 from qsec.report.ablation import design_tables, save_design_tables
 
 __all__ = ["design_cli"]
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line on stderr and exit status 2."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _int_at_least(minimum: int):
+    def convert(text):
+        try:
+            value = int(text)
+        except ValueError:
+            value = None
+        if value is None or value < minimum:
+            raise argparse.ArgumentTypeError(f"must be an integer >= {minimum}, got {text!r}")
+        return value
+    return convert
+
+
+def _number_at_least(minimum: float):
+    def convert(text):
+        try:
+            value = float(text)
+        except ValueError:
+            value = float("nan")
+        if not (np.isfinite(value) and value >= minimum):
+            raise argparse.ArgumentTypeError(f"must be a number >= {minimum:g}, got {text}")
+        return value
+    return convert
+
+
+def _rule_list(text):
+    """``'0,3,11'`` -> [0, 3, 11]: distinct rule indices in [0, 31]."""
+    try:
+        rules = [int(x) for x in text.split(",")]
+    except ValueError:
+        rules = None
+    if rules is None or not all(0 <= r < 32 for r in rules):
+        raise argparse.ArgumentTypeError(f"comma-separated integers in [0, 31], got {text!r}")
+    if len(set(rules)) != len(rules):
+        raise argparse.ArgumentTypeError(f"distinct rules in [0, 31], got {text!r}")
+    return rules
+
+
+def _parser() -> argparse.ArgumentParser:
+    """The ``qsec design`` argument parser."""
+    ap = _Parser(prog="qsec design", description="run both designs, certify them, store the gains and data/design")
+    ap.add_argument("--which", choices=("ours", "conventional", "both"), default="both")
+    ap.add_argument("--rules", default=None, type=_rule_list,
+                    help="comma-separated distinct rule indices in [0, 31] (default: all 32)")
+    ap.add_argument("--lag", type=_int_at_least(0), default=None,
+                    help="lag order d of the attack models")
+    ap.add_argument("--out", default="data/gains",
+                    help="gains folder (default data/gains: stored data, needs --force)")
+    ap.add_argument("--force", action="store_true",
+                    help="allow writing into data/ (replacing the stored designs)")
+    ap.add_argument("--quick", action="store_true", help="small grids")
+    ap.add_argument("--no-save", action="store_true")
+    ap.add_argument("--target-factor", type=_number_at_least(1.0), default=None,
+                    help="common-P search at this multiple of the rigorous lower bound (default: "
+                         f"SECURITY_TARGET_FACTOR = {SECURITY_TARGET_FACTOR:g} for ours, "
+                         f"CONVENTIONAL_TARGET_FACTOR = {CONVENTIONAL_TARGET_FACTOR:g} for the "
+                         "conventional design)")
+    ap.add_argument("--max-eval", type=_int_at_least(1), default=None,
+                    help="evaluation budget of the common-P search (default 3000)")
+    ap.add_argument("--tables-only", action="store_true",
+                    help="only recompute data/design (ablation, scorecard, bound) from the "
+                         "stored gains")
+    ap.add_argument("--observer", choices=("kalman", "hinf"), default="kalman",
+                    help="security observer: Kalman weights that fly the nonlinear plant "
+                         "(default) or the H-infinity filter grid synthesis")
+    return ap
 
 
 def design_cli(argv: list[str] | None = None) -> int:
@@ -25,32 +99,21 @@ def design_cli(argv: list[str] | None = None) -> int:
     data/gains), ``--quick`` (small synthesis and kappa grids), ``--no-save``.
     Returns 0 when every requested design is certified, 1 otherwise.
     """
-    ap = argparse.ArgumentParser(prog="qsec design", description=design_cli.__doc__.splitlines()[0])
-    ap.add_argument("--which", choices=("ours", "conventional", "both"), default="both")
-    ap.add_argument("--rules", default=None, help="comma-separated rule indices (default: all 32)")
-    ap.add_argument("--lag", type=int, default=None, help="lag order d of the attack models")
-    ap.add_argument("--out", default="data/gains")
-    ap.add_argument("--quick", action="store_true", help="small grids")
-    ap.add_argument("--no-save", action="store_true")
-    ap.add_argument("--target-factor", type=float, default=None,
-                    help="common-P search at this multiple of the rigorous lower bound (default: "
-                         f"SECURITY_TARGET_FACTOR = {SECURITY_TARGET_FACTOR:g} for ours, "
-                         f"CONVENTIONAL_TARGET_FACTOR = {CONVENTIONAL_TARGET_FACTOR:g} for the "
-                         "conventional design)")
-    ap.add_argument("--max-eval", type=int, default=None,
-                    help="evaluation budget of the common-P search (default 3000)")
-    ap.add_argument("--tables-only", action="store_true",
-                    help="only recompute data/design (ablation, scorecard, bound) from the "
-                         "stored gains")
-    ap.add_argument("--observer", choices=("kalman", "hinf"), default="kalman",
-                    help="security observer: Kalman weights that fly the nonlinear plant "
-                         "(default) or the H-infinity filter grid synthesis")
+    ap = _parser()
     args = ap.parse_args(argv)
+    if args.rules is not None and args.which != "conventional":
+        # certify_design's mismatch check blends all rules; say so now, not after minutes
+        ap.error("argument --rules: ours checks the membership mismatch over all 32 rules; "
+                 "--rules needs --which conventional")
+    if not args.no_save:
+        # checked before minutes of work: the gains folder, and data/design beside it
+        try:
+            for folder in (Path(args.out), Path(args.out).parent / "design"):
+                checked_output_dir(folder, "--out", force=args.force)
+        except PathError as exc:
+            ap.error(str(exc))
     setup = paper_setup()
     if args.lag is not None:
-        if args.lag < 0:
-            print("--lag: must be >= 0", file=sys.stderr)
-            return 2
         d = args.lag
         a = (1.0,) + (0.0,) * d if d > 0 else (1.0,)
         base_a = setup.attacks.actuator_coefficients
@@ -62,13 +125,7 @@ def design_cli(argv: list[str] | None = None) -> int:
             b_coef = tuple(np.array(b_coef) / sum(b_coef))
             setup = setup.with_changes(attacks__actuator_coefficients=a_coef,
                                        attacks__sensor_coefficients=b_coef)
-    rules = None
-    if args.rules:
-        try:
-            rules = [int(x) for x in args.rules.split(",")]
-        except ValueError:
-            print("--rules: comma-separated integers", file=sys.stderr)
-            return 2
+    rules = args.rules
     t0 = time.perf_counter()
 
     def progress(msg):
@@ -80,16 +137,9 @@ def design_cli(argv: list[str] | None = None) -> int:
             save_design_tables(tables, setup, Path(args.out).parent / "design")
             print(f"  stored {Path(args.out).parent / 'design'}")
         return 0
-    if args.target_factor is not None and not (np.isfinite(args.target_factor)
-                                               and args.target_factor >= 1.0):
-        print("--target-factor: must be >= 1", file=sys.stderr)
-        return 2
     grid = QUICK_GRID if args.quick else None
     max_eval = 300 if args.quick else 3000
     if args.max_eval is not None:
-        if args.max_eval < 1:
-            print("--max-eval: must be >= 1", file=sys.stderr)
-            return 2
         max_eval = args.max_eval
     opts = {} if args.target_factor is None else {"target_factor": float(args.target_factor)}
     status = 0

@@ -1,7 +1,75 @@
 """Our designs and the baselines: weights, observer and controller gains, the conventional
-design, the stand-in, results and their storage."""
+design, the stand-in, results and their storage.
 
-from qsec.design import core as _core
+Theorem 3 as printed cannot be satisfied (FINDINGS.md / REPRODUCTION.md), so the designs keep
+the paper's architecture and replace its LMIs by a two-step synthesis (LQR tracking gain K,
+Kalman or H-infinity observer gain L, common gains M = 1) followed by a joint mean-square
+analysis of the delayed loop (:mod:`qsec.certify`) with certificates proven in floating point.
+A failed step gives a :class:`DesignFailure`, never a design marked certified.
 
-# TEMPORARY (the split of core.py replaces this with an explicit face)
-globals().update({k: v for k, v in vars(_core).items() if not k.startswith('__')})
+The models a design needs are built once per setup (:func:`qsec.model.models.design_models`)
+and passed down as ``models``; every entry point builds them when not given.
+
+============================  ===============================================================
+module                        contents
+============================  ===============================================================
+:mod:`~.security`             :func:`security_design`: ours (Kalman or H-infinity observer
+                              on the augmented model, actuator attack cancelled), certified
+:mod:`~.conventional`         :func:`conventional_design`: the baseline after [43] (no
+                              attack states, designed without delays), certified with delays
+:mod:`~.certificate`          :func:`certify_design` (lower bounds, common P, floating-point
+                              proof, mismatch and pair checks), :func:`standin_certificate`
+:mod:`~.synthesis`            tracking and observer gains, the grid :func:`synthesize`,
+                              :func:`kalman_security_gains`, :func:`model_spread`,
+                              :func:`design_vertices`, :data:`DEFAULT_GRID`, :data:`QUICK_GRID`
+:mod:`~.filters`              :func:`hinf_filter_gain`, :func:`filter_level_bracket`,
+                              :func:`optimal_filter_level`, :func:`architecture_lower_bound`,
+                              :func:`observer_lmi` (kept for reference)
+:mod:`~.weights`              named weights and levels (:data:`TRACKING_WEIGHTS`,
+                              :data:`SECURITY_OBSERVER_WEIGHTS`, target factors,
+                              :data:`CHECKED_GRADE_MISMATCH`), :func:`tracking_weights`
+:mod:`~.results`              :class:`DesignResult`, :class:`DesignFailure`,
+                              :func:`save_result`
+:mod:`~.standin`              the stand-in baseline: dlqr/dlqe gains at hover (the floor of
+                              the subpackage: it imports no other design module)
+============================  ===============================================================
+
+Layers (import-linter contract "design layers"): security, conventional > certificate,
+synthesis > filters, weights, results > standin.
+"""
+
+from qsec.design import standin
+from qsec.design.certificate import certify_design, standin_certificate
+from qsec.design.conventional import conventional_design
+from qsec.design.filters import (architecture_lower_bound, filter_level_bracket,
+                                 hinf_filter_gain, observer_lmi, optimal_filter_level)
+from qsec.design.results import DesignFailure, DesignResult, save_result
+from qsec.design.security import security_design
+from qsec.design.synthesis import (DEFAULT_GRID, QUICK_GRID, design_vertices,
+                                   kalman_security_gains, model_spread, observer_gain,
+                                   synthesis_objective, synthesize, tracking_gain)
+from qsec.design.weights import (CHECKED_GRADE_MISMATCH, CONVENTIONAL_TARGET_FACTOR,
+                                 PREVIOUS_OBSERVER_WEIGHTS, PREVIOUS_TRACKING_WEIGHTS,
+                                 SECURITY_OBSERVER_WEIGHTS, SECURITY_TARGET_FACTOR,
+                                 TRACKING_WEIGHTS, tracking_weights)
+
+__all__ = [
+    # the designs
+    "security_design", "conventional_design",
+    # the certificate
+    "certify_design", "standin_certificate",
+    # synthesis
+    "synthesize", "synthesis_objective", "tracking_gain", "observer_gain",
+    "kalman_security_gains", "model_spread", "design_vertices", "DEFAULT_GRID", "QUICK_GRID",
+    # filters
+    "hinf_filter_gain", "optimal_filter_level", "filter_level_bracket",
+    "architecture_lower_bound", "observer_lmi",
+    # weights and levels
+    "TRACKING_WEIGHTS", "PREVIOUS_TRACKING_WEIGHTS", "SECURITY_OBSERVER_WEIGHTS",
+    "PREVIOUS_OBSERVER_WEIGHTS", "SECURITY_TARGET_FACTOR", "CONVENTIONAL_TARGET_FACTOR",
+    "CHECKED_GRADE_MISMATCH", "tracking_weights",
+    # results
+    "DesignResult", "DesignFailure", "save_result",
+    # the stand-in baseline (module)
+    "standin",
+]

@@ -12,7 +12,10 @@ psi = local_model_yaw) with python-control's ``dlqr`` and ``dlqe``.
   (attacks act as unmodelled disturbances), no cancellation: K1 = 0, K2 = -K_lqr.
 
 The weights are named arguments; their defaults are our choice, printed nowhere in
-the paper.
+the paper. Every function takes the setup's models as ``models``
+(:class:`~qsec.model.models.DesignModels`, their hover models); without them the hover
+models are built here (one linearization at hover, none at the 32 operating points).
+This module is the floor of :mod:`qsec.design`: it imports no other design module.
 """
 
 from __future__ import annotations
@@ -20,8 +23,9 @@ from __future__ import annotations
 import control
 import numpy as np
 
-from qsec.model.augmented import augmented_models
 from qsec.gains import ObserverBasedDesign
+from qsec.model.augmented import AugmentedModels, augmented_models
+from qsec.model.models import DesignModels
 from qsec.model.params import Setup
 
 __all__ = ["lqr_tracking_gain", "standin_security_design", "standin_conventional_design",
@@ -34,10 +38,20 @@ DEFAULT_INPUT_WEIGHTS = (0.1, 1.0, 1.0, 1.0)
 """LQR input weights on (F, tau_phi, tau_theta, tau_psi) (our choice)."""
 
 
+def _hover_models(setup: Setup, attack_states: bool,
+                  models: DesignModels | None) -> AugmentedModels:
+    """The hover augmented model: from ``models`` (checked against ``setup``) or built here."""
+    if models is None:
+        return augmented_models(setup, attack_states=attack_states, rules="hover")
+    models.check_setup(setup)
+    return models.augmented(attack_states, rules="hover")
+
+
 def lqr_tracking_gain(setup: Setup, state_weights=DEFAULT_STATE_WEIGHTS,
-                      input_weights=DEFAULT_INPUT_WEIGHTS) -> np.ndarray:
+                      input_weights=DEFAULT_INPUT_WEIGHTS, *,
+                      models: DesignModels | None = None) -> np.ndarray:
     """Discrete LQR gain K (4 x 12) of the hover model (I + h A_0, h B_0), via ``control.dlqr``."""
-    m = augmented_models(setup, attack_states=False, rules="hover")
+    m = _hover_models(setup, False, models)
     K, _, _ = control.dlqr(m.A[0], m.B[0], np.diag(state_weights), np.diag(input_weights))
     return np.asarray(K)
 
@@ -61,7 +75,8 @@ def standin_security_design(setup: Setup, state_weights=DEFAULT_STATE_WEIGHTS,
                             input_weights=DEFAULT_INPUT_WEIGHTS, disturbance_std: float = 0.05,
                             actuator_increment_std=(0.5, 1e-3, 1e-3, 1e-3),
                             sensor_increment_std: float = 0.05,
-                            measurement_std: float | None = None) -> ObserverBasedDesign:
+                            measurement_std: float | None = None, *,
+                            models: DesignModels | None = None) -> ObserverBasedDesign:
     """Stand-in security design: dlqr + dlqe on the hover augmented model, attack cancelled.
 
     Parameters
@@ -79,15 +94,17 @@ def standin_security_design(setup: Setup, state_weights=DEFAULT_STATE_WEIGHTS,
         Kalman measurement-noise std (one for all outputs, or per output x, y, z, phi,
         theta, psi); default the setup's ``measurement_noise_std`` (floored at 1e-3 so the
         Riccati equation stays well posed).
+    models : DesignModels, optional
+        The models of ``setup`` (their hover models are used); default built here.
 
     Returns
     -------
     ObserverBasedDesign
         Common gains (M = 1), status 'uncertified'.
     """
-    m = augmented_models(setup, attack_states=True, rules="hover")
+    m = _hover_models(setup, True, models)
     n = m.n_states
-    K = lqr_tracking_gain(setup, state_weights, input_weights)
+    K = lqr_tracking_gain(setup, state_weights, input_weights, models=models)
     K1 = np.zeros((4, n))
     K1[:, 12:16] = -np.eye(4)          # cancel f-hat_a(k) = C_fa F-hat_a(k)
     K2 = np.zeros((4, n))
@@ -109,16 +126,19 @@ def standin_security_design(setup: Setup, state_weights=DEFAULT_STATE_WEIGHTS,
 
 def standin_conventional_design(setup: Setup, state_weights=DEFAULT_STATE_WEIGHTS,
                                 input_weights=DEFAULT_INPUT_WEIGHTS, disturbance_std: float = 0.05,
-                                measurement_std: float | None = None) -> ObserverBasedDesign:
+                                measurement_std: float | None = None, *,
+                                models: DesignModels | None = None) -> ObserverBasedDesign:
     """Stand-in conventional design: dlqr + dlqe on the hover plant model, no attack states.
+
+    Parameters as :func:`standin_security_design` (``models``: their hover models are used).
 
     Returns
     -------
     ObserverBasedDesign
         Common gains (M = 1) on the 12-state plant, status 'uncertified'.
     """
-    m = augmented_models(setup, attack_states=False, rules="hover")
-    K = lqr_tracking_gain(setup, state_weights, input_weights)
+    m = _hover_models(setup, False, models)
+    K = lqr_tracking_gain(setup, state_weights, input_weights, models=models)
     mstd = _measurement_std(setup, measurement_std)
     L = _observer_gain(m.A[0], m.G[:, :12], m.C[0], disturbance_std**2 * np.eye(12),
                        np.diag(np.square(mstd)))

@@ -22,6 +22,11 @@ coincide: 16 distinct local models (measured).
 
 Yaw is frozen at ``local_model_yaw`` (its Jacobian column is dropped; a linear model in
 absolute coordinates cannot carry the offset psi = pi/2).
+
+The premise grades and their products h_i(z) have one implementation, the compiled kernels
+:func:`premise_grade`, :func:`kron_pair` and :func:`bases_at` (numba, cached on disk):
+:class:`FuzzyBases` runs them on batches and the simulator's step loop
+(:mod:`qsec.simulation.kernel`) calls :func:`bases_at` at every step.
 """
 
 from __future__ import annotations
@@ -31,6 +36,7 @@ from dataclasses import dataclass
 
 import control
 import numpy as np
+from numba import njit
 
 from qsec.model import quadrotor
 from qsec.model.params import Setup
@@ -38,7 +44,8 @@ from qsec.model.params import Setup
 __all__ = ["PREMISE_NAMES", "PREMISE_INDICES", "N_RULES", "rule_table", "premise_variables",
            "memberships", "FuzzyBases", "operating_points", "linearize", "local_linearizations",
            "hover_linearization", "local_models", "ApproximationErrors",
-           "approximation_errors", "approximation_errors_along", "PAPER_EPSILON"]
+           "approximation_errors", "approximation_errors_along", "PAPER_EPSILON",
+           "premise_grade", "kron_pair", "bases_at"]
 
 PREMISE_NAMES = ("z_dot", "phi", "phi_dot", "theta", "theta_dot")
 PREMISE_INDICES = (5, 6, 7, 8, 9)
@@ -63,27 +70,131 @@ class FuzzyBases:
 
     h_i(z) = prod_q G_q^{(i)}(z_q), G^2_q(z) = clip((z - z^1_op) / (z^2_op - z^1_op), 0, 1),
     G^1_q = 1 - G^2_q; rule i picks G^1 or G^2 per premise as in :func:`rule_table`.
+
+    In double precision :meth:`grades`, :meth:`from_grades` and calls run the compiled kernels
+    :func:`premise_grade` and :func:`kron_pair` of this module, the same code the simulator's
+    step loop calls (:func:`bases_at`), so the engine's bases and these are one implementation.
+    :meth:`from_grades` in another dtype (numpy's longdouble for the extended-precision
+    certificate; numba has no longdouble) takes :meth:`vectorized_from_grades`, the same
+    products in the same order written with numpy (equal to the kernel bit for bit in double,
+    tested).
     """
 
     def __init__(self, setup: Setup):
         pts = np.asarray(setup.fuzzy.premise_points)        # (5, 2)
-        self.lower = pts[:, 0]
-        self.inverse_span = 1.0 / (pts[:, 1] - pts[:, 0])
+        self.lower = np.ascontiguousarray(pts[:, 0], dtype=float)
+        self.inverse_span = np.ascontiguousarray(1.0 / (pts[:, 1] - pts[:, 0]), dtype=float)
         n = len(PREMISE_INDICES)
         # column of [G^1_1..G^1_5, G^2_1..G^2_5] that premise q contributes to rule i
         self.pick = rule_table() * n + np.arange(n)[None, :]   # (32, 5)
+        if not np.array_equal(rule_table(), _binary_rule_table(n)):     # kron_pair relies on it
+            raise ValueError("fuzzy.rule_table: rules must be numbered in binary, first premise "
+                             "most significant")
 
     def grades(self, z) -> np.ndarray:
         """G^2_q(z_q), shape (..., 5): the grade of each premise's second operating point."""
-        return np.clip((np.asarray(z, dtype=float) - self.lower) * self.inverse_span, 0.0, 1.0)
+        z = np.asarray(z, dtype=float)
+        z = np.broadcast_to(z, np.broadcast_shapes(z.shape, self.lower.shape))
+        rows = np.ascontiguousarray(z.reshape(-1, self.lower.size))
+        out = np.empty(rows.shape)
+        _grade_rows(rows, self.lower, self.inverse_span, out)
+        return out.reshape(z.shape)
 
     def from_grades(self, g2) -> np.ndarray:
         """h_i from the grades G^2_q (any float dtype; used for blended memberships too)."""
         g2 = np.asarray(g2)
+        if g2.dtype != np.float64 or g2.ndim == 0 or g2.shape[-1] != self.lower.size:
+            return self.vectorized_from_grades(g2)
+        rows = np.ascontiguousarray(g2.reshape(-1, g2.shape[-1]))
+        out = np.empty((rows.shape[0], 2 ** rows.shape[1]))
+        _product_rows(rows, out)
+        return out.reshape(g2.shape[:-1] + (out.shape[1],))
+
+    def vectorized_from_grades(self, g2) -> np.ndarray:
+        """:meth:`from_grades` written with numpy, in the dtype of ``g2``.
+
+        The same formula as :func:`kron_pair`: the columns [G^1, G^2] picked per rule and
+        multiplied left to right, G_1 G_2 ... G_5 (numpy's product reduction is sequential).
+        """
+        g2 = np.asarray(g2)
         return np.concatenate([1.0 - g2, g2], axis=-1)[..., self.pick].prod(axis=-1)
 
     def __call__(self, z) -> np.ndarray:
-        return self.from_grades(self.grades(z))
+        z = np.asarray(z, dtype=float)
+        z = np.broadcast_to(z, np.broadcast_shapes(z.shape, self.lower.shape))
+        rows = np.ascontiguousarray(z.reshape(-1, self.lower.size))
+        out = np.empty((rows.shape[0], N_RULES))
+        _basis_rows(rows, self.lower, self.inverse_span, out)
+        return out.reshape(z.shape[:-1] + (N_RULES,))
+
+
+def _binary_rule_table(n: int) -> np.ndarray:
+    """Rule i as the binary digits of i, first premise most significant, shape (2^n, n)."""
+    return (np.arange(2 ** n)[:, None] >> np.arange(n - 1, -1, -1)[None, :]) & 1
+
+
+@njit(cache=True)
+def premise_grade(value, lower, inverse_span):
+    """G^2_q = clip((value - z^1_op) / (z^2_op - z^1_op), 0, 1), as ``np.clip`` rounds it.
+
+    Written out (not min/max) so that NaN stays NaN and -0.0 stays -0.0, as in ``np.clip``.
+    """
+    g2 = (value - lower) * inverse_span
+    if g2 < 0.0:
+        g2 = 0.0
+    elif g2 > 1.0:
+        g2 = 1.0
+    return g2
+
+
+@njit(cache=True)
+def kron_pair(w, size, g2):
+    """w[:2 size] = kron(w[:size], [1 - g2, g2]) in place; returns 2 size.
+
+    With ``size`` 1 the pair is written as is (the first grade is not multiplied by 1.0).
+    Applied premise by premise, w_i is the left-to-right product G_1 G_2 ... G_P of the
+    grades rule i picks, rules numbered in binary with the first premise most significant
+    (:func:`rule_table`): the products of :meth:`FuzzyBases.vectorized_from_grades`, at half
+    the multiplications.
+    """
+    g1 = 1.0 - g2
+    if size == 1:
+        w[0], w[1] = g1, g2
+        return 2
+    for i in range(size - 1, -1, -1):
+        wi = w[i]
+        w[2 * i], w[2 * i + 1] = wi * g1, wi * g2
+    return 2 * size
+
+
+@njit(cache=True)
+def bases_at(x, premises, lower, inverse_span, w):
+    """w_i = h_i(z) of (24) at z = x[premises], into ``w`` (2^P): the simulator's step form."""
+    size = 1
+    for q in range(premises.size):
+        size = kron_pair(w, size, premise_grade(x[premises[q]], lower[q], inverse_span[q]))
+
+
+@njit(cache=True)
+def _grade_rows(z, lower, inverse_span, out):
+    for r in range(z.shape[0]):
+        for q in range(z.shape[1]):
+            out[r, q] = premise_grade(z[r, q], lower[q], inverse_span[q])
+
+
+@njit(cache=True)
+def _product_rows(g2, out):
+    for r in range(g2.shape[0]):
+        size = 1
+        for q in range(g2.shape[1]):
+            size = kron_pair(out[r], size, g2[r, q])
+
+
+@njit(cache=True)
+def _basis_rows(z, lower, inverse_span, out):
+    premises = np.arange(z.shape[1])
+    for r in range(z.shape[0]):
+        bases_at(z[r], premises, lower, inverse_span, out[r])
 
 
 def memberships(z, setup: Setup) -> np.ndarray:

@@ -25,16 +25,18 @@ import subprocess
 import sys
 from pathlib import Path
 
+import matplotlib
 import numpy as np
 import pandas as pd
+import scipy
 
 from qsec._version import __version__
+from qsec.model.params import Setup, paper_setup
 from qsec.report import figures
 from qsec.report.ablation import design_markdown, ledger_number
-from qsec.model.params import Setup, paper_setup
-from qsec.report.section5 import (DESIGN_FILES, PAPER_MISE_RATIO, SETTLING_TIME_S, _check_int, _quiet,
-                       claims_table, flight_tables, fly_section5, monte_carlo,
-                       monte_carlo_tables)
+from qsec.report.flight import _check_int, _quiet
+from qsec.report.section5 import (DESIGN_FILES, PAPER_MISE_RATIO, SETTLING_TIME_S, claims_table,
+                                  flight_tables, fly_section5, monte_carlo, monte_carlo_tables)
 
 __all__ = ["reproduce", "load_table", "verify_reproduction", "compare_with_reference",
            "tables_agree", "claims_markdown", "refresh_ledger", "execute_notebooks",
@@ -86,8 +88,6 @@ def _csv_text(frame: pd.DataFrame) -> str:
 
 
 def _versions() -> dict:
-    import matplotlib
-    import scipy
     return {"python": platform.python_version(), "numpy": np.__version__,
             "scipy": scipy.__version__, "pandas": pd.__version__,
             "matplotlib": matplotlib.__version__, "qsec": __version__}
@@ -279,6 +279,32 @@ def reproduce(out_dir="paper_figures", data_dir="data", seed: int = 0, runs_mc: 
     RuntimeError
         A design asked for with ``recompute_designs`` failed.
     """
+    seed, runs_mc, dpi, steps = _checked_arguments(seed, runs_mc, dpi, steps, rtol)
+    say = _quiet(progress)
+    out_dir, data_dir = Path(out_dir), Path(data_dir)
+    flight = fly_section5(data_dir, seed, steps, recompute_designs, say)
+    stand_ins = any(p["source"] == "stand-in" for _, p in flight.designs.values())
+    fig_paths = _write_figures(flight, out_dir, dpi, say)
+    tables = _reproduction_tables(flight, runs_mc, say)
+    rep_dir = data_dir / "reproduction"
+    _remove_stale_tables(tables, rep_dir, say)
+    hashes, changed = _store_tables(tables, rep_dir, rtol, say)
+    manifest = _reproduction_manifest(flight, seed, runs_mc, stand_ins, hashes, fig_paths,
+                                      out_dir)
+    manifest_path = rep_dir / MANIFEST_NAME
+    manifest_written = _store_manifest(manifest, manifest_path, say)
+    say(f"[reproduce] {len(changed)} of {len(hashes)} tables changed"
+        + (f": {', '.join(changed)}" if changed else ""))
+    summary = _reproduction_summary(flight, tables, stand_ins)
+    summary.update({"tables_changed": changed, "manifest_written": manifest_written,
+                    "figures": fig_paths, "manifest": str(manifest_path)})
+    if stand_ins:
+        say("[reproduce] NOTE: stand-in designs were used; these are not the stored designs")
+    return summary
+
+
+def _checked_arguments(seed, runs_mc, dpi, steps, rtol) -> tuple:
+    """The integer arguments of :func:`reproduce`, checked (``rtol`` only checked)."""
     seed = _check_int(seed, "seed", 0)
     runs_mc = _check_int(runs_mc, "runs_mc", 0)
     dpi = _check_int(dpi, "dpi", 10)
@@ -286,12 +312,11 @@ def reproduce(out_dir="paper_figures", data_dir="data", seed: int = 0, runs_mc: 
         steps = _check_int(steps, "steps", 2)
     if not (isinstance(rtol, (int, float)) and 0 <= rtol < 1):
         raise ValueError(f"rtol: must be a number in [0, 1), got {rtol!r}")
-    say = _quiet(progress)
-    out_dir, data_dir = Path(out_dir), Path(data_dir)
-    flight = fly_section5(data_dir, seed, steps, recompute_designs, say)
-    designs = flight.designs
-    stand_ins = any(p["source"] == "stand-in" for _, p in designs.values())
+    return seed, runs_mc, dpi, steps
 
+
+def _write_figures(flight, out_dir: Path, dpi: int, say) -> list:
+    """Figs. 3-13 of the flight as PNG files in ``out_dir`` (no timestamp); their paths."""
     out_dir.mkdir(parents=True, exist_ok=True)
     figs = figures.paper_figures(flight.security, flight.conventional, labels=flight.labels)
     fig_paths = []
@@ -300,41 +325,50 @@ def reproduce(out_dir="paper_figures", data_dir="data", seed: int = 0, runs_mc: 
         fig.savefig(path, dpi=dpi, metadata={"Software": None})
         fig_paths.append(str(path))
     say(f"[reproduce] wrote {len(fig_paths)} figures to {out_dir}")
+    return fig_paths
 
+
+def _reproduction_tables(flight, runs_mc: int, say) -> dict:
+    """The flight's tables, and with ``runs_mc`` > 0 the Monte Carlo's and the claims."""
     tables = flight_tables(flight)
-    mc_summary = None
     if runs_mc > 0:
         mc = monte_carlo(flight, runs_mc, say)
         tables.update(monte_carlo_tables(mc))
         tables["claims"] = claims_table(mc)
-        mc_summary = tables["monte_carlo_summary"]
+    return tables
 
-    rep_dir = data_dir / "reproduction"
+
+def _remove_stale_tables(tables: dict, rep_dir: Path, say):
+    """Delete stored tables of :data:`TABLE_NAMES` this call did not produce (no leftovers)."""
     rep_dir.mkdir(parents=True, exist_ok=True)
-    for stale in TABLE_NAMES:                       # no leftovers from an earlier call
+    for stale in TABLE_NAMES:
         if stale not in tables and (rep_dir / f"{stale}.csv").exists():
             (rep_dir / f"{stale}.csv").unlink()
             say(f"[reproduce] {stale}.csv: removed (not produced by this call)")
-    hashes, changed = _store_tables(tables, rep_dir, rtol, say)
-    manifest = {
+
+
+def _reproduction_manifest(flight, seed: int, runs_mc: int, stand_ins: bool, hashes: dict,
+                           fig_paths: list, out_dir: Path) -> dict:
+    """The manifest of ``data/reproduction``: setup hash, provenance, table hashes, figures."""
+    return {
         "setup_hash": flight.setup.hash(), "seed": seed, "steps": flight.security.t.size - 1,
         "runs_mc": runs_mc, "settling_time_s": SETTLING_TIME_S, "stand_ins_used": stand_ins,
         "designs": {role: {"name": d.name, "label": d.label, "status": d.status, **prov}
-                    for role, (d, prov) in designs.items()},
+                    for role, (d, prov) in flight.designs.items()},
         "tables": hashes, "figures": sorted(Path(p).name for p in fig_paths),
         "figures_dir": out_dir.as_posix(), "versions": _versions(),
     }
-    manifest_path = rep_dir / MANIFEST_NAME
-    manifest_written = _store_manifest(manifest, manifest_path, say)
-    say(f"[reproduce] {len(changed)} of {len(hashes)} tables changed"
-        + (f": {', '.join(changed)}" if changed else ""))
 
+
+def _reproduction_summary(flight, tables: dict, stand_ins: bool) -> dict:
+    """The numbers :func:`reproduce` returns (without what was written where)."""
     final = tables["final_metrics"]
     cmp_ = tables["comparison"].set_index("quantity")
-    summary = {
+    mc_summary = tables.get("monte_carlo_summary")
+    return {
         "stand_ins_used": stand_ins,
         "designs": {role: {"name": d.name, "status": d.status, "source": prov["source"]}
-                    for role, (d, prov) in designs.items()},
+                    for role, (d, prov) in flight.designs.items()},
         "final_MISE_T": {r: float(v) for r, v in zip(final["role"], final["final_MISE_T"])},
         "final_MISE_O": {r: float(v) for r, v in zip(final["role"], final["final_MISE_O"])},
         "MISE_T_ratio": float(cmp_.loc["final_MISE_T", "ratio_conventional_over_security"]),
@@ -343,14 +377,7 @@ def reproduce(out_dir="paper_figures", data_dir="data", seed: int = 0, runs_mc: 
             row.role: {"runs": int(row.runs), "diverged_runs": int(row.diverged_runs),
                        "MISE_T_median": float(row.MISE_T_median)}
             for row in mc_summary.itertuples()},
-        "tables_changed": changed,
-        "manifest_written": manifest_written,
-        "figures": fig_paths,
-        "manifest": str(manifest_path),
     }
-    if stand_ins:
-        say("[reproduce] NOTE: stand-in designs were used; these are not the stored designs")
-    return summary
 
 
 # ------------------------------------------------------------------ ledger, notebooks

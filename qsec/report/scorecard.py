@@ -16,7 +16,7 @@ import numpy as np
 
 from qsec.model import fuzzy
 from qsec.model.params import Setup
-from qsec.simulation.engine import SimulationResult
+from qsec.simulation import SimulationResult
 
 __all__ = ["premise_coverage", "grade_mismatch", "scenario_scorecard", "SCORECARD_TARGETS"]
 
@@ -66,7 +66,8 @@ def premise_coverage(setup: Setup, x, t, after: float = 1.0) -> dict:
     return out
 
 
-def grade_mismatch(setup: Setup, x, xhat, t, delta=None, after=(1.0, 5.0, 10.0)) -> dict:
+def grade_mismatch(setup: Setup, x, xhat, t, delta=None, after=(1.0, 5.0, 10.0), *,
+                   bases: fuzzy.FuzzyBases | None = None) -> dict:
     """How far the observer's memberships are from the plant's along flights.
 
     The simulator flies the plant on h(X) and the observer (32) on h(X-hat); a certificate
@@ -85,6 +86,9 @@ def grade_mismatch(setup: Setup, x, xhat, t, delta=None, after=(1.0, 5.0, 10.0))
         Certified bounds per premise (order of :data:`qsec.fuzzy.PREMISE_NAMES`).
     after : sequence of float
         Times from which samples are counted.
+    bases : FuzzyBases, optional
+        The fuzzy bases of ``setup`` (:class:`qsec.model.fuzzy.FuzzyBases`); default built
+        here.
 
     Returns
     -------
@@ -92,7 +96,7 @@ def grade_mismatch(setup: Setup, x, xhat, t, delta=None, after=(1.0, 5.0, 10.0))
         Per start time ``'after_<t>s'`` with samples: 'max' per premise and, with ``delta``,
         'within' (the share of samples whose every premise's mismatch is <= its delta).
     """
-    grade = fuzzy.FuzzyBases(setup).grades
+    grade = (fuzzy.FuzzyBases(setup) if bases is None else bases).grades
     idx = list(fuzzy.PREMISE_INDICES)
     dg = np.abs(grade(np.asarray(x)[..., idx]) - grade(np.asarray(xhat)[..., idx]))
     out = {}
@@ -130,7 +134,7 @@ def scenario_scorecard(result: SimulationResult) -> dict:
     Examples
     --------
     >>> import qsec
-    >>> from qsec import standin
+    >>> from qsec.design import standin
     >>> s = qsec.paper_setup()
     >>> res = qsec.simulate(s, standin.standin_security_design(s), runs=2, steps=1500)
     >>> sorted(scenario_scorecard(res))[:3]

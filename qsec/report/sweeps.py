@@ -21,9 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-from qsec.gains import ObserverBasedDesign
-from qsec.model.params import Setup
-from qsec.simulation.engine import simulate
+from qsec.gains import ObserverBasedDesign, checked_manifest, load_design, write_manifest
+from qsec.model.params import Setup, paper_setup
+from qsec.simulation import draw_realization, simulate
 
 __all__ = ["sweep", "grid_setups", "noise_sweep", "noise_delay_sweep", "noise_delay_maps",
            "load_sweep_table", "save_sweep_table", "regenerate_noise_delay",
@@ -110,7 +110,6 @@ def _point_seed(seed: int, point: int) -> np.random.SeedSequence:
 def _run_chunk(setup: Setup, design: ObserverBasedDesign, seed, first: int, count: int,
                steps: int | None):
     """Summary columns of runs ``first .. first + count - 1`` of one grid point."""
-    from qsec.simulation.engine import draw_realization
     rz = draw_realization(setup, count, seed, steps, first_run=first)
     table = simulate(setup, design, realization=rz, trajectories=False).summary()
     out = {col: table[col].to_numpy() for col in SUMMARY_COLUMNS}
@@ -163,40 +162,78 @@ def sweep(setup: Setup, design: ObserverBasedDesign, grid: dict, runs: int, seed
         Before any simulation, for a bad grid field or value (see :func:`grid_setups`) or
         bad ``runs``/``seed``/``chunk_runs``.
     """
-    import pandas as pd
+    runs, seed = _checked_sweep_arguments(runs, seed, chunk_runs)
+    points = grid_setups(setup, grid, design)
+    if chunk_runs is None:
+        chunk_runs = _default_chunk_runs(client, len(points), runs)
+    tasks = _sweep_tasks(points, runs, seed, int(chunk_runs), common_random_numbers)
+    if client is None:
+        results = _run_here(tasks, design, steps, progress)
+    else:
+        results = _run_on_client(client, tasks, design, steps, progress)
+    return _sweep_table(points, tasks, results, design, runs)
+
+
+def _checked_sweep_arguments(runs, seed, chunk_runs) -> tuple[int, int]:
+    """``runs`` and ``seed`` of :func:`sweep` as int, after checking them and ``chunk_runs``."""
     if int(runs) != runs or runs < 1:
         raise ValueError(f"runs: must be a positive integer, got {runs}")
     if int(seed) != seed or seed < 0:
         raise ValueError(f"seed: must be a non-negative integer, got {seed}")
     if chunk_runs is not None and (int(chunk_runs) != chunk_runs or chunk_runs < 1):
         raise ValueError(f"chunk_runs: must be a positive integer, got {chunk_runs}")
-    runs, seed = int(runs), int(seed)
-    points = grid_setups(setup, grid, design)
-    if chunk_runs is None:
-        workers = len(client.scheduler_info()["workers"]) if client is not None else 1
-        tasks_wanted = max(1, math.ceil(2 * workers / len(points)))
-        chunk_runs = min(50, max(1, math.ceil(runs / tasks_wanted)))
+    return int(runs), int(seed)
+
+
+def _default_chunk_runs(client, n_points: int, runs: int) -> int:
+    """At most 50 runs a task, and at least two tasks per worker over the grid."""
+    workers = len(client.scheduler_info()["workers"]) if client is not None else 1
+    tasks_wanted = max(1, math.ceil(2 * workers / n_points))
+    return min(50, max(1, math.ceil(runs / tasks_wanted)))
+
+
+def _sweep_tasks(points: list, runs: int, seed: int, chunk_runs: int,
+                 common_random_numbers: bool) -> list:
+    """(point index, point setup, point seed, first run, run count) of every chunk."""
     tasks = []
     for p, (_, point) in enumerate(points):
         point_seed = seed if common_random_numbers else _point_seed(seed, p)
-        for first in range(0, runs, int(chunk_runs)):
-            tasks.append((p, point, point_seed, first, min(int(chunk_runs), runs - first)))
+        for first in range(0, runs, chunk_runs):
+            tasks.append((p, point, point_seed, first, min(chunk_runs, runs - first)))
+    return tasks
+
+
+def _run_here(tasks: list, design: ObserverBasedDesign, steps: int | None, progress) -> dict:
+    """The chunks run one after the other in this process: (point, first run) -> columns."""
     results = {}
-    if client is None:
-        for i, (p, point, point_seed, first, count) in enumerate(tasks):
-            results[(p, first)] = _run_chunk(point, design, point_seed, first, count, steps)
-            if progress is not None:
-                progress(i + 1, len(tasks))
-    else:
-        from distributed import as_completed
-        design_future = client.scatter(design, broadcast=True)
-        futures = {client.submit(_run_chunk, point, design_future, point_seed, first, count,
-                                 steps, pure=False): (p, first)
-                   for p, point, point_seed, first, count in tasks}
-        for i, future in enumerate(as_completed(futures)):
-            results[futures[future]] = future.result()
-            if progress is not None:
-                progress(i + 1, len(tasks))
+    for i, (p, point, point_seed, first, count) in enumerate(tasks):
+        results[(p, first)] = _run_chunk(point, design, point_seed, first, count, steps)
+        if progress is not None:
+            progress(i + 1, len(tasks))
+    return results
+
+
+def _run_on_client(client, tasks: list, design: ObserverBasedDesign, steps: int | None,
+                   progress) -> dict:
+    """The chunks spread over a ``dask.distributed`` client: (point, first run) -> columns."""
+    # lazy: dask.distributed is heavy and only needed when a client is given
+    from distributed import as_completed
+    design_future = client.scatter(design, broadcast=True)
+    futures = {client.submit(_run_chunk, point, design_future, point_seed, first, count,
+                             steps, pure=False): (p, first)
+               for p, point, point_seed, first, count in tasks}
+    results = {}
+    for i, future in enumerate(as_completed(futures)):
+        results[futures[future]] = future.result()
+        if progress is not None:
+            progress(i + 1, len(tasks))
+    return results
+
+
+def _sweep_table(points: list, tasks: list, results: dict, design: ObserverBasedDesign,
+                 runs: int):
+    """One row per (point, run) from the chunks' columns, in point and run order."""
+    import pandas as pd  # lazy: ``import qsec`` imports this module and stays free of pandas
     frames = []
     for p, (values, _) in enumerate(points):
         parts = [results[(q, first)] for q, _, _, first, _ in tasks if q == p]
@@ -233,7 +270,7 @@ def noise_sweep(setup: Setup, designs, levels=(0.001, 0.01, 0.03, 0.1, 0.3, 1.0)
         One row per (design, level): diverged runs, median and 90th percentile of the final
         MISE_T and MISE_O over the runs that did not diverge.
     """
-    import pandas as pd
+    import pandas as pd  # lazy: ``import qsec`` imports this module and stays free of pandas
     if isinstance(designs, ObserverBasedDesign):
         designs = [designs]
     field = "noise__measurement_noise_std"
@@ -262,7 +299,6 @@ def _sha256(path: Path) -> str:
 
 
 def _stored_designs(setup: Setup, names, gains_dir):
-    from qsec.gains import load_design
     designs, hashes = [], {}
     for name in names:
         designs.append(load_design(Path(gains_dir) / name, setup))
@@ -294,8 +330,7 @@ def noise_delay_sweep(runs: int = NOISE_DELAY_RUNS, seed: int = NOISE_DELAY_SEED
     pandas.DataFrame
         The :func:`sweep` tables of the designs, one after the other.
     """
-    import pandas as pd
-    from qsec.model.params import paper_setup
+    import pandas as pd  # lazy: ``import qsec`` imports this module and stays free of pandas
     setup = paper_setup()
     grid = NOISE_DELAY_GRID if grid is None else grid
     loaded, _ = _stored_designs(setup, designs, gains_dir)
@@ -313,9 +348,7 @@ def save_sweep_table(table, path, manifest: dict) -> Path:
     table.to_csv(path, index=False)
     manifest = dict(manifest, csv_sha256=_sha256(path), rows=int(len(table)),
                     columns=list(table.columns))
-    js = path.with_suffix(".json")
-    js.write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
-    return js
+    return write_manifest(manifest, path.with_suffix(".json"))
 
 
 def load_sweep_table(path):
@@ -333,8 +366,7 @@ def load_sweep_table(path):
     ValueError
         If the manifest is missing, the sha256 or the columns/row count do not match.
     """
-    import pandas as pd
-    from qsec.gains import checked_manifest
+    import pandas as pd  # lazy: ``import qsec`` imports this module and stays free of pandas
     path = Path(path)
     manifest = checked_manifest(path, path.with_suffix(".json"), "csv_sha256")
     table = pd.read_csv(path, float_precision="round_trip")
@@ -350,7 +382,6 @@ def regenerate_noise_delay(path=NOISE_DELAY_TABLE, gains_dir="data/gains", clien
     Run it whenever the designs in ``gains_dir`` change:
     ``qsec sweep --regenerate [--workers N]``.
     """
-    from qsec.model.params import paper_setup
     table = noise_delay_sweep(gains_dir=gains_dir, client=client, progress=progress)
     _, hashes = _stored_designs(paper_setup(), NOISE_DELAY_DESIGNS, gains_dir)
     manifest = {"grid": NOISE_DELAY_GRID, "runs": NOISE_DELAY_RUNS, "seed": NOISE_DELAY_SEED,
@@ -362,7 +393,6 @@ def regenerate_noise_delay(path=NOISE_DELAY_TABLE, gains_dir="data/gains", clien
 
 def stored_table_is_current(manifest: dict, gains_dir="data/gains") -> bool:
     """Whether a stored noise x delay table was made with today's designs, grid and setup."""
-    from qsec.model.params import paper_setup
     setup = paper_setup()
     _, hashes = _stored_designs(setup, manifest["designs"], gains_dir)
     return (manifest.get("design_npz_sha256") == hashes and manifest.get("grid") == NOISE_DELAY_GRID

@@ -23,7 +23,7 @@ from qsec.model import quadrotor
 from qsec.model.augmented import augmented_models
 from qsec.gains import ObserverBasedDesign
 from qsec.model.params import Setup
-from qsec.simulation.engine import Realization, initial_states, scenario_signals
+from qsec.simulation.realization import Realization, initial_states, scenario_signals
 
 __all__ = ["closed_loop_nlsys", "nlsys_inputs", "simulate_nlsys"]
 

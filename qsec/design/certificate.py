@@ -1,0 +1,328 @@
+"""The joint analysis of a design (step 3): lower bounds, one common P, the proof, re-checks.
+
+Theorem 3 as printed cannot be satisfied (FINDINGS.md / REPRODUCTION.md), so the designs keep
+the paper's architecture and replace its LMIs by a two-step synthesis followed by a joint
+mean-square analysis of the delayed loop (:mod:`qsec.certify`): rigorous mean-system bound at
+the distinct rules, one common P (first-order search at
+:data:`~qsec.design.weights.SECURITY_TARGET_FACTOR` /
+:data:`~qsec.design.weights.CONVENTIONAL_TARGET_FACTOR` x that bound; the per-rule Riccati
+bisection is optional), a floating-point proof of the certificate at all rules
+(:func:`qsec.certify.verify_certificate`), and checks at the membership-mismatch vertices
+(:data:`~qsec.design.weights.CHECKED_GRADE_MISMATCH`) and at every plant/observer rule pair,
+reported whether or not they pass. A failed step is reported (``ok`` False, ``reason``), never
+a certificate.
+
+The steps of :func:`certify_design`:
+
+1. The rules whose lifted matrices coincide are certified once (16 distinct of 32:
+   z2 enters only through linear drag; :func:`qsec.certify.distinct_rules`).
+2. Rigorous lower bound: the mean-system bound (:func:`qsec.certify.mean_system_hinf`,
+   a frequency grid; any frequency gives a valid bound) at every distinct vertex.
+3. With ``vertex_bisection``, the per-vertex optimum rho_v at the vertex of the largest
+   mean-system bound (Riccati bisection; its feasible end re-checked by eigenvalues, its
+   infeasible end a level the Riccati rejects: reported, not claimed as a proof). By
+   default rho_v is replaced by the mean-system bound (measured within 0.1 % of rho_v).
+4. One common P: first-order search (:func:`qsec.certify.first_order_common_P`) at
+   rho = target_factor * rho_v over the distinct vertices, started from the Riccati
+   solution of the vertex-averaged loop. With ``mismatch`` (a bound delta_q on the
+   difference of the premise grades of X and X-hat, per premise) the search also covers
+   the vertices of bounded plant/observer membership mismatch
+   (:func:`qsec.certify.mismatch_grade_vertices`, :class:`qsec.certify.BlendedLoops`) by
+   an active set (:func:`qsec.certify.active_set_common_P`, ``mismatch_rounds`` rounds of
+   at most ``mismatch_max_eval`` evaluations) started from the rules' solution; if that
+   fails, the rules' certificate stands and the mismatch is reported as not covered.
+   ``mismatch_rounds=1`` (default) only checks the rules' P at the mismatch vertices:
+   further rounds cost minutes each and, for ``ours_security`` at delta = 0.02, failed in
+   round 2 (64 vertices, 600 evaluations; REPRODUCTION.md, 'Design').
+5. The judge: :func:`qsec.certify.verify_certificate` (a floating-point proof with the
+   margin ``relative_margin`` relative to the norm of each assembled matrix in the
+   coordinates P^{-1/2}) at every requested rule ('ok') and, with ``mismatch``, at every
+   mismatch vertex ('mismatch' -> 'passed'). Reported beside it: the eigenvalues in the
+   original coordinates (:func:`qsec.certify.check_certificate`, margin relative to
+   ||Phi_v||), the check (``pairs``) at every ordered pair (plant rule i, observer rule j) of
+   distinct rules (the unrestricted double sum, delta = 1), and the largest perturbation of P
+   the certificate survives (:func:`qsec.certify.perturbation_radius`).
+
+:func:`standin_certificate` certifies the stand-in of :mod:`qsec.design.standin` with the same
+machinery. Both take the models of the setup as ``models``
+(:class:`~qsec.model.models.DesignModels`, built once when not given).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from qsec import certify
+from qsec.design.results import _jsonable, _progress
+from qsec.design.standin import standin_security_design
+from qsec.gains import ObserverBasedDesign
+from qsec.model import fuzzy
+from qsec.model.models import DesignModels, design_models
+from qsec.model.params import Setup, paper_setup
+
+__all__ = ["certify_design", "standin_certificate"]
+
+
+def certify_design(setup: Setup, design: ObserverBasedDesign, vertices=None,
+                   target_factor: float = 1.25, max_eval: int = 3000, margin: float = 1e-9,
+                   relative_margin: float = 1e-10, steps: int = 1, pairs: bool = True,
+                   n_freq: int = 120, vertex_bisection: bool = False, mismatch=None,
+                   mismatch_rounds: int = 1, mismatch_max_eval: int = 600,
+                   progress=None, *, models: DesignModels | None = None) -> dict:
+    """Joint analysis (step 3): lower bounds, per-vertex optimum, one common P, re-checks.
+
+    Steps 1-5 of the module docstring, each a helper of this module.
+
+    Parameters
+    ----------
+    setup : Setup
+    design : ObserverBasedDesign
+        Common gains (M = 1).
+    vertices : sequence of int, optional
+        Rules to certify (default all); with ``mismatch`` it must be None.
+    models : DesignModels, optional
+        The models of ``setup`` (:func:`qsec.model.models.design_models`); default built
+        here. Every lifted loop is assembled from them.
+
+    Returns
+    -------
+    dict
+        'ok' (a common P proven at all rules and mismatch vertices), 'P', 'rho', 'check',
+        'verified', 'mismatch', 'lower_bound' (rigorous, mean system), 'vertexwise', 'pairs'
+        (the unrestricted double-sum check), 'perturbation', 'size', timings.
+    """
+    t0 = time.perf_counter()
+    models = design_models(setup) if models is None else models
+    models.check_setup(setup)
+    am = models.augmented(design.attack_states)
+    full, loop, rules, lbs, out = _lower_bounds(setup, design, am, vertices, n_freq, margin,
+                                                relative_margin, progress, t0)
+    if not np.all(np.isfinite(lbs)):
+        out.update(ok=False, reason="the delay-mean loop is unstable at some vertex",
+                   seconds=time.perf_counter() - t0)
+        return out
+    rho_base, v_star = _record_lower_bound(out, lbs, rules, progress)
+    if vertex_bisection:
+        rho_base = _vertex_optimum(setup, design, am, loop, rules, v_star, margin, out, progress)
+        if rho_base is None:
+            out.update(ok=False, reason=f"no level found at rule {rules[v_star]}",
+                       seconds=time.perf_counter() - t0)
+            return out
+    t2 = time.perf_counter()
+    data = certify._vertex_data(loop, None, 1e-6)
+    rho = target_factor * rho_base
+    if mismatch is not None and vertices is not None:
+        raise ValueError("mismatch: the mismatch vertices blend all rules; use vertices=None "
+                         "or mismatch=None")
+    blend = g = gh = None
+    if mismatch is not None:
+        blend, g, gh = _mismatch_vertices(setup, design, am, mismatch, progress)
+    best, history = _common_P_search(full, loop, data, rho, float(lbs.max()), steps, max_eval,
+                                     margin, relative_margin, progress)
+    out["common"] = {"history": _jsonable(history), "seconds": time.perf_counter() - t2,
+                     "method": "L-BFGS on squared-hinge eigenvalue penalty, scaled by the "
+                               "vertex-averaged Riccati P"}
+    if best is None:
+        out.update(ok=False, reason="no common P over all rules passed the verified re-check "
+                                    f"(tried rho = {history[0]['rho']:.5g})" if history else
+                   "the averaged Riccati equation has no solution", seconds=time.perf_counter() - t0)
+        return out
+    if mismatch is not None:
+        best, out["mismatch"] = _extend_to_mismatch(full, loop, blend, g, gh, best, mismatch,
+                                                    margin, relative_margin, mismatch_rounds,
+                                                    mismatch_max_eval, progress)
+    rho, P, chk, vchk = best[:4]
+    if pairs and len(rules) > 1:
+        out["pairs"] = _check_pairs(setup, design, am, rules, P, rho, margin, relative_margin,
+                                    progress)
+    _conclude(out, full, P, rho, chk, vchk, lbs, relative_margin, t0)
+    return out
+
+
+def _lower_bounds(setup, design, am, vertices, n_freq, margin, relative_margin, progress, t0):
+    """Steps 1-2: the lifted loops (all requested rules, distinct rules) and the mean bounds."""
+    full = certify.lifted_loop(setup, design, am, vertices=vertices)
+    first, _ = certify.distinct_rules(full)
+    rules = [int(full.vertices[v]) for v in first]
+    loop = certify.lifted_loop(setup, design, am, vertices=rules)
+    size = full.size()
+    size["distinct_vertices"] = loop.n_vertices
+    _progress(progress, f"analysis: lifted loop {size}")
+    lbs = np.array([certify.mean_system_hinf(loop, v, n_freq)[0] for v in range(loop.n_vertices)])
+    out = {"size": size, "lower_bounds_mean_system": lbs.tolist(), "distinct_rules": rules,
+           "vertices": full.vertices.tolist(), "modes": [list(m) for m in loop.modes],
+           "probabilities": loop.probabilities.tolist(), "margin": float(margin),
+           "relative_margin": float(relative_margin),
+           "seconds_lower_bound": time.perf_counter() - t0}
+    return full, loop, rules, lbs, out
+
+
+def _record_lower_bound(out, lbs, rules, progress):
+    """Step 2's bound recorded in ``out``; returns (rho_base, index of its distinct vertex)."""
+    _progress(progress, f"analysis: mean-system bound {lbs.max():.6g} (rule "
+                        f"{rules[int(np.argmax(lbs))]}, rigorous)")
+    v_star = int(np.argmax(lbs))
+    out["lower_bound_mean_system"] = float(lbs.max())
+    out["lower_bound"] = float(lbs.max())
+    out["lower_bound_kind"] = "rigorous: H-infinity norm of the delay-mean system (E z follows it)"
+    return float(lbs.max()), v_star
+
+
+def _vertex_optimum(setup, design, am, loop, rules, v_star, margin, out, progress):
+    """Step 3: rho_v at the vertex of the largest bound (``out['vertexwise']``), or None."""
+    t1 = time.perf_counter()
+    vo = certify.vertex_optimum(loop, v_star, rel_tol=1e-2)
+    if not np.isfinite(vo["rho"]):
+        return None
+    sub = certify.lifted_loop(setup, design, am, vertices=[rules[v_star]])
+    chk_v = certify.check_certificate(sub, vo["P"], vo["rho"], margin)
+    out["vertexwise"] = {"rules": [rules[v_star]], "rho": [vo["rho"]],
+                         "rho_riccati_rejected": [vo["rho_infeasible"]],
+                         "max_eigenvalues": [float(chk_v.max_eigenvalues[0])],
+                         "passed": bool(chk_v.passed), "rho_max": float(vo["rho"]),
+                         "seconds": time.perf_counter() - t1}
+    _progress(progress, f"analysis: rule {rules[v_star]}: rho_v = {vo['rho']:.6g} (re-check "
+                        f"{chk_v.max_eigenvalues[0]:.2e}); Riccati rejects "
+                        f"{vo['rho_infeasible']:.6g}")
+    return float(vo["rho"])
+
+
+def _mismatch_vertices(setup, design, am, mismatch, progress):
+    """The vertices of bounded plant/observer membership mismatch (certify.BlendedLoops)."""
+    blend = certify.BlendedLoops(setup, design, am)
+    g, gh = certify.mismatch_grade_vertices(mismatch, blend.relevant)
+    _progress(progress, f"analysis: {g.shape[0]} membership-mismatch vertices "
+                        f"(|h-grade(X) - h-grade(X-hat)| <= {list(mismatch)})")
+    return blend, g, gh
+
+
+def _common_P_search(full, loop, data, rho, lower_bound, steps, max_eval, margin,
+                     relative_margin, progress):
+    """Step 4 over the rules: (best, history); best = (rho, P, check, verified, S, P0) or None."""
+    A, B, Q, Ws, pr = data
+    best = None
+    history = []
+    for step in range(steps):
+        r = certify.riccati_policy_iteration(A, B, pr, Q, rho * np.eye(loop.n_inputs), Ws)
+        if not r.feasible:
+            history.append({"rho": rho, "result": "averaged Riccati infeasible"})
+            break
+        res = certify.first_order_common_P(loop, rho, r.P, max_eval=max_eval, progress=progress)
+        entry = {"rho": rho, "evaluations": res["evaluations"],
+                 "max_scaled_eigenvalue": res["max_scaled_eigenvalue"]}
+        if res["P"] is not None:
+            # the judge: a floating-point proof at every rule (certify.verify_certificate);
+            # the eigenvalues in the original coordinates are reported beside it
+            vchk = certify.verify_certificate(full, res["P"], rho, relative_margin,
+                                              congruence="P", precision="extended")
+            chk = certify.check_certificate(full, res["P"], rho, margin)
+            entry.update(check_max_eigenvalue=float(chk.max_eigenvalues.max()),
+                         verified=bool(vchk.passed),
+                         worst_equilibrated_relative=vchk.worst_relative())
+            if vchk.passed:
+                best = (rho, res["P"], chk, vchk, res["S"], r.P)
+        history.append(entry)
+        if best is None or best[0] != rho:
+            break
+        nxt = 0.5 * (rho + lower_bound)
+        if rho - nxt < 0.01 * rho:
+            break
+        rho = nxt
+    return best, history
+
+
+def _extend_to_mismatch(full, loop, blend, g, gh, best, mismatch, margin, relative_margin,
+                        mismatch_rounds, mismatch_max_eval, progress):
+    """Step 4 at the mismatch vertices: (best, the 'mismatch' record).
+
+    An active-set search from the rules' solution, at the same rho; without success the
+    rules' P stays and the mismatch is reported as not covered (with the count of proven
+    vertices).
+    """
+    t4 = time.perf_counter()
+    rho_m, P_m, _, _, S_m, P0_m = best
+    ext = certify.active_set_common_P(loop, blend, g, gh, rho_m, P0_m, relative_margin,
+                                      max_eval=mismatch_max_eval, rounds=mismatch_rounds,
+                                      progress=progress, S0=S_m)
+    ok_ext = False
+    # the active set judged in double precision; the claim is judged in extended below
+    if ext["P"] is not None and ext["extra_check"].passed:
+        v2 = certify.verify_certificate(full, ext["P"], rho_m, relative_margin,
+                                        congruence="P", precision="extended")
+        if v2.passed:
+            ok_ext = True
+            best = (rho_m, ext["P"], certify.check_certificate(full, ext["P"], rho_m, margin),
+                    v2, None, None)
+    # the claim is judged in extended precision; a failure is reported from the
+    # active set's double-precision check (the counts differ only in rounding bounds)
+    last = (certify.verify_blends(blend, g, gh, best[1], rho_m, relative_margin)
+            if ok_ext else ext["extra_check"])
+    record = {
+        "delta": [float(x) for x in mismatch], "premises": list(fuzzy.PREMISE_NAMES),
+        "relevant": [fuzzy.PREMISE_NAMES[q] for q in blend.relevant],
+        "vertices": int(g.shape[0]), "passed": bool(ok_ext and last.passed),
+        "proven_vertices": int(last.verified.sum()),
+        "worst_equilibrated_relative": last.worst_relative(),
+        "active_set": _jsonable(ext["history"]), "evaluations": int(ext["evaluations"]),
+        "seconds": time.perf_counter() - t4}
+    _progress(progress, f"analysis: mismatch vertices {'proven' if ok_ext else 'NOT proven'}"
+                        f" ({int(last.verified.sum())} of {g.shape[0]})")
+    return best, record
+
+
+def _check_pairs(setup, design, am, rules, P, rho, margin, relative_margin, progress):
+    """Step 5's unrestricted double sum: P at every (plant rule i, observer rule j), i != j."""
+    t3 = time.perf_counter()
+    ij = [(i, j) for i in rules for j in rules if i != j]
+    pl = certify.lifted_loop(setup, design, am, vertices=[i for i, _ in ij],
+                             observer_rules=[j for _, j in ij])
+    pc = certify.check_certificate(pl, P, rho, margin)
+    pv = certify.verify_certificate(pl, P, rho, relative_margin, congruence="P")
+    worst = int(np.argmax(pv.equilibrated_relative))
+    record = {"count": len(ij), "passed": bool(pv.passed),
+              "proven": int(pv.verified.sum()),
+              "max_eigenvalue": float(pc.max_eigenvalues.max()),
+              "max_relative_to_norm": float(pc.relative_to_norm.max()),
+              "worst_equilibrated_relative": pv.worst_relative(),
+              "failed": int(np.sum(~pv.verified)), "worst_pair": list(ij[worst]),
+              "seconds": time.perf_counter() - t3}
+    _progress(progress, f"analysis: unrestricted double sum ({len(ij)} pairs): "
+                        f"{'proven' if pv.passed else 'NOT proven'} ({int(pv.verified.sum())} "
+                        f"proven), max eigenvalue {pc.max_eigenvalues.max():.3e}")
+    return record
+
+
+def _conclude(out, full, P, rho, chk, vchk, lbs, relative_margin, t0):
+    """Step 5's record of the proven certificate (perturbation radius, checks) into ``out``."""
+    pert = certify.perturbation_radius(full, P, rho)
+    pert.update(certify.relative_perturbation_radius(full, P, rho))
+    out["perturbation"] = pert
+    out.update(ok=True, P=P, rho=float(rho), check=chk,
+               max_eigenvalue=float(chk.max_eigenvalues.max()),
+               max_relative_eigenvalue=float(chk.relative.max()),
+               max_eigenvalue_relative_to_norm=float(chk.relative_to_norm.max()),
+               min_eig_P=float(chk.min_eig_P), tightness=float(rho / lbs.max()),
+               verified={"passed": bool(vchk.passed), "relative_margin": float(relative_margin),
+                         "worst_equilibrated_relative": vchk.worst_relative(),
+                         "max_error_bound_relative": float(vchk.error_bound_relative.max()),
+                         "P_verified": bool(vchk.P_verified),
+                         "method": "Rump's floating-point Cholesky proof in the coordinates "
+                                   "T = P^(-1/2) (then exact power-of-two equilibration), "
+                                   "assembly and transformation errors bounded"},
+               seconds=time.perf_counter() - t0)
+
+
+def standin_certificate(setup: Setup | None = None, vertices=None, progress=None, *,
+                        models: DesignModels | None = None) -> dict:
+    """Certify the stand-in Riccati design of :mod:`qsec.design.standin` with the same machinery.
+
+    ``models`` (:class:`~qsec.model.models.DesignModels` of ``setup``) default built here once,
+    for the stand-in's hover models and the certificate's lifted loops.
+    """
+    setup = paper_setup() if setup is None else setup
+    models = design_models(setup) if models is None else models
+    models.check_setup(setup)
+    d = standin_security_design(setup, models=models)
+    return certify_design(setup, d, vertices=vertices, progress=progress, models=models)

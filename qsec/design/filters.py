@@ -1,0 +1,275 @@
+"""Filter gains and levels of the observer-error system (no delays): step 2 of the synthesis.
+
+* :func:`hinf_filter_gain`: the central discrete H-infinity filter for
+  sum |Q1^{1/2} e|^2 <= rho sum |w|^2, computed exactly through its game Riccati equation;
+* :func:`filter_level_bracket`, :func:`optimal_filter_level`: bisection on rho for the
+  optimal a priori filter level;
+* :func:`architecture_lower_bound`: that level at every rule, a lower bound on rho valid for
+  every choice of gains of the architecture (loop without network delays);
+* :func:`observer_lmi`: the delta-operator LMI of the robust filter, kept for reference: on
+  this machine Clarabel returns 'optimal_inaccurate' for one vertex and fails for four
+  vertices or the robust form.
+
+The observer-error system is that of observer (32) on the augmented model (25), with
+w = [v, n, delta_a, delta_s] (attack states) or w = [v, n, f_a, f_s] (no attack states: the
+attacks enter as disturbances). The models come from a
+:class:`~qsec.model.models.DesignModels` (built here when not given).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import scipy.linalg as sla
+
+from qsec import certify
+from qsec.model.models import DesignModels, design_models
+from qsec.model.params import Setup
+from qsec.model.quadrotor import sensor_attack_matrix
+
+__all__ = ["hinf_filter_gain", "optimal_filter_level", "filter_level_bracket",
+           "architecture_lower_bound", "observer_lmi"]
+
+
+def _solve(cp, prob):
+    try:
+        prob.solve(solver="CLARABEL")
+    except Exception as exc:  # solver error -> reported as failure by the caller
+        return f"solver error: {exc}"
+    return prob.status
+
+
+def _filter_uncertainty(A, tol=1e-10):
+    """A_i - A_c = U Delta_i sigma V^T with ||Delta_i|| <= 1 over all rules (A: (M, n, n))."""
+    Ac = 0.5 * (A.max(axis=0) + A.min(axis=0))
+    D = A - Ac[None]
+    rows = np.flatnonzero(np.abs(D).max(axis=(0, 2)) > tol)
+    if rows.size == 0:
+        return Ac, None, None, 0.0
+    _, sv, Vt = np.linalg.svd(D[:, rows, :].reshape(-1, A.shape[2]), full_matrices=False)
+    r = int(np.sum(sv > 1e-12 * sv[0]))
+    V = Vt[:r].T
+    U = np.zeros((A.shape[1], rows.size))
+    U[rows, np.arange(rows.size)] = 1.0
+    sigma = max(np.linalg.norm(D[i][rows] @ V, 2) for i in range(A.shape[0]))
+    return Ac, U, V, float(sigma)
+
+
+def observer_lmi(setup: Setup, attack_states: bool = True, robust: bool = False,
+                 margin: float = 1e-7, *, models: DesignModels | None = None) -> dict:
+    """Step 2: common observer gain L by the delta-operator robust H-infinity filter LMI.
+
+    Error system (plant and observer at the same rule i, no delays):
+    e(k+1) = (A-bar_i - L C-bar) e + (G-bar_w - L D-bar_w) w, z_o = Q1^{1/2} e, with
+    w = [v, n, delta_a, delta_s] (attack states) or w = [v, n, f_a, f_s] (no attack states: the
+    attacks enter as disturbances through B_i and D). All 32 rules are covered at once by
+    A-bar_i = A-bar_c + U Delta_i sigma V^T, ||Delta_i|| <= 1 (``robust=True``; the centre
+    A-bar_c of the box only with ``robust=False``). With p = Delta q, q = sigma V^T e and the
+    S-procedure multiplier lam >= 0, minimize rho_o over (P > 0, Y, lam >= 0) subject to
+
+        [[He(P A_d - Y C) + (Q1 + lam sigma^2 V V^T)/h, P B_d - Y D, P U / h, (P A_d - Y C)^T],
+         [*, -(rho_o / h) I, 0, (P B_d - Y D)^T],
+         [*, *, -(lam / h) I, U^T P / h],
+         [*, *, *, -P / h]]  < 0,
+
+    A_d = (A-bar_c - I)/h, B_d = G-bar_w/h, L = h P^{-1} Y (the discrete bounded-real lemma of
+    the error system with inputs [w; p], divided by h).
+
+    ``models`` (:class:`~qsec.model.models.DesignModels` of ``setup``) default built here.
+
+    Returns
+    -------
+    dict with 'L' (n, 6), 'rho' (squared level), 'lambda', 'status', 'seconds', 'size'.
+    """
+    import cvxpy as cp  # lazy: the SDP modeller is needed by this reference LMI only
+    t0 = time.perf_counter()
+    models = design_models(setup) if models is None else models
+    models.check_setup(setup)
+    h = setup.h
+    m = models.augmented(attack_states)
+    n = m.n_states
+    q1, _ = certify._weights(setup, n)
+    Cm = m.C[0]
+    Ac, U, V, sigma = _filter_uncertainty(m.A)
+    Bc = 0.5 * (m.B.max(axis=0) + m.B.min(axis=0))
+    if attack_states:
+        G, D = m.G, m.D
+    else:
+        # attacks as disturbances: f_a through B (its rule spread is small; centre used), f_s via D
+        G = np.hstack([m.G[:, :18], Bc, np.zeros((12, 1))])
+        D = np.hstack([m.D[:, :18], np.zeros((6, 4)), sensor_attack_matrix(setup.attacks)])
+    if not robust or U is None:
+        U = np.zeros((n, 0))
+        V = np.zeros((n, 0))
+    nw, nu = G.shape[1], U.shape[1]
+    P = cp.Variable((n, n), symmetric=True)
+    Y = cp.Variable((n, 6))
+    r = cp.Variable()
+    lam = cp.Variable(nonneg=True)
+    Ad = (Ac - np.eye(n)) / h
+    Bd = G / h
+    PA = P @ Ad - Y @ Cm
+    PB = P @ Bd - Y @ D
+    Q = np.diag(q1) / h
+    Z = np.zeros
+    blocks = [[PA + PA.T + Q + lam * (sigma ** 2 / h) * (V @ V.T), PB, P @ U / h, PA.T],
+              [PB.T, -(r / h) * np.eye(nw), Z((nw, nu)), PB.T],
+              [U.T @ P / h, Z((nu, nw)), -(lam / h) * np.eye(nu), U.T @ P / h],
+              [PA, PB, P @ U / h, -P / h]]
+    if nu == 0:
+        blocks = [[b for j, b in enumerate(row) if j != 2] for i, row in enumerate(blocks) if i != 2]
+    M = cp.bmat(blocks)
+    M = 0.5 * (M + M.T)
+    side = 2 * n + nw + nu
+    prob = cp.Problem(cp.Minimize(r), [P >> margin * np.eye(n), M << -margin * np.eye(side)])
+    status = _solve(cp, prob)
+    out = {"status": status, "seconds": time.perf_counter() - t0, "robust": bool(robust),
+           "sigma": sigma, "uncertainty_rank": int(V.shape[1]),
+           "size": {"lmis": 1, "side": int(side),
+                    "variables": n * (n + 1) // 2 + 6 * n + 2}}
+    if P.value is None or Y.value is None:
+        out.update(L=None, rho=np.inf, **{"lambda": np.nan})
+        return out
+    out.update(L=h * np.linalg.solve(P.value, Y.value), rho=float(r.value),
+               **{"lambda": float(lam.value)})
+    return out
+
+
+def hinf_filter_gain(A, B, C, D, Cz, rho):
+    """Central discrete H-infinity filter gain for sum |Cz e|^2 <= rho sum |w|^2, or None.
+
+    Error system e(k+1) = (A - L C) e + (B - L D) w. Its transpose is a state-feedback game
+    zeta(k+1) = A^T zeta + C^T u + Cz^T w~ with cost |B^T zeta + D^T u|^2 - rho |w~|^2 and
+    u = -L^T zeta; its game Riccati equation (``scipy.linalg.solve_discrete_are`` with the
+    indefinite weight diag(D D^T, -rho I)) has a stabilizing solution X >= 0 with
+    rho I - (Schur complement) > 0 iff the level rho is achievable (bounded-real lemma).
+
+    Returns
+    -------
+    (L, reason)
+        L is None when rho is not achieved (reason says why).
+    """
+    n, ny, nz = A.shape[0], C.shape[0], Cz.shape[0]
+    a = A.T
+    b = np.hstack([C.T, Cz.T])
+    q = B @ B.T
+    r = sla.block_diag(D @ D.T, -rho * np.eye(nz))
+    s = np.hstack([B @ D.T, np.zeros((n, nz))])
+    try:
+        X = sla.solve_discrete_are(a, b, q, r, s=s)
+    except Exception as exc:
+        return None, f"Riccati: {exc}"
+    X = 0.5 * (X + X.T)
+    if not np.all(np.isfinite(X)) or np.linalg.eigvalsh(X)[0] < -1e-9 * max(1.0, np.abs(X).max()):
+        return None, "Riccati solution not positive semidefinite"
+    Rt = r + b.T @ X @ b
+    Ryy = Rt[:ny, :ny]
+    if np.linalg.eigvalsh(Ryy)[0] <= 0:
+        return None, "output block not positive definite"
+    Sc = Rt[ny:, ny:] - Rt[ny:, :ny] @ np.linalg.solve(Ryy, Rt[:ny, ny:])
+    if np.linalg.eigvalsh(Sc)[-1] >= 0:
+        return None, "disturbance block not negative definite"
+    F = np.linalg.solve(Rt, b.T @ X @ a + s.T)
+    L = F[:ny].T
+    if np.max(np.abs(np.linalg.eigvals(A - L @ C))) >= 1.0:
+        return None, "A - L C not Schur"
+    return L, "ok"
+
+
+def optimal_filter_level(A, B, C, D, Cz, lo=1e-3, hi=1e8, rel_tol=1e-3):
+    """Smallest achievable filter level rho_o*: the feasible end of :func:`filter_level_bracket`."""
+    return filter_level_bracket(A, B, C, D, Cz, lo, hi, rel_tol)[1]
+
+
+def filter_level_bracket(A, B, C, D, Cz, lo=1e-3, hi=1e8, rel_tol=1e-4):
+    """(infeasible, feasible) bracket of the optimal a priori H-infinity filter level.
+
+    The level rho is achievable by some strictly causal linear estimator of Cz x(k) from
+    y(0..k-1) iff the game Riccati equation of :func:`hinf_filter_gain` has its stabilizing
+    solution (the a priori H-infinity filtering theorem; the central filter has the observer
+    form (32)). Bisection in log scale; the lower end is a level the Riccati test rejects.
+
+    Returns
+    -------
+    (rho_lo, rho_hi) : floats; (inf, inf) when even ``hi`` is not achieved.
+    """
+    if hinf_filter_gain(A, B, C, D, Cz, hi)[0] is None:
+        return np.inf, np.inf
+    if hinf_filter_gain(A, B, C, D, Cz, lo)[0] is not None:
+        return 0.0, lo
+    while hi / lo > 1 + rel_tol:
+        mid = np.sqrt(lo * hi)
+        if hinf_filter_gain(A, B, C, D, Cz, mid)[0] is None:
+            lo = mid
+        else:
+            hi = mid
+    return float(lo), float(hi)
+
+
+def architecture_lower_bound(setup: Setup, rules=None, *,
+                             models: DesignModels | None = None) -> dict:
+    """A lower bound on rho valid for every choice of gains of the architecture (ours).
+
+    Whatever K1, K2 and L are, the performance output z of the certificate contains
+    Q1^{1/2} e with e = X-bar - X-hat, and without delays the error of observer (32) obeys
+    e(k+1) = (A-bar_i - L C-bar) e + (G-bar - L D-bar) w: it does not depend on the controller
+    (the observer knows u). X-hat(k) is a strictly causal estimate of X-bar(k) from y(0..k-1),
+    so sum |Q1^{1/2} e|^2 / sum |w|^2 can be no smaller than the optimal a priori H-infinity
+    filtering level of (A-bar_i, G-bar, C-bar, D-bar, Q1^{1/2}) over *all* strictly causal
+    estimators, at every rule i the certificate covers. We take w = [v, n, delta_a, delta_s]
+    (the reference channel only adds).
+
+    Scope: exact (up to the Riccati test) for the loop without network delays; with the
+    Bernoulli delays the error also depends on u - u_p and on older measurements, and the
+    bound is not proven there (the observer's information can only shrink with delays, but
+    the controller then enters the error).
+
+    Parameters
+    ----------
+    setup : Setup
+    rules : sequence of int, optional
+        Default all 32 (16 distinct models are evaluated once each).
+    models : DesignModels, optional
+        The models of ``setup`` (:func:`qsec.model.models.design_models`); default built here.
+
+    Returns
+    -------
+    dict
+        'per_rule' {rule: [rho_lo, rho_hi]}, 'lower_bound' (max over rules of rho_lo),
+        'argmax_rule', 'scope'.
+    """
+    models = design_models(setup) if models is None else models
+    models.check_setup(setup)
+    m = models.security
+    q1, _ = certify._weights(setup, m.n_states)
+    G, D = m.G[:, :23], m.D[:, :23]
+    Cz = np.diag(np.sqrt(q1))
+    rules = range(m.n_rules) if rules is None else [int(r) for r in rules]
+    per_rule, seen = {}, {}
+    for r in rules:
+        key = m.A[r].tobytes()
+        if key not in seen:
+            seen[key] = filter_level_bracket(m.A[r], G, m.C[0], D, Cz)
+        per_rule[r] = list(seen[key])
+    arg = max(per_rule, key=lambda r: per_rule[r][0])
+    return {"per_rule": per_rule, "lower_bound": float(per_rule[arg][0]), "argmax_rule": int(arg),
+            "scope": "loop without network delays; a priori H-infinity filtering level of the "
+                     "estimation channel"}
+
+
+def _filter_data(setup: Setup, attack_states: bool, models: DesignModels | None = None):
+    """Centre model and disturbance maps of the observer-error system (no delays)."""
+    models = design_models(setup) if models is None else models
+    models.check_setup(setup)
+    m = models.augmented(attack_states)
+    n = m.n_states
+    q1, _ = certify._weights(setup, n)
+    Ac, U, V, sigma = _filter_uncertainty(m.A)
+    Bc = 0.5 * (m.B.max(axis=0) + m.B.min(axis=0))
+    if attack_states:
+        G, D = m.G[:, :23], m.D[:, :23]
+    else:
+        G = np.hstack([m.G[:, :18], Bc, np.zeros((12, 1))])
+        D = np.hstack([m.D[:, :18], np.zeros((6, 4)), sensor_attack_matrix(setup.attacks)])
+    return m, Ac, Bc, U, V, sigma, G, D, np.diag(np.sqrt(q1))

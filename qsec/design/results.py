@@ -1,0 +1,164 @@
+"""What a design returns and how it is stored: certified results, explicit failures.
+
+* :class:`DesignResult`: a certified design (gains with status 'certified', the certificate
+  matrix P, the certified level rho and a JSON-able report).
+* :class:`DesignFailure`: a failed step (synthesis or certificate) named with its reason; the
+  uncertified gains are kept for diagnosis only, never a design marked certified.
+* :func:`save_result`: npz + manifest through :func:`qsec.gains.save_design`, the certificate
+  P alongside (a failure is stored as 'uncertified', or as a ``.failed.json`` record).
+
+Also the assembly of the common gains of form (33)-(34) from K and L (``_assemble``), the
+judgement of a certificate into a result (``_result``) and the JSON conversion of reports.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from qsec.gains import ObserverBasedDesign, save_design
+from qsec.model.params import Setup
+
+__all__ = ["DesignResult", "DesignFailure", "save_result"]
+
+
+@dataclass
+class DesignResult:
+    """A certified design: the gains (status 'certified'), the certificate and the numbers.
+
+    Attributes
+    ----------
+    design : ObserverBasedDesign
+    P : ndarray
+        The common certificate matrix of (MS-BRL) (see :mod:`qsec.certify`).
+    rho : float
+        Certified level over all vertices.
+    report : dict
+        JSON-able: synthesis levels, lower bounds, margins, problem sizes, timings.
+    """
+
+    design: ObserverBasedDesign
+    P: np.ndarray
+    rho: float
+    report: dict
+    ok: bool = True
+
+
+@dataclass
+class DesignFailure:
+    """An explicit failed design: why and where, the uncertified gains for diagnosis only.
+
+    ``ok`` is False; there is no ``design`` attribute (nothing to simulate as if valid).
+    """
+
+    name: str
+    stage: str
+    reason: str
+    gains: dict = field(default_factory=dict)
+    report: dict = field(default_factory=dict)
+    ok: bool = False
+
+
+def _progress(progress, msg):
+    if progress is not None:
+        progress(msg)
+
+
+def _assemble(setup: Setup, attack_states: bool, K, L, name, label, status="uncertified",
+              info=None) -> ObserverBasedDesign:
+    """Common gains of form (33)-(34): K1 = [0, -C_fa, 0] with attack states, K2 = [K, 0, 0]."""
+    n = L.shape[0]
+    K1 = np.zeros((4, n))
+    K2 = np.zeros((4, n))
+    K2[:, :12] = K
+    if attack_states:
+        K1[:, 12:16] = -np.eye(4)          # cancel f-hat_a(k) = C_fa F-hat_a(k), form (33)
+    return ObserverBasedDesign(name=name, K1=K1, K2=K2, L=L, attack_states=attack_states,
+                               lag=setup.lag, status=status, label=label, info=info or {})
+
+
+def _result(setup, name, label, attack_states, K, L, cert, extra_info, t0):
+    """The certificate ``cert`` judged: a :class:`DesignResult` or a :class:`DesignFailure`."""
+    info = dict(extra_info)
+    rep = {k: v for k, v in cert.items() if k not in ("P", "check", "P_vertices")}
+    if "check" in cert:
+        rep["check_max_eigenvalues"] = cert["check"].max_eigenvalues.tolist()
+        rep["check_cholesky_ok"] = bool(np.all(cert["check"].cholesky_ok))
+    rep["total_seconds"] = time.perf_counter() - t0
+    info.update(certificate=_jsonable(rep))
+    if not cert.get("ok", False):
+        unc = _assemble(setup, attack_states, K, L, name, label + " [common-P certificate FAILED: "
+                        "uncertified]", status="uncertified", info=info)
+        return DesignFailure(name=name, stage="certificate", reason=cert.get("reason", "failed"),
+                             gains={"K": K, "L": L, "design": unc}, report=info)
+    design = _assemble(setup, attack_states, K, L, name, label, status="certified", info=info)
+    return DesignResult(design=design, P=cert["P"], rho=float(cert["rho"]), report=info)
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, (np.floating, float)):
+        f = float(obj)
+        return f if np.isfinite(f) else str(f)
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    return obj
+
+
+def save_result(result, setup: Setup, out_dir="data/gains") -> Path:
+    """Store a design: npz + manifest (:func:`qsec.gains.save_design`), certificate P alongside.
+
+    A :class:`DesignFailure` with gains is stored with status 'uncertified' and its failure
+    (stage, reason, the measured numbers) in the manifest; without gains only a
+    ``<name>.failed.json`` record is written.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if not result.ok:
+        design = result.gains.get("design")
+        if design is None:
+            path = out_dir / f"{result.name}.failed.json"
+            path.write_text(json.dumps(_jsonable({"name": result.name, "status": "failed",
+                                                  "stage": result.stage, "reason": result.reason,
+                                                  "setup_hash": setup.hash(),
+                                                  "report": result.report}), indent=2) + "\n")
+            return path
+        # a certificate of earlier gains must not stay beside gains it does not certify
+        stale = out_dir / f"{design.name}_certificate.npz"
+        if stale.exists():
+            stale.unlink()
+        cert = result.report.get("certificate", {})
+        extra = {"solver": _SOLVER_TEXT, "rho": None, "certificate_status": "failed",
+                 "failure": {"stage": result.stage, "reason": result.reason},
+                 "vertexwise_rho_max": cert.get("vertexwise", {}).get("rho_max"),
+                 "lower_bound": cert.get("lower_bound"),
+                 "timings": {"total_seconds": cert.get("total_seconds"),
+                             "analysis_seconds": cert.get("seconds")}}
+        return save_design(design, out_dir / design.name, setup, manifest_extra=_jsonable(extra))
+    d = result.design
+    cert = d.info["certificate"]
+    pfile = out_dir / f"{d.name}_certificate.npz"
+    np.savez(pfile, P=result.P, rho=np.array(result.rho))
+    extra = {"solver": _SOLVER_TEXT, "certificate_status": "passed",
+             "rho": result.rho, "lower_bound": cert.get("lower_bound"),
+             "max_eigenvalue": cert.get("max_eigenvalue"), "margin": cert.get("margin"),
+             "timings": {"total_seconds": cert.get("total_seconds"),
+                         "analysis_seconds": cert.get("seconds")},
+             "certificate_file": pfile.name,
+             "certificate_sha256": hashlib.sha256(pfile.read_bytes()).hexdigest()}
+    return save_design(d, out_dir / d.name, setup, manifest_extra=_jsonable(extra))
+
+
+_SOLVER_TEXT = ("scipy.linalg.solve_discrete_are (H-infinity filter, bisection), control.dlqr; "
+                "mean-square Riccati policy iteration (vertex optima); L-BFGS (scipy) on an "
+                "eigenvalue hinge (common P); numpy.linalg.eigvalsh/cholesky re-check")

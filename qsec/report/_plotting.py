@@ -1,0 +1,118 @@
+"""Shared helpers of the Section V figures: data checks, labels, styles, the figure frame.
+
+Used by :mod:`qsec.report.figures` (the trajectory figures 3-10) and
+:mod:`qsec.report.metric_figures` (the MISE/MITSE figures 11-13 and the sweep maps). Every
+check refuses with ``ValueError`` what must not be drawn: a diverged run, non-finite samples,
+two results on different time grids or realizations. Figures are built with
+``matplotlib.figure.Figure`` directly (no pyplot state).
+"""
+
+from __future__ import annotations
+
+import textwrap
+
+import numpy as np
+import pandas as pd
+from matplotlib.figure import Figure
+
+from qsec.simulation import SimulationResult
+
+_STYLE = {  # reference on top, then the security design over the conventional one
+    "reference": dict(color="black", linestyle="--", linewidth=1.2, zorder=4),
+    "security": dict(color="tab:blue", linewidth=1.0, zorder=3),
+    "conventional": dict(color="tab:red", linewidth=1.0, alpha=0.85, zorder=2),
+    "true": dict(color="black", linewidth=1.0),
+    "estimate": dict(color="tab:blue", linewidth=0.9, alpha=0.9),
+}
+
+
+# ----------------------------------------------------------------------------- data checks
+
+def _run_index(result: SimulationResult, run: int, field: str) -> int:
+    if int(run) != run or not 0 <= run < result.runs:
+        raise ValueError(f"{field}: run must be an integer in [0, {result.runs}), got {run}")
+    return int(run)
+
+
+def _refuse_diverged(result: SimulationResult, run: int, field: str):
+    if result.diverged[run]:
+        step = int(result.divergence_step[run])
+        raise ValueError(
+            f"{field}: run {run} of design '{result.design_name}' diverged at step {step} "
+            f"(t = {step * result.setup.h:g} s); refusing to plot a diverged run")
+
+
+def _columns(frame: pd.DataFrame, columns, field: str, signal: bool = False) -> np.ndarray:
+    """Finite values of ``columns``; signals (defined for k < steps) drop the last sample."""
+    missing = [c for c in columns if c not in frame.columns]
+    if missing:
+        raise ValueError(f"{field}: missing columns {missing} (need a result with "
+                         "trajectories; attack estimates need a design with attack states; "
+                         "delays need the realization)")
+    values = frame[list(columns)].to_numpy(dtype=float)
+    if signal:
+        values = values[:-1]
+    if values.shape[0] < 2:
+        raise ValueError(f"{field}: need at least 2 samples to draw a curve")
+    bad = ~np.all(np.isfinite(values), axis=0)
+    if bad.any():
+        names = [c for c, b in zip(columns, bad) if b]
+        raise ValueError(f"{field}: non-finite samples in {names}; refusing to draw NaN curves "
+                         "(did the run diverge?)")
+    return values
+
+
+def _time(frame: pd.DataFrame, field: str, signal: bool = False) -> np.ndarray:
+    return _columns(frame, ["t"], field, signal)[:, 0]
+
+
+def _check_same_grid(t_sec: np.ndarray, t_conv: np.ndarray):
+    if t_sec.shape != t_conv.shape or not np.allclose(t_sec, t_conv):
+        raise ValueError("conventional: its time grid differs from the security design's; "
+                         "simulate both on the same realization and horizon")
+
+
+def _check_same_realization(security, conventional, run: int):
+    """Both results must come from the same draws (when both kept their realization)."""
+    if not (isinstance(security, SimulationResult) and isinstance(conventional, SimulationResult)):
+        return
+    rs, rc = security.realization, conventional.realization
+    if rs is None or rc is None:
+        return
+    same = (rs.steps == rc.steps
+            and np.array_equal(rs.measurement_noise[run], rc.measurement_noise[run])
+            and np.array_equal(rs.wiener[run], rc.wiener[run])
+            and np.array_equal(rs.downlink.delayed[run], rc.downlink.delayed[run])
+            and np.array_equal(rs.uplink.delayed[run], rc.uplink.delayed[run]))
+    if not same:
+        raise ValueError("conventional: simulated on a different realization than the security "
+                         "design; a comparison needs the same noise, attacks and delays "
+                         "(simulate(setup, design, realization=rz) for both)")
+
+
+def _labels(labels, default):
+    if labels is None:
+        return tuple(default)
+    if isinstance(labels, str) or len(labels) != len(default):
+        raise ValueError(f"labels: must be a sequence of {len(default)} strings "
+                         "(security design, conventional design)")
+    return tuple(str(s) for s in labels)
+
+
+def _single_label(label, default):
+    return default if label is None else str(label)
+
+
+def _finish(fig: Figure, title: str, handles, legend_labels):
+    fig.suptitle(textwrap.fill(title, width=int(11 * fig.get_figwidth())), fontsize=10)
+    if handles:
+        width = int(13 * fig.get_figwidth())
+        fig.legend(handles, [textwrap.fill(str(s), width=width) for s in legend_labels],
+                   loc="outside lower center", ncols=1, fontsize=8, frameon=False)
+    return fig
+
+
+def _grid(nrows, ncols, figsize, sharex=True):
+    fig = Figure(figsize=figsize, layout="constrained")
+    axes = fig.subplots(nrows, ncols, sharex=sharex, squeeze=False)
+    return fig, axes

@@ -1,0 +1,179 @@
+"""The random and deterministic inputs of a Monte Carlo of the closed loop: the seeded draws.
+
+A :class:`Realization` holds, per run, the draws that enter the plant (6) and the channels
+(4)-(5): measurement noise n(k), Wiener increments dW(k), the normals of the torque attack
+f_a,2..4 and the Bernoulli occurrences and delays of both channels. They come from one seeded
+generator per run (``SeedSequence(seed).spawn(runs)``), so run r is the same whether it is
+drawn alone, in chunks (``first_run``) or among 1000.
+
+:func:`scenario_signals` gives the deterministic signals of Section V (reference r(k) and
+reference trajectory X_r of (13), disturbance v(k), the thrust attack f_a,1 and the sensor
+attack f_s), :func:`initial_states` the printed X(0), X-hat(0) (Assumption 2).
+
+References
+----------
+Eqs. (4)-(5) (channels), (6) (plant and sensors), (13) (reference model).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from qsec.model import attacks as attack_signals
+from qsec.model import reference
+from qsec.model.network import ChannelRealization, draw_channel
+from qsec.model.params import Setup
+
+__all__ = ["Realization", "draw_realization", "concat_realizations", "disturbance",
+           "scenario_signals", "initial_states"]
+
+
+@dataclass(frozen=True, eq=False)
+class Realization:
+    """The random draws of ``runs`` Monte Carlo runs of ``steps`` steps.
+
+    Arrays have shape (runs, steps, ...). ``measurement_noise`` is already scaled by
+    ``measurement_noise_std``; ``torque_attack_noise`` is standard normal (scaled by
+    ``torque_attack_std`` when f_a is formed).
+    """
+
+    seed: int | np.random.SeedSequence
+    runs: int
+    steps: int
+    measurement_noise: np.ndarray
+    wiener: np.ndarray
+    torque_attack_noise: np.ndarray
+    downlink: ChannelRealization
+    uplink: ChannelRealization
+
+    def subset(self, runs) -> "Realization":
+        """The realization of a slice/array of runs."""
+        idx = np.arange(self.runs)[runs]
+        return Realization(seed=self.seed, runs=len(idx), steps=self.steps,
+                           measurement_noise=self.measurement_noise[idx],
+                           wiener=self.wiener[idx],
+                           torque_attack_noise=self.torque_attack_noise[idx],
+                           downlink=ChannelRealization(self.downlink.delayed[idx],
+                                                       self.downlink.delay[idx]),
+                           uplink=ChannelRealization(self.uplink.delayed[idx],
+                                                     self.uplink.delay[idx]))
+
+
+def draw_realization(setup: Setup, runs: int = 1, seed: int | np.random.SeedSequence = 0,
+                     steps: int | None = None, first_run: int = 0) -> Realization:
+    """Draw the random realization of runs ``first_run .. first_run + runs - 1``.
+
+    Run r uses ``numpy.random.default_rng(SeedSequence(seed).spawn(first_run + runs)[r])``
+    and draws, in this order: measurement noise (steps, 6), Wiener increments (steps,),
+    torque-attack normals (steps, 3), downlink occurrences and delays, uplink occurrences
+    and delays.
+
+    Parameters
+    ----------
+    setup : Setup
+    runs : int
+    seed : int or numpy.random.SeedSequence
+        A SeedSequence (e.g. one child per grid point of a sweep) is used through its
+        entropy and spawn key only, so passing the same one twice gives the same draws.
+    steps : int, optional
+        Default ``setup.horizon.steps``.
+    first_run : int
+        Index of the first run (lets a large Monte Carlo be drawn in chunks).
+
+    Returns
+    -------
+    Realization
+    """
+    if int(runs) != runs or runs < 1:
+        raise ValueError(f"runs: must be a positive integer, got {runs}")
+    root = _seed_sequence(seed)
+    steps = setup.horizon.steps if steps is None else int(steps)
+    if steps < 1:
+        raise ValueError(f"steps: must be >= 1, got {steps}")
+    children = root.spawn(first_run + runs)[first_run:]
+    h = setup.h
+    std = setup.noise.measurement_noise_std
+    net = setup.network
+    noise = np.empty((runs, steps, 6))
+    wiener = np.empty((runs, steps))
+    torque = np.empty((runs, steps, 3))
+    dl_on = np.empty((runs, steps), dtype=bool)
+    dl_tau = np.empty((runs, steps), dtype=np.int64)
+    ul_on = np.empty((runs, steps), dtype=bool)
+    ul_tau = np.empty((runs, steps), dtype=np.int64)
+    for r, child in enumerate(children):
+        rng = np.random.default_rng(child)
+        noise[r] = std * rng.standard_normal((steps, 6))
+        wiener[r] = np.sqrt(h) * rng.standard_normal(steps)
+        torque[r] = rng.standard_normal((steps, 3))
+        dl = draw_channel(rng, net.downlink_delay_probability, net.downlink_delay_bounds, steps)
+        ul = draw_channel(rng, net.uplink_delay_probability, net.uplink_delay_bounds, steps)
+        dl_on[r], dl_tau[r], ul_on[r], ul_tau[r] = dl.delayed, dl.delay, ul.delayed, ul.delay
+    return Realization(seed=seed if isinstance(seed, np.random.SeedSequence) else int(seed),
+                       runs=runs, steps=steps, measurement_noise=noise,
+                       wiener=wiener, torque_attack_noise=torque,
+                       downlink=ChannelRealization(dl_on, dl_tau),
+                       uplink=ChannelRealization(ul_on, ul_tau))
+
+
+def _seed_sequence(seed) -> np.random.SeedSequence:
+    """A fresh SeedSequence for ``seed`` (spawning is stateful, so a given one is copied)."""
+    if isinstance(seed, np.random.SeedSequence):
+        return np.random.SeedSequence(seed.entropy, spawn_key=seed.spawn_key,
+                                      pool_size=seed.pool_size)
+    if int(seed) != seed or seed < 0:
+        raise ValueError(f"seed: must be a non-negative integer or a SeedSequence, got {seed}")
+    return np.random.SeedSequence(int(seed))
+
+
+def concat_realizations(parts) -> Realization:
+    """The realizations ``parts`` (same seed and steps) as one, runs in order."""
+    cat = np.concatenate
+    return Realization(seed=parts[0].seed, runs=sum(p.runs for p in parts), steps=parts[0].steps,
+                       measurement_noise=cat([p.measurement_noise for p in parts]),
+                       wiener=cat([p.wiener for p in parts]),
+                       torque_attack_noise=cat([p.torque_attack_noise for p in parts]),
+                       downlink=ChannelRealization(cat([p.downlink.delayed for p in parts]),
+                                                   cat([p.downlink.delay for p in parts])),
+                       uplink=ChannelRealization(cat([p.uplink.delayed for p in parts]),
+                                                 cat([p.uplink.delay for p in parts])))
+
+
+def disturbance(steps: int, setup: Setup) -> np.ndarray:
+    """External disturbance v(kh) of Section V, shape (steps, 12).
+
+    v = a [0, sin, 0, sin, 0, sin, 0, c cos, 0, c cos, 0, c cos] with a = 0.01, c = 0.01.
+    """
+    nz = setup.noise
+    t = np.arange(steps) * setup.h
+    s, c = np.sin(nz.disturbance_frequency * t), np.cos(nz.disturbance_frequency * t)
+    v = np.zeros((steps, 12))
+    v[:, [1, 3, 5]] = s[:, None]
+    v[:, [7, 9, 11]] = nz.angular_disturbance_factor * c[:, None]
+    return nz.disturbance_amplitude * v
+
+
+def scenario_signals(setup: Setup, steps: int | None = None) -> dict:
+    """Deterministic signals of the paper's scenario: r, v, f_a,1, f_s and X_r.
+
+    Returns
+    -------
+    dict with 'r' (steps, 12), 'v' (steps, 12), 'thrust_attack' (steps,), 'fs' (steps, 1),
+    'xr' (steps + 1, 12).
+    """
+    steps = setup.horizon.steps if steps is None else steps
+    r = reference.reference_input(steps, setup)
+    return {"r": r, "v": disturbance(steps, setup),
+            "thrust_attack": attack_signals.thrust_attack(steps, setup.h, setup.attacks),
+            "fs": attack_signals.sensor_attack(steps, setup.h, setup.attacks),
+            "xr": reference.reference_trajectory(r, setup)}
+
+
+def initial_states(setup: Setup, n_observer: int):
+    """(X(0), X-hat(0)): printed plant parts, attack states padded with zero (Assumption 2)."""
+    x0 = np.array(setup.initial.plant_state)
+    xhat0 = np.zeros(n_observer)
+    xhat0[:12] = setup.initial.observer_state
+    return x0, xhat0
