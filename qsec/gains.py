@@ -319,9 +319,14 @@ def load_certificate(path) -> tuple[np.ndarray, float]:
     if manifest.get("certificate_file") is None:
         raise ValueError(f"{js}: certificate_file: missing; the design has no certificate")
     cert = path.parent / manifest["certificate_file"]
-    checked = checked_manifest(cert, js, "certificate_sha256")
+    if not cert.exists():
+        raise ValueError(f"{cert}: no such certificate (named by {js.name})")
+    digest = _sha256(cert)
+    if digest != manifest.get("certificate_sha256"):
+        raise ValueError(f"{cert}: sha256 {digest[:12]}... does not match the manifest's "
+                         f"{str(manifest.get('certificate_sha256'))[:12]}...; the file was changed")
     with np.load(cert, allow_pickle=False) as data:
         P, rho = data["P"], float(data["rho"])
-    if rho != checked.get("rho"):
-        raise ValueError(f"{cert}: rho {rho!r} differs from the manifest's {checked.get('rho')!r}")
+    if rho != manifest.get("rho"):
+        raise ValueError(f"{cert}: rho {rho!r} differs from the manifest's {manifest.get('rho')!r}")
     return P, rho

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from qsec.cli.args import OneLineParser, int_at_least, number_at_least
 from qsec.cli.paths import PathError, checked_output_dir
 from qsec.design import (CONVENTIONAL_TARGET_FACTOR, QUICK_GRID, SECURITY_TARGET_FACTOR,
                          conventional_design, save_result, security_design)
@@ -15,37 +16,6 @@ from qsec.model.params import paper_setup
 from qsec.report.ablation import design_tables, save_design_tables
 
 __all__ = ["design_cli"]
-
-
-class _Parser(argparse.ArgumentParser):
-    """An argument parser whose errors are one line on stderr and exit status 2."""
-
-    def error(self, message):
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-
-def _int_at_least(minimum: int):
-    def convert(text):
-        try:
-            value = int(text)
-        except ValueError:
-            value = None
-        if value is None or value < minimum:
-            raise argparse.ArgumentTypeError(f"must be an integer >= {minimum}, got {text!r}")
-        return value
-    return convert
-
-
-def _number_at_least(minimum: float):
-    def convert(text):
-        try:
-            value = float(text)
-        except ValueError:
-            value = float("nan")
-        if not (np.isfinite(value) and value >= minimum):
-            raise argparse.ArgumentTypeError(f"must be a number >= {minimum:g}, got {text}")
-        return value
-    return convert
 
 
 def _rule_list(text):
@@ -63,11 +33,11 @@ def _rule_list(text):
 
 def _parser() -> argparse.ArgumentParser:
     """The ``qsec design`` argument parser."""
-    ap = _Parser(prog="qsec design", description="run both designs, certify them, store the gains and data/design")
+    ap = OneLineParser(prog="qsec design", description="run both designs, certify them, store the gains and data/design")
     ap.add_argument("--which", choices=("ours", "conventional", "both"), default="both")
     ap.add_argument("--rules", default=None, type=_rule_list,
                     help="comma-separated distinct rule indices in [0, 31] (default: all 32)")
-    ap.add_argument("--lag", type=_int_at_least(0), default=None,
+    ap.add_argument("--lag", type=int_at_least(0), default=None,
                     help="lag order d of the attack models")
     ap.add_argument("--out", default="data/gains",
                     help="gains folder (default data/gains: stored data, needs --force)")
@@ -75,12 +45,12 @@ def _parser() -> argparse.ArgumentParser:
                     help="allow writing into data/ (replacing the stored designs)")
     ap.add_argument("--quick", action="store_true", help="small grids")
     ap.add_argument("--no-save", action="store_true")
-    ap.add_argument("--target-factor", type=_number_at_least(1.0), default=None,
+    ap.add_argument("--target-factor", type=number_at_least(1.0), default=None,
                     help="common-P search at this multiple of the rigorous lower bound (default: "
                          f"SECURITY_TARGET_FACTOR = {SECURITY_TARGET_FACTOR:g} for ours, "
                          f"CONVENTIONAL_TARGET_FACTOR = {CONVENTIONAL_TARGET_FACTOR:g} for the "
                          "conventional design)")
-    ap.add_argument("--max-eval", type=_int_at_least(1), default=None,
+    ap.add_argument("--max-eval", type=int_at_least(1), default=None,
                     help="evaluation budget of the common-P search (default 3000)")
     ap.add_argument("--tables-only", action="store_true",
                     help="only recompute data/design (ablation, scorecard, bound) from the "

@@ -17,28 +17,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from qsec.cli.args import OneLineParser, int_at_least
 from qsec.cli.paths import PathError, checked_input_dir, checked_output_dir, checked_output_file
-
-
-class _Parser(argparse.ArgumentParser):
-    """An argument parser whose errors are one line on stderr and exit status 2."""
-
-    def error(self, message):
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-
-def _int_at_least(minimum: int):
-    """argparse type: an integer >= minimum, with a message that names the bound."""
-    def convert(text):
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"must be an integer >= {minimum}, got {text!r}")
-        if value < minimum:
-            raise argparse.ArgumentTypeError(f"must be an integer >= {minimum}, got {text!r}")
-        return value
-    convert.__name__ = f"integer >= {minimum}"
-    return convert
 
 
 def _fail(command: str, exc: Exception) -> int:
@@ -142,17 +122,17 @@ def main(argv=None) -> int:
     if argv and argv[0] == "theorem3":
         from qsec.cli.theorem3 import main as theorem3_main
         return int(theorem3_main(argv[1:]) or 0)
-    parser = _Parser(prog="qsec", description=__doc__,
+    parser = OneLineParser(prog="qsec", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("reproduce", help="regenerate every figure (Figs. 3-13) and their numbers")
     p.add_argument("--out", default="paper_figures", help="figure directory (default paper_figures)")
     p.add_argument("--data", default="data", help="data directory (default data)")
-    p.add_argument("--seed", type=_int_at_least(0), default=0,
+    p.add_argument("--seed", type=int_at_least(0), default=0,
                    help="seed of the realization (default 0)")
-    p.add_argument("--runs-mc", type=_int_at_least(1), default=100,
+    p.add_argument("--runs-mc", type=int_at_least(1), default=100,
                    help="Monte Carlo runs (default 100)")
-    p.add_argument("--steps", type=_int_at_least(1), default=None,
+    p.add_argument("--steps", type=int_at_least(1), default=None,
                    help="steps (default: the paper's 6000)")
     p.add_argument("--force", action="store_true",
                    help="allow --out inside data/ or the package")
@@ -172,9 +152,9 @@ def main(argv=None) -> int:
     p.add_argument("--design", default="ours_security",
                    help=f"stored design data/gains/NAME, or '{STANDIN_DESIGN}' (default ours_security)")
     p.add_argument("--data", default="data", help="data directory (default data)")
-    p.add_argument("--runs", type=_int_at_least(1), default=10, help="Monte Carlo runs (default 10)")
-    p.add_argument("--seed", type=_int_at_least(0), default=0, help="seed (default 0)")
-    p.add_argument("--steps", type=_int_at_least(1), default=None,
+    p.add_argument("--runs", type=int_at_least(1), default=10, help="Monte Carlo runs (default 10)")
+    p.add_argument("--seed", type=int_at_least(0), default=0, help="seed (default 0)")
+    p.add_argument("--steps", type=int_at_least(1), default=None,
                    help="steps (default: the paper's 6000)")
     p.add_argument("--csv", default=None,
                    help="write the per-run table to this new CSV file (not inside data/)")

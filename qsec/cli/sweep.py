@@ -16,16 +16,10 @@ import importlib.util
 import sys
 from pathlib import Path
 
+from qsec.cli.args import OneLineParser
 from qsec.cli.paths import checked_output_file
 
 __all__ = ["add_parser", "run", "main", "parse_grid", "regenerate"]
-
-
-class _OneLineParser(argparse.ArgumentParser):
-    """argparse, but a usage error is one line on stderr and exit status 2."""
-
-    def error(self, message):
-        self.exit(2, f"{self.prog}: error: {message}\n")
 
 
 class UsageError(ValueError):
@@ -75,7 +69,7 @@ def add_parser(subparsers=None) -> argparse.ArgumentParser:
     """The ``sweep`` argument parser (as a subparser of ``subparsers``, or standalone)."""
     kwargs = dict(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     if subparsers is None:
-        p = _OneLineParser(prog="qsec sweep", **kwargs)
+        p = OneLineParser(prog="qsec sweep", **kwargs)
     else:
         p = subparsers.add_parser("sweep", help="Monte Carlo sweep over a grid of Setup changes",
                                   **kwargs)
@@ -201,7 +195,7 @@ def run(args) -> int:
 def regenerate(argv) -> int:
     """``qsec sweep --regenerate [--workers N]``: rewrite the stored noise x delay sweep."""
     from qsec.report.sweeps import NOISE_DELAY_TABLE, regenerate_noise_delay
-    parser = argparse.ArgumentParser(prog="qsec sweep --regenerate",
+    parser = OneLineParser(prog="qsec sweep --regenerate",
                                      description="regenerate data/sweeps/noise_delay.csv")
     parser.add_argument("--regenerate", action="store_true", required=True)
     parser.add_argument("--workers", type=int, default=None,

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import time
@@ -10,6 +9,7 @@ from dataclasses import asdict
 
 import numpy as np
 
+from qsec.cli.args import OneLineParser
 from qsec.cli.paths import PathError, checked_output_file
 from qsec.model.params import paper_setup
 from qsec.theorem3 import (Theorem3Constants, build_theorem3_lmis, infeasibility_test,
@@ -35,13 +35,6 @@ def _instance(lag: int, attack_states: bool, synthetic: str | None = None):
     return theorem3_data(setup, attack_states=attack_states, rules="hover"), paper_constants(setup)
 
 
-class _Parser(argparse.ArgumentParser):
-    """An argument parser whose errors are one line on stderr and exit status 2."""
-
-    def error(self, message):
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-
 def main(argv=None) -> int:
     """``qsec theorem3 [--lag 3] [--no-attack-states] [--out file.json]``.
 
@@ -49,7 +42,7 @@ def main(argv=None) -> int:
     the answer, prints a summary and, with ``--out``, writes a JSON record (with the
     analytic obstruction next to it).
     """
-    p = _Parser(prog="qsec theorem3", description=main.__doc__)
+    p = OneLineParser(prog="qsec theorem3", description=main.__doc__)
     p.add_argument("--lag", type=int, default=3,
                    help="lag order d of the attack models, 0 <= d <= 3 (default 3)")
     p.add_argument("--no-attack-states", action="store_true")

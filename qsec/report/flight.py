@@ -12,7 +12,6 @@ and argument checks shared by :mod:`qsec.report.section5`, :mod:`qsec.report.mon
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -21,7 +20,7 @@ import pandas as pd
 
 import qsec.design
 from qsec.design import standin
-from qsec.gains import ObserverBasedDesign, load_design
+from qsec.gains import ObserverBasedDesign, load_design, read_manifest
 from qsec.model.network import ChannelRealization
 from qsec.model.params import Setup, paper_setup
 from qsec.simulation import Realization, SimulationResult, draw_realization, simulate
@@ -89,7 +88,7 @@ def load_designs(setup: Setup | None = None, data_dir="data", recompute_designs:
         path = Path(data_dir) / "gains" / stem
         if path.with_suffix(".json").exists() or path.with_suffix(".npz").exists():
             design = load_design(path, setup)
-            manifest = json.loads(path.with_suffix(".json").read_text())
+            manifest = read_manifest(path.with_suffix(".json"))   # load_design checked it
             prov = {"source": "stored", "path": path.as_posix(),
                     "npz_sha256": manifest["npz_sha256"]}
             say(f"[reproduce] {role}: stored design {path} ({design.name}, {design.status})")
