@@ -1,11 +1,12 @@
 """Filter gains and levels of the observer-error system (no delays): step 2 of the synthesis.
 
-* :func:`hinf_filter_gain`: the central discrete H-infinity filter for
-  sum |Q1^{1/2} e|^2 <= rho sum |w|^2, computed exactly through its game Riccati equation;
+* :func:`hinf_filter_gain`: the central discrete a priori (one-step predictor) H-infinity
+  filter for sum |Q1^{1/2} e|^2 <= rho sum |w|^2, computed exactly through its game Riccati
+  equation;
 * :func:`filter_level_bracket`, :func:`optimal_filter_level`: bisection on rho for the
   optimal a priori filter level;
 * :func:`architecture_lower_bound`: that level at every rule, a lower bound on rho valid for
-  every choice of gains of the architecture (loop without network delays);
+  every choice of gains of the architecture (with or without the network delays);
 * :func:`observer_lmi`: the delta-operator LMI of the robust filter, kept for reference: on
   this machine Clarabel returns 'optimal_inaccurate' for one vertex and fails for four
   vertices or the robust form.
@@ -137,19 +138,48 @@ def observer_lmi(setup: Setup, attack_states: bool = True, robust: bool = False,
 
 
 def hinf_filter_gain(A, B, C, D, Cz, rho):
-    """Central discrete H-infinity filter gain for sum |Cz e|^2 <= rho sum |w|^2, or None.
+    """Central a priori (one-step predictor) H-infinity filter gain for level rho, or None.
 
-    Error system e(k+1) = (A - L C) e + (B - L D) w. Its transpose is a state-feedback game
-    zeta(k+1) = A^T zeta + C^T u + Cz^T w~ with cost |B^T zeta + D^T u|^2 - rho |w~|^2 and
-    u = -L^T zeta; its game Riccati equation (``scipy.linalg.solve_discrete_are`` with the
-    indefinite weight diag(D D^T, -rho I)) has a stabilizing solution X >= 0 with
-    rho I - (Schur complement) > 0 iff the level rho is achievable (bounded-real lemma).
+    Observer (32) is strictly causal: X-hat(k+1) = A X-hat(k) + B u(k) + L (y(k) - C X-hat(k))
+    uses y(0..k) to estimate X(k+1), so X-hat(k) is an *a priori* estimate of X(k) from
+    y(0..k-1), and its error obeys e(k+1) = (A - L C) e + (B - L D) w. The level rho (squared)
+    is achieved when sum |Cz e|^2 <= rho sum |w|^2 for every w in l2 (e(0) = 0).
+
+    The test is the a priori filter condition of Hassibi, Sayed and Kailath ("Indefinite-
+    Quadratic Estimation and Control", SIAM 1999, the a priori against the a posteriori
+    H-infinity filter), in its dual, state-feedback form: the transposed error system is
+    zeta(k+1) = A^T zeta + C^T u + Cz^T w~, cost |B^T zeta + D^T u|^2 - rho |w~|^2,
+    u = -L^T zeta. Let X be the stabilizing solution of its game Riccati equation
+    (``scipy.linalg.solve_discrete_are`` with the indefinite weight diag(D D^T, -rho I) and
+    cross term [B D^T, 0]) and R~ = diag(D D^T, -rho I) + [C; Cz] X [C; Cz]^T. Then
+
+    * a posteriori (u(k) may see w~(k), i.e. an estimate of Cz X(k) from y(0..k)): X >= 0 and
+      the Schur complement of the output block in R~ negative definite;
+    * a priori (u(k) = -L^T zeta(k) does not see w~(k): the observer (32)): X >= 0 and
+      rho I - Cz X Cz^T > 0, the w~-block of R~ itself negative definite (Basar and Bernhard,
+      "H-infinity Optimal Control and Related Minimax Design Problems", 2nd ed., ch. 3:
+      the discrete-time game with closed-loop perfect-state information).
+
+    The a priori condition implies the a posteriori one, and is what this function tests: the
+    a posteriori test alone accepts levels the returned L does not achieve (rule 4 of the paper
+    setup at rho = 65.708: the a posteriori test passes, the returned L achieves 1.1e6).
+    In both cases the central gain is the u-part of the saddle-point feedback,
+    [L^T; .] = R~^{-1} ([C; Cz] X A^T + [D B^T; 0]).
+
+    Parameters
+    ----------
+    A, B, C, D, Cz : ndarray
+        (n, n), (n, nw), (ny, n), (ny, nw), (nz, n).
+    rho : float
+        Squared level, > 0.
 
     Returns
     -------
     (L, reason)
-        L is None when rho is not achieved (reason says why).
+        L (n, ny), or None when rho is not achieved (reason says which condition failed).
     """
+    if not (np.isfinite(rho) and rho > 0):
+        raise ValueError(f"rho: the squared level must be positive and finite, got {rho!r}")
     n, ny, nz = A.shape[0], C.shape[0], Cz.shape[0]
     a = A.T
     b = np.hstack([C.T, Cz.T])
@@ -164,12 +194,12 @@ def hinf_filter_gain(A, B, C, D, Cz, rho):
     if not np.all(np.isfinite(X)) or np.linalg.eigvalsh(X)[0] < -1e-9 * max(1.0, np.abs(X).max()):
         return None, "Riccati solution not positive semidefinite"
     Rt = r + b.T @ X @ b
-    Ryy = Rt[:ny, :ny]
-    if np.linalg.eigvalsh(Ryy)[0] <= 0:
+    if np.linalg.eigvalsh(Rt[:ny, :ny])[0] <= 0:
         return None, "output block not positive definite"
-    Sc = Rt[ny:, ny:] - Rt[ny:, :ny] @ np.linalg.solve(Ryy, Rt[:ny, ny:])
-    if np.linalg.eigvalsh(Sc)[-1] >= 0:
-        return None, "disturbance block not negative definite"
+    # the a priori condition: the disturbance block itself, not its Schur complement (that
+    # would be the a posteriori filter, which may use y(k) to estimate Cz X(k))
+    if np.linalg.eigvalsh(Rt[ny:, ny:])[-1] >= 0:
+        return None, "a priori condition fails: rho I - Cz X Cz^T not positive definite"
     F = np.linalg.solve(Rt, b.T @ X @ a + s.T)
     L = F[:ny].T
     if np.max(np.abs(np.linalg.eigvals(A - L @ C))) >= 1.0:
@@ -187,8 +217,8 @@ def filter_level_bracket(A, B, C, D, Cz, lo=1e-3, hi=1e8, rel_tol=1e-4):
 
     The level rho is achievable by some strictly causal linear estimator of Cz x(k) from
     y(0..k-1) iff the game Riccati equation of :func:`hinf_filter_gain` has its stabilizing
-    solution (the a priori H-infinity filtering theorem; the central filter has the observer
-    form (32)). Bisection in log scale; the lower end is a level the Riccati test rejects.
+    solution X >= 0 with rho I - Cz X Cz^T > 0 (the a priori H-infinity filtering theorem; the
+    central filter has the observer form (32) and achieves every level accepted here). Bisection in log scale; the lower end is a level the Riccati test rejects.
 
     Returns
     -------
@@ -212,18 +242,33 @@ def architecture_lower_bound(setup: Setup, rules=None, *,
     """A lower bound on rho valid for every choice of gains of the architecture (ours).
 
     Whatever K1, K2 and L are, the performance output z of the certificate contains
-    Q1^{1/2} e with e = X-bar - X-hat, and without delays the error of observer (32) obeys
+    Q1^{1/2} e with e = X-bar - X-hat. We take w = [v, n, delta_a, delta_s] with r = 0 (the
+    certificate's w also has r: restricting w can only lower the worst ratio).
+
+    Without network delays the error of observer (32) obeys
     e(k+1) = (A-bar_i - L C-bar) e + (G-bar - L D-bar) w: it does not depend on the controller
     (the observer knows u). X-hat(k) is a strictly causal estimate of X-bar(k) from y(0..k-1),
     so sum |Q1^{1/2} e|^2 / sum |w|^2 can be no smaller than the optimal a priori H-infinity
-    filtering level of (A-bar_i, G-bar, C-bar, D-bar, Q1^{1/2}) over *all* strictly causal
-    estimators, at every rule i the certificate covers. We take w = [v, n, delta_a, delta_s]
-    (the reference channel only adds).
+    filtering level gamma_i of (A-bar_i, G-bar, C-bar, D-bar, Q1^{1/2}) over *all* strictly
+    causal estimators (:func:`hinf_filter_gain`), at every rule i the certificate covers.
 
-    Scope: exact (up to the Riccati test) for the loop without network delays; with the
-    Bernoulli delays the error also depends on u - u_p and on older measurements, and the
-    bound is not proven there (the observer's information can only shrink with delays, but
-    the controller then enters the error).
+    With the Bernoulli delays the bound holds in mean, hence for the mean-square certificate.
+    The delays are i.i.d. and independent of the state, and the Wiener term sigma(X) dW has
+    zero mean given X, so for deterministic w the mean E xi of the lifted state follows the
+    delay-mean system, in which E y_o(k) = sum_tau p_tau E y(k - tau) (measurements at the
+    observer) and E u_p(k) = sum_tau p_tau E u(k - tau) (commands at the plant). Split the
+    plant's mean state as x_w + x_u: x_w the delay-free plant driven by w alone (output
+    y_w = C-bar x_w + D-bar w), x_u its response to E u_p. E X-hat(k) and E u(0..k-1), hence
+    x_u(k), are linear functions of E y(0..k-1) (the observer updates X-hat(k+1) from y_o(k)
+    and X-hat(k); the controller reads X-hat), and E y = y_w + C-bar x_u with x_u(j) fixed by
+    E y(0..j-1): E y(0..k-1) and y_w(0..k-1) determine each other. So
+    E e(k) = x_w(k) - (E X-hat(k) - x_u(k)) is the error of one strictly causal linear
+    estimator of x_w(k) from y_w(0..k-1), whatever K1, K2, L, the buffers and the delay laws,
+    and E sum |z|^2 >= sum |E z|^2 >= sum |Q1^{1/2} E e|^2 gives rho >= gamma_i again.
+
+    Scope: every gain of the architecture, with or without the network delays, at every rule
+    whose plant-and-observer linear loop the certificate covers; exact up to the Riccati test
+    (the returned bracket).
 
     Parameters
     ----------
@@ -254,8 +299,8 @@ def architecture_lower_bound(setup: Setup, rules=None, *,
         per_rule[r] = list(seen[key])
     arg = max(per_rule, key=lambda r: per_rule[r][0])
     return {"per_rule": per_rule, "lower_bound": float(per_rule[arg][0]), "argmax_rule": int(arg),
-            "scope": "loop without network delays; a priori H-infinity filtering level of the "
-                     "estimation channel"}
+            "scope": "every gain, with or without the network delays (the delay-mean loop); "
+                     "a priori H-infinity filtering level of the estimation channel"}
 
 
 def _filter_data(setup: Setup, attack_states: bool, models: DesignModels | None = None):
