@@ -56,7 +56,7 @@ after 3001 evaluations (130 s)."""
 
 SECURITY_TARGET_FACTOR = 4.0
 """Level of the common-P search of ``ours_security`` as a multiple of its rigorous lower bound
-(ours). At 1.25 (the conventional design's level) the search found no P in 3001 evaluations
+(ours). At 1.25 (the default of certify_design) the search found no P in 3001 evaluations
 (42 min); at 4 it finds one in about 1400 evaluations (about 3 min on one core)."""
 
 CHECKED_GRADE_MISMATCH = (1.0, 0.1, 0.1, 0.1, 0.1)

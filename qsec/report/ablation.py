@@ -375,7 +375,7 @@ def _frozen_lines(fz) -> list:
 
 def _bound_line(ab: dict) -> str:
     """The architecture's lower bound on rho, valid for every gain."""
-    return (f"Lower bound valid for **every** gain of the architecture ({ab['scope']}): "
+    return (f"**Every-gain** lower bound on ρ — {ab['scope']}: "
             f"ρ ≥ {ledger_number(ab['lower_bound'])} (rule {ab['argmax_rule']}), against the "
             f"paper's ρ = 10.")
 
