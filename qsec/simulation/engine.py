@@ -126,6 +126,19 @@ def _draws(setup, runs, seed, realization, steps):
             realization.runs, realization.steps)
 
 
+def _actuator_limits(quad):
+    """(limited, low (4,), high (4,)) of the kernel from the quadrotor's actuator limits."""
+    low = np.full(4, -np.inf)
+    high = np.full(4, np.inf)
+    thrust = getattr(quad, "thrust_limits", None)
+    torque = getattr(quad, "torque_limit", None)
+    if thrust is not None:
+        low[0], high[0] = thrust
+    if torque is not None:
+        low[1:], high[1:] = -torque, torque
+    return thrust is not None or torque is not None, low, high
+
+
 class _Engine:
     """Precomputed operators of one (setup, design) pair; ``run`` simulates a chunk of runs.
 
@@ -164,17 +177,20 @@ class _Engine:
         A = np.broadcast_to(models.A, (M,) + models.A.shape[1:])
         B = np.broadcast_to(models.B, (M,) + models.B.shape[1:])
         Lg = np.broadcast_to(design.L, (M,) + design.L.shape[1:])
+        # rule-dependent gains may take the low-rank blend (rounding changes); common gains
+        # keep the exact blend of the models, bit for bit the stored numbers
+        per_rule = design.L.shape[0] > 1 or Mk > 1
         # (32) as printed: A_i X-hat + B_i (U - U0) + L_i (Y_p - C X-hat), one operator on
         # [X-hat, U - U0, innovation] (the innovation keeps per-rule L at 6 columns)
-        self.observer = BlendedOperator(np.concatenate([A, B, Lg], axis=2))
+        self.observer = BlendedOperator(np.concatenate([A, B, Lg], axis=2), compress=per_rule)
         self.output_map = BlendedOperator(C[0])
         self.reference_gain = BlendedOperator(-design.K2[:, :, :12])
         self.reference_feedback = -design.K2[0, :, :12]       # used when K2 is common
         if self.reference_gain.varying:     # per-rule K2: one operator on [X-hat, X_r]
             self.controller = BlendedOperator(np.concatenate(
-                [design.K_total, -design.K2[:, :, :12]], axis=2))
+                [design.K_total, -design.K2[:, :, :12]], axis=2), compress=per_rule)
         else:
-            self.controller = BlendedOperator(design.K_total)
+            self.controller = BlendedOperator(design.K_total, compress=per_rule)
 
     def _energy_terms(self, setup, signals):
         """|v|^2 + |delta_s|^2 of the disturbance energy (deterministic, once per setup),
@@ -234,6 +250,7 @@ class _Engine:
         i64 = lambda a: np.require(a, np.int64, ["C", "W"])    # noqa: E731
         premises, lower, inverse_span = self.bases
         need_bases = self.observer.varying or self.controller.varying
+        limited, u_low, u_high = _actuator_limits(setup.quadrotor)
         closed_loop(
             f64(x0), f64(xhat0), f64(self.u0), inp["hv"], inp["sensor_offset"], inp["xr"],
             inp["feedforward"], f64(sig["fs"][:T, 0]), f64(rz.measurement_noise),
@@ -241,7 +258,8 @@ class _Engine:
             np.require(rz.downlink.delayed, bool, ["C", "W"]), i64(rz.downlink.delay), int(L1),
             np.require(rz.uplink.delayed, bool, ["C", "W"]), i64(rz.uplink.delay), int(L2),
             *self.observer.packed, *self.controller.packed, *self.output_map.packed,
-            bool(self.reference_gain.varying), bool(need_bases), premises, lower, inverse_span,
+            bool(self.reference_gain.varying), bool(need_bases), limited, u_low, u_high,
+            premises, lower, inverse_span,
             np.array(quadrotor.OUTPUT_INDICES, dtype=np.int64), self.plant, self.bound,
             f64(self.q1), f64(self.q2), int(self.lag), self.actuator_coefficients,
             f64(self.deterministic_energy[:T]), bool(trajectories),

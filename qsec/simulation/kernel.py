@@ -46,13 +46,36 @@ class BlendedOperator:
     """y = sum_i w_i M_i z for a stack M (rules, p, q), packed for the compiled engine.
 
     M_i = M_0 + Delta_i: M_0 is applied once (dense or as sparse rows), and only the entries
-    where some Delta_i is non-zero are blended, as sum_i w_i Delta_i (Delta is taken against
-    M_0, not a rounded mean, so entries equal across rules are exact; sum_i w_i = 1 is used),
-    skipping the rules with w_i = 0 (most of them: outside the operating points the grades
-    saturate at 0 or 1). Identical stacks cost one product.
+    where some Delta_i is non-zero are blended (Delta is taken against M_0, not a rounded
+    mean, so entries equal across rules are exact; sum_i w_i = 1 is used). Identical stacks
+    cost one product.
+
+    The varying entries (rules x entries, ``Delta``) are blended in one of two forms:
+
+    * exact (default): sum_i w_i Delta_i[e] over the rules in ascending order, skipping
+      w_i = 0 (a skipped term adds an exact zero). These are the numbers of the engine
+      before the low-rank form, bit for bit.
+    * low rank (``compress=True``, taken only where it saves at least a fifth of the
+      multiply-adds): Delta = U W from the singular value decomposition, truncated where
+      the singular values drop below ``1e-13 max |M|``; the kernel blends the r
+      coefficients c = U^T w, then sum_k c_k W_k. Since |w|_2 <= sum_i w_i = 1, every
+      blended entry differs from the exact sum by at most the first dropped singular value,
+      plus rounding. Per-rule gains whose variation spans few directions in rule space
+      (scaled copies, gains shared by the rules that differ only in z2) cost r instead of
+      M - 1 terms; gains that vary independently in all 32 rules keep the exact form.
+
+    Parameters
+    ----------
+    stack : array_like, shape (M, p, q) or (p, q)
+    compress : bool
+        Allow the low-rank form (changes rounding; the engine asks for it only with
+        rule-dependent gains, so that common gains keep their numbers bit for bit).
     """
 
-    def __init__(self, stack):
+    RANK_TOLERANCE = 1e-13
+    """Singular values of Delta below this times max |M| are dropped (``compress=True``)."""
+
+    def __init__(self, stack, compress: bool = False):
         S = np.asarray(stack, dtype=float)
         if S.ndim == 2:
             S = S[None]
@@ -75,12 +98,38 @@ class BlendedOperator:
         self.varying_rows = v_rows.astype(np.int64)
         self.varying_cols = v_cols.astype(np.int64)
         self.varying_values = np.ascontiguousarray(delta[:, v_rows, v_cols])    # (M, entries)
+        # runs of consecutive rows in one column (first entry, row, column, length): the
+        # blended entries are added to the output as contiguous, vectorizable slices
+        start = np.ones(v_rows.size, dtype=bool)
+        start[1:] = (v_cols[1:] != v_cols[:-1]) | (v_rows[1:] != v_rows[:-1] + 1)
+        first = np.flatnonzero(start)
+        self.segments = np.ascontiguousarray(np.stack(
+            [first, v_rows[first], v_cols[first], np.diff(np.append(first, v_rows.size))],
+            axis=1).astype(np.int64).reshape(-1, 4))
+        self.basis = np.zeros((self.rules, 0))     # empty: the exact form
+        self.rank = self.rules - 1 if self.varying else 0
+        if compress and self.varying:
+            self._compress(self.RANK_TOLERANCE * float(np.max(np.abs(S))))
+
+    def _compress(self, tolerance):
+        """Replace the varying values by W (r, entries) and ``basis`` U (M, r) if cheaper."""
+        V = self.varying_values
+        U, s, Wt = np.linalg.svd(V, full_matrices=False)
+        r = int(np.count_nonzero(s > tolerance))
+        exact_cost = (self.rules - 1) * V.shape[1]
+        if r == 0 or self.rules * r + r * V.shape[1] > 0.8 * exact_cost:
+            return
+        self.basis = np.ascontiguousarray(U[:, :r])
+        self.varying_values = np.ascontiguousarray(s[:r, None] * Wt[:r])
+        self.rank = r
+        # the bound of the class docstring: |sum_i w_i (Delta_i - (U W)_i)| <= s_(r+1)
+        self.truncation = float(s[r]) if r < s.size else 0.0
 
     @property
     def packed(self) -> tuple:
         """The arrays the compiled kernels take, in their argument order."""
-        return (self.indptr, self.indices, self.values, self.dense_T, self.varying_rows,
-                self.varying_cols, self.varying_values)
+        return (self.indptr, self.indices, self.values, self.dense_T, self.segments,
+                self.varying_values, self.basis)
 
     def apply(self, w, z):
         """w: (R, M) fuzzy bases (ignored for a constant stack); z: (R, q). Returns (R, p)."""
@@ -89,12 +138,10 @@ class BlendedOperator:
         out = np.empty((z.shape[0], self.p))
         if w is None or self.rules == 1:
             w = np.zeros((z.shape[0], max(self.rules, 1)))
-        scratch = np.empty(self.varying_rows.size)
+        scratch = np.empty(self.varying_values.shape[1] + self.basis.shape[1])
         for r in range(z.shape[0]):
             blend_apply(*self.packed, w[r], z[r], out[r], scratch)
         return out
-
-
 
 
 def plant_constants(quad, h: float) -> np.ndarray:
@@ -155,10 +202,13 @@ def fuzzy_bases(xhat, premises, lower, inverse_span, w):
     bases_at(xhat, premises, lower, inverse_span, w)
 
 
-@njit(cache=True)
-def blend_apply(indptr, indices, values, dense_T, v_rows, v_cols, v_values, w, z, out,
+@njit(cache=True, nogil=True)
+def blend_apply(indptr, indices, values, dense_T, segments, v_values, basis, w, z, out,
                 scratch):
-    """out = M_0 z + sum_e (sum_i w_i Delta_i[e]) z[col e] of a :class:`BlendedOperator`."""
+    """out = M_0 z + sum_e (blended Delta[e]) z[col e] of a :class:`BlendedOperator`.
+
+    ``scratch`` holds the blended entries, then (low-rank form) the r coefficients U^T w.
+    """
     if dense_T.shape[0] > 0:
         out[:] = 0.0
         for c in range(dense_T.shape[0]):
@@ -171,18 +221,35 @@ def blend_apply(indptr, indices, values, dense_T, v_rows, v_cols, v_values, w, z
             for j in range(indptr[r], indptr[r + 1]):
                 acc += values[j] * z[indices[j]]
             out[r] = acc
-    n_var = v_rows.size
+    n_var = v_values.shape[1]
     if n_var == 0:
         return
-    scratch[:] = 0.0
-    for i in range(1, v_values.shape[0]):       # Delta_0 = 0
-        wi = w[i]
-        if wi == 0.0:                           # adds exact zeros: skip
-            continue
-        for e in range(n_var):                  # contiguous: vectorized by LLVM
-            scratch[e] += wi * v_values[i, e]
-    for e in range(n_var):
-        out[v_rows[e]] += scratch[e] * z[v_cols[e]]
+    scratch[:n_var] = 0.0
+    rank = basis.shape[1]
+    if rank == 0:                               # exact form: the rules themselves
+        for i in range(1, v_values.shape[0]):   # Delta_0 = 0
+            wi = w[i]
+            if wi == 0.0:                       # adds exact zeros: skip
+                continue
+            for e in range(n_var):              # contiguous: vectorized by LLVM
+                scratch[e] += wi * v_values[i, e]
+    else:                                       # low-rank form: c = U^T w, then sum_k c_k W_k
+        for k in range(rank):
+            scratch[n_var + k] = 0.0
+        for i in range(basis.shape[0]):
+            wi = w[i]
+            if wi == 0.0:
+                continue
+            for k in range(rank):
+                scratch[n_var + k] += wi * basis[i, k]
+        for k in range(rank):
+            ck = scratch[n_var + k]
+            for e in range(n_var):
+                scratch[e] += ck * v_values[k, e]
+    for s in range(segments.shape[0]):       # entry by entry in column-major order
+        e0, r0, zc = segments[s, 0], segments[s, 1], z[segments[s, 2]]
+        for t in range(segments[s, 3]):
+            out[r0 + t] += scratch[e0 + t] * zc
 
 
 @njit(cache=True)
@@ -240,13 +307,13 @@ def _mark_diverged(r, k, keep, tracking, estimation, attack, werr, X, XH, U_s, U
                 YP_s[r, kk] = np.nan
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def closed_loop(x0, xhat0, u0, hv, sensor_offset, xr, feedforward, true_attack_fs,
                 noise, wiener, fa, dl_on, dl_delay, L1, ul_on, ul_delay, L2,
-                o_ptr, o_idx, o_val, o_den, o_vrow, o_vcol, o_vval,
-                c_ptr, c_idx, c_val, c_den, c_vrow, c_vcol, c_vval,
-                y_ptr, y_idx, y_val, y_den, y_vrow, y_vcol, y_vval, controller_reads_reference,
-                need_bases,
+                o_ptr, o_idx, o_val, o_den, o_seg, o_vval, o_bas,
+                c_ptr, c_idx, c_val, c_den, c_seg, c_vval, c_bas,
+                y_ptr, y_idx, y_val, y_den, y_seg, y_vval, y_bas,
+                controller_reads_reference, need_bases, limited, u_low, u_high,
                 premises, lower, inverse_span, out_idx, plant, bound, q1, q2, lag,
                 actuator_coefficients, deterministic_energy,
                 keep, X, XH, U_s, UP_s, Y_s, YP_s,
@@ -258,7 +325,10 @@ def closed_loop(x0, xhat0, u0, hv, sensor_offset, xr, feedforward, true_attack_f
     the per-sample squared errors; a diverged run gets its step in ``div_step`` and NaN from
     there on. The arguments are flat arrays (the ``packed`` forms of the
     :class:`BlendedOperator` s, observer ``o_*``, controller ``c_*``, output map ``y_*``) so
-    that one compiled signature serves every design.
+    that one compiled signature serves every design. When ``limited``, the actuator input
+    U_p + f_a is clipped to [u_low, u_high] before it enters the plant (actuator limits, a
+    deviation that is off by default). Compiled with ``nogil``: the engine runs chunks of
+    runs on threads (each call touches only its own runs' arrays).
 
     Longer than 80 lines on purpose: the per-step body (errors, controller, channels, plant,
     observer) stays one loop. Split into @njit helpers (called, or inlined by numba) it gave
@@ -281,8 +351,8 @@ def closed_loop(x0, xhat0, u0, hv, sensor_offset, xr, feedforward, true_attack_f
     u_in = np.empty(4)
     yp = np.empty(6)
     yhat = np.empty(6)
-    scratch_o = np.empty(o_vrow.size)
-    scratch_c = np.empty(c_vrow.size)
+    scratch_o = np.empty(max(o_vval.shape[1] + o_bas.shape[1], y_vval.shape[1] + y_bas.shape[1]))
+    scratch_c = np.empty(c_vval.shape[1] + c_bas.shape[1])
     buf_u = np.empty((L1, 4))
     buf_y = np.empty((L2, 6))
     att = np.empty(max(n_att, 1))
@@ -328,8 +398,8 @@ def closed_loop(x0, xhat0, u0, hv, sensor_offset, xr, feedforward, true_attack_f
             z_c[:n] = xhat
             if controller_reads_reference:
                 z_c[n:] = xr[k]
-            blend_apply(c_ptr, c_idx, c_val, c_den, c_vrow, c_vcol, c_vval, w, z_c, u_dev,
-                        scratch_c)
+            blend_apply(c_ptr, c_idx, c_val, c_den, c_seg, c_vval, c_bas, w, z_c,
+                        u_dev, scratch_c)
             for j in range(4):
                 u_dev[j] += feedforward[k, j]
             # downlink (5), then sensor (6) and uplink (4)
@@ -349,16 +419,22 @@ def closed_loop(x0, xhat0, u0, hv, sensor_offset, xr, feedforward, true_attack_f
             # plant (6), Euler-Maruyama, with the actuator attack on the received input
             for j in range(4):
                 u_in[j] = up[j] + fa[r, k, j]
+            if limited:                  # actuator limits (NaN passes: caught as divergence)
+                for j in range(4):
+                    if u_in[j] < u_low[j]:
+                        u_in[j] = u_low[j]
+                    elif u_in[j] > u_high[j]:
+                        u_in[j] = u_high[j]
             plant_step(x, u_in, hv[k], plant[13] * wiener[r, k], plant, x_new)
             # observer (32): sum_i h_i (A_i X-hat + B_i (U - U0) + L_i (Y_p - C X-hat))
-            blend_apply(y_ptr, y_idx, y_val, y_den, y_vrow, y_vcol, y_vval, w, xhat, yhat,
-                        scratch_o)
+            blend_apply(y_ptr, y_idx, y_val, y_den, y_seg, y_vval, y_bas, w, xhat,
+                        yhat, scratch_o)
             z_o[:n] = xhat
             z_o[n:n + 4] = u_dev
             for j in range(6):
                 z_o[n + 4 + j] = yp[j] - yhat[j]
-            blend_apply(o_ptr, o_idx, o_val, o_den, o_vrow, o_vcol, o_vval, w, z_o, xhat_new,
-                        scratch_o)
+            blend_apply(o_ptr, o_idx, o_val, o_den, o_seg, o_vval, o_bas, w, z_o,
+                        xhat_new, scratch_o)
             # a non-finite X-hat reaches X through U one step later, so checking X suffices
             ok = True
             for i in range(12):
