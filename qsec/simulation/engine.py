@@ -18,6 +18,8 @@ chunking. This module never imports the LMI machinery.
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 
 from qsec.gains import ObserverBasedDesign
@@ -43,7 +45,7 @@ model (1) stops being valid) marks a run as diverged."""
 def simulate(setup: Setup, design: ObserverBasedDesign, runs: int = 1, seed: int = 0,
              realization: Realization | None = None, steps: int | None = None,
              trajectories: bool | None = None, chunk: int = 100,
-             divergence_bound=None) -> SimulationResult:
+             divergence_bound=None, threads: int = 1) -> SimulationResult:
     """Simulate the networked closed loop (6), (32), (34) for ``runs`` Monte Carlo runs.
 
     Parameters
@@ -65,6 +67,12 @@ def simulate(setup: Setup, design: ObserverBasedDesign, runs: int = 1, seed: int
         Runs drawn and simulated per kernel call (bounds memory; changes no number).
     divergence_bound : array_like (12,), optional
         Default :data:`DEFAULT_DIVERGENCE_BOUND`.
+    threads : int
+        Chunks of runs drawn and simulated at the same time on this many threads (the
+        compiled kernel releases the GIL). Default 1: one core, as sweeps on dask workers
+        expect (each worker is one process of one thread). With more threads the chunk is cut
+        to ``ceil(runs / threads)`` when smaller; no number changes, every output is the same
+        bit for bit whatever ``threads`` and ``chunk``.
 
     Returns
     -------
@@ -82,12 +90,7 @@ def simulate(setup: Setup, design: ObserverBasedDesign, runs: int = 1, seed: int
     signals = scenario_signals(setup, steps)
     models = augmented_models(setup, attack_states=design.attack_states)
     engine = _Engine(setup, design, models, signals, bound)
-    parts, drawn = [], []
-    for first in range(0, total, chunk):
-        rz = draw(first, min(chunk, total - first))
-        if trajectories:
-            drawn.append(rz)
-        parts.append(engine.run(rz, trajectories))
+    parts, drawn = _run_chunks(engine, draw, total, chunk, trajectories, threads)
     # the draws behind kept trajectories stay available (Fig. 10 plots the delays)
     if realization is not None:
         keep_realization = realization
@@ -101,6 +104,33 @@ def simulate(setup: Setup, design: ObserverBasedDesign, runs: int = 1, seed: int
     return SimulationResult(setup=setup, design_name=design.name, t=t, xr=signals["xr"],
                             fs=signals["fs"], attack_states=design.attack_states,
                             realization=keep_realization, **merged)
+
+
+def _run_chunks(engine, draw, total, chunk, trajectories, threads):
+    """(kernel outputs, realizations if trajectories) of the chunks of runs, in run order.
+
+    Each chunk is drawn and simulated on its own (no shared state, the kernel touches only
+    its own arrays), so the threads change no number.
+    """
+    if not _is_int(threads) or threads < 1:
+        raise ValueError(f"threads: must be an integer >= 1, got {threads!r}")
+    if not _is_int(chunk) or chunk < 1:
+        raise ValueError(f"chunk: must be an integer >= 1, got {chunk!r}")
+    threads = int(threads)
+    if threads > 1:                          # give every thread a chunk (changes no number)
+        chunk = min(int(chunk), -(-total // threads))
+    starts = list(range(0, total, chunk))
+
+    def one(first):
+        rz = draw(first, min(chunk, total - first))
+        return engine.run(rz, trajectories), (rz if trajectories else None)
+
+    if threads == 1 or len(starts) == 1:
+        done = [one(first) for first in starts]
+    else:
+        with ThreadPoolExecutor(max_workers=min(threads, len(starts))) as pool:
+            done = list(pool.map(one, starts))
+    return [d[0] for d in done], [d[1] for d in done if d[1] is not None]
 
 
 def _is_int(value) -> bool:

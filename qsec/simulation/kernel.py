@@ -97,7 +97,9 @@ class BlendedOperator:
         self.varying = self.rules > 1 and v_rows.size > 0
         self.varying_rows = v_rows.astype(np.int64)
         self.varying_cols = v_cols.astype(np.int64)
-        self.varying_values = np.ascontiguousarray(delta[:, v_rows, v_cols])    # (M, entries)
+        # (M, entries), padded with zero entries to a multiple of 4 (the kernel blends four
+        # entries at a time in registers)
+        self.varying_values = _pad4(delta[:, v_rows, v_cols])
         # runs of consecutive rows in one column (first entry, row, column, length): the
         # blended entries are added to the output as contiguous, vectorizable slices
         start = np.ones(v_rows.size, dtype=bool)
@@ -120,10 +122,15 @@ class BlendedOperator:
         if r == 0 or self.rules * r + r * V.shape[1] > 0.8 * exact_cost:
             return
         self.basis = np.ascontiguousarray(U[:, :r])
-        self.varying_values = np.ascontiguousarray(s[:r, None] * Wt[:r])
+        self.varying_values = _pad4(s[:r, None] * Wt[:r])
         self.rank = r
         # the bound of the class docstring: |sum_i w_i (Delta_i - (U W)_i)| <= s_(r+1)
         self.truncation = float(s[r]) if r < s.size else 0.0
+
+    @property
+    def entries(self) -> int:
+        """Number of varying entries (the blended ones)."""
+        return self.varying_rows.size
 
     @property
     def packed(self) -> tuple:
@@ -142,6 +149,14 @@ class BlendedOperator:
         for r in range(z.shape[0]):
             blend_apply(*self.packed, w[r], z[r], out[r], scratch)
         return out
+
+
+def _pad4(values):
+    """values (rows, entries) with zero columns appended up to a multiple of 4 entries."""
+    rows, entries = values.shape
+    out = np.zeros((rows, -(-entries // 4) * 4))
+    out[:, :entries] = values
+    return out
 
 
 def plant_constants(quad, h: float) -> np.ndarray:
@@ -224,27 +239,32 @@ def blend_apply(indptr, indices, values, dense_T, segments, v_values, basis, w, 
     n_var = v_values.shape[1]
     if n_var == 0:
         return
-    scratch[:n_var] = 0.0
     rank = basis.shape[1]
     if rank == 0:                               # exact form: the rules themselves
-        for i in range(1, v_values.shape[0]):   # Delta_0 = 0
-            wi = w[i]
-            if wi == 0.0:                       # adds exact zeros: skip
-                continue
-            for e in range(n_var):              # contiguous: vectorized by LLVM
-                scratch[e] += wi * v_values[i, e]
+        # four entries at a time in registers, each summed over the rules in ascending
+        # order (Delta_0 = 0 is left out; a rule with w_i = 0 adds exact zeros)
+        for e in range(0, n_var, 4):
+            a0 = a1 = a2 = a3 = 0.0
+            for i in range(1, v_values.shape[0]):
+                wi = w[i]
+                a0 += wi * v_values[i, e]
+                a1 += wi * v_values[i, e + 1]
+                a2 += wi * v_values[i, e + 2]
+                a3 += wi * v_values[i, e + 3]
+            scratch[e] = a0
+            scratch[e + 1] = a1
+            scratch[e + 2] = a2
+            scratch[e + 3] = a3
     else:                                       # low-rank form: c = U^T w, then sum_k c_k W_k
         for k in range(rank):
-            scratch[n_var + k] = 0.0
-        for i in range(basis.shape[0]):
-            wi = w[i]
-            if wi == 0.0:
-                continue
-            for k in range(rank):
-                scratch[n_var + k] += wi * basis[i, k]
+            ck = 0.0
+            for i in range(basis.shape[0]):
+                ck += w[i] * basis[i, k]
+            scratch[n_var + k] = ck
+        scratch[:n_var] = 0.0
         for k in range(rank):
             ck = scratch[n_var + k]
-            for e in range(n_var):
+            for e in range(n_var):              # contiguous: vectorized by LLVM
                 scratch[e] += ck * v_values[k, e]
     for s in range(segments.shape[0]):       # entry by entry in column-major order
         e0, r0, zc = segments[s, 0], segments[s, 1], z[segments[s, 2]]
