@@ -78,6 +78,21 @@ class QuadrotorParams:
     """Deviation (reading): sigma(X) = wiener_gain * [0, x2, 0, x4, 0, x6, 0, ..., 0]
     (the three velocities, one scalar Wiener process). The paper prints an
     11-entry vector 0.05[0 x2 0 x4 0 x6 0 0 0 0 0]^T on p. 12 (Section V)."""
+    thrust_limits: tuple | None = field(default=None, metadata={"omit_when": None})
+    """Deviation (off by default): (F_min, F_max) in N, the thrust the rotors can produce; the
+    input F_p + f_a,1 that reaches the plant (after the downlink and the actuator attack) is
+    clipped to it. The paper's actuators are unlimited (None, the default, so every stored
+    number stays as it was). A physical choice is (0, 2 m g) = (0, 39.2 N)
+    (:meth:`physical_thrust_limits`): rotors push only (F >= 0), and a thrust-to-weight ratio
+    of 2 is the usual margin of a multirotor (hover at half throttle, room to climb and to
+    reject disturbances). With it the second thrust-attack pulse (22.5 N on top of the hover
+    thrust m g = 19.6 N) saturates, so limits change the Section V flight. Left out of
+    :meth:`Setup.hash` while None."""
+    torque_limit: float | None = field(default=None, metadata={"omit_when": None})
+    """Deviation (off by default): |tau_phi|, |tau_theta|, |tau_psi| <= torque_limit (N m), clipped
+    like :attr:`thrust_limits`. The paper's actuators are unlimited (None, the default); it
+    prints no arm length or rotor constant to derive one from. Left out of
+    :meth:`Setup.hash` while None."""
     euler_step: ClassVar[str] = "X + h (f(X) + g(X) (U_p + f_a) + v) + sigma(X) dW"
     """Deviation (reading): the plant step of (6) as implemented (``quadrotor.euler_maruyama_step``),
     X((k+1)h) = X(kh) + h (f(X) + g(X) (U_p + f_a) + v) + sigma(X) dW, as in (3), (4) and (11).
@@ -103,6 +118,35 @@ class QuadrotorParams:
                 _fail(o, name, f"damping coefficients must be >= 0, got {val}")
             object.__setattr__(self, name, val)
         _check_finite(o, "wiener_gain", self.wiener_gain)
+        if self.thrust_limits is not None:
+            lim = _as_tuple(self.thrust_limits, o, "thrust_limits", 2)
+            if not lim[0] < lim[1]:
+                _fail(o, "thrust_limits", f"must be (F_min, F_max) with F_min < F_max, got {lim}")
+            if lim[1] <= self.mass * self.gravity:
+                _fail(o, "thrust_limits", f"F_max must exceed the hover thrust m g = "
+                      f"{self.mass * self.gravity:.4g} N, got {lim[1]}")
+            object.__setattr__(self, "thrust_limits", lim)
+        if self.torque_limit is not None:
+            _check_finite(o, "torque_limit", self.torque_limit)
+            if self.torque_limit <= 0:
+                _fail(o, "torque_limit", f"must be > 0 (or None: unlimited), got {self.torque_limit}")
+            object.__setattr__(self, "torque_limit", float(self.torque_limit))
+
+    def physical_thrust_limits(self, thrust_to_weight: float = 2.0) -> tuple:
+        """(0, thrust_to_weight m g): the thrust range of :attr:`thrust_limits` we suggest.
+
+        Parameters
+        ----------
+        thrust_to_weight : float
+            F_max / (m g); 2 by default (see :attr:`thrust_limits`).
+
+        Returns
+        -------
+        tuple of float
+        """
+        if not thrust_to_weight > 1.0:
+            _fail("QuadrotorParams", "thrust_to_weight", f"must be > 1, got {thrust_to_weight}")
+        return (0.0, float(thrust_to_weight * self.mass * self.gravity))
 
 
 @dataclass(frozen=True)
@@ -460,7 +504,11 @@ class WeightParams:
 
 def _jsonable(obj):
     if dataclasses.is_dataclass(obj):
-        return {f.name: _jsonable(getattr(obj, f.name)) for f in fields(obj)}
+        # a field whose metadata names an "omit_when" value is left out at that value (new
+        # options that are off keep the hash of every stored setup)
+        return {f.name: _jsonable(getattr(obj, f.name)) for f in fields(obj)
+                if not ("omit_when" in f.metadata
+                        and getattr(obj, f.name) == f.metadata["omit_when"])}
     if isinstance(obj, np.ndarray):
         return [_jsonable(v) for v in obj.tolist()]
     if isinstance(obj, (list, tuple)):
