@@ -18,6 +18,8 @@ chunking. This module never imports the LMI machinery.
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 
 from qsec.gains import ObserverBasedDesign
@@ -43,7 +45,7 @@ model (1) stops being valid) marks a run as diverged."""
 def simulate(setup: Setup, design: ObserverBasedDesign, runs: int = 1, seed: int = 0,
              realization: Realization | None = None, steps: int | None = None,
              trajectories: bool | None = None, chunk: int = 100,
-             divergence_bound=None) -> SimulationResult:
+             divergence_bound=None, threads: int = 1) -> SimulationResult:
     """Simulate the networked closed loop (6), (32), (34) for ``runs`` Monte Carlo runs.
 
     Parameters
@@ -65,6 +67,12 @@ def simulate(setup: Setup, design: ObserverBasedDesign, runs: int = 1, seed: int
         Runs drawn and simulated per kernel call (bounds memory; changes no number).
     divergence_bound : array_like (12,), optional
         Default :data:`DEFAULT_DIVERGENCE_BOUND`.
+    threads : int
+        Chunks of runs drawn and simulated at the same time on this many threads (the
+        compiled kernel releases the GIL). Default 1: one core, as sweeps on dask workers
+        expect (each worker is one process of one thread). With more threads the chunk is cut
+        to ``ceil(runs / threads)`` when smaller; no number changes, every output is the same
+        bit for bit whatever ``threads`` and ``chunk``.
 
     Returns
     -------
@@ -82,12 +90,7 @@ def simulate(setup: Setup, design: ObserverBasedDesign, runs: int = 1, seed: int
     signals = scenario_signals(setup, steps)
     models = augmented_models(setup, attack_states=design.attack_states)
     engine = _Engine(setup, design, models, signals, bound)
-    parts, drawn = [], []
-    for first in range(0, total, chunk):
-        rz = draw(first, min(chunk, total - first))
-        if trajectories:
-            drawn.append(rz)
-        parts.append(engine.run(rz, trajectories))
+    parts, drawn = _run_chunks(engine, draw, total, chunk, trajectories, threads)
     # the draws behind kept trajectories stay available (Fig. 10 plots the delays)
     if realization is not None:
         keep_realization = realization
@@ -101,6 +104,33 @@ def simulate(setup: Setup, design: ObserverBasedDesign, runs: int = 1, seed: int
     return SimulationResult(setup=setup, design_name=design.name, t=t, xr=signals["xr"],
                             fs=signals["fs"], attack_states=design.attack_states,
                             realization=keep_realization, **merged)
+
+
+def _run_chunks(engine, draw, total, chunk, trajectories, threads):
+    """(kernel outputs, realizations if trajectories) of the chunks of runs, in run order.
+
+    Each chunk is drawn and simulated on its own (no shared state, the kernel touches only
+    its own arrays), so the threads change no number.
+    """
+    if not _is_int(threads) or threads < 1:
+        raise ValueError(f"threads: must be an integer >= 1, got {threads!r}")
+    if not _is_int(chunk) or chunk < 1:
+        raise ValueError(f"chunk: must be an integer >= 1, got {chunk!r}")
+    threads = int(threads)
+    if threads > 1:                          # give every thread a chunk (changes no number)
+        chunk = min(int(chunk), -(-total // threads))
+    starts = list(range(0, total, chunk))
+
+    def one(first):
+        rz = draw(first, min(chunk, total - first))
+        return engine.run(rz, trajectories), (rz if trajectories else None)
+
+    if threads == 1 or len(starts) == 1:
+        done = [one(first) for first in starts]
+    else:
+        with ThreadPoolExecutor(max_workers=min(threads, len(starts))) as pool:
+            done = list(pool.map(one, starts))
+    return [d[0] for d in done], [d[1] for d in done if d[1] is not None]
 
 
 def _is_int(value) -> bool:
@@ -124,6 +154,19 @@ def _draws(setup, runs, seed, realization, steps):
         raise ValueError(f"steps: {steps} differs from the realization's {realization.steps}")
     return ((lambda first, count: realization.subset(slice(first, first + count))),
             realization.runs, realization.steps)
+
+
+def _actuator_limits(quad):
+    """(limited, low (4,), high (4,)) of the kernel from the quadrotor's actuator limits."""
+    low = np.full(4, -np.inf)
+    high = np.full(4, np.inf)
+    thrust = getattr(quad, "thrust_limits", None)
+    torque = getattr(quad, "torque_limit", None)
+    if thrust is not None:
+        low[0], high[0] = thrust
+    if torque is not None:
+        low[1:], high[1:] = -torque, torque
+    return thrust is not None or torque is not None, low, high
 
 
 class _Engine:
@@ -164,17 +207,20 @@ class _Engine:
         A = np.broadcast_to(models.A, (M,) + models.A.shape[1:])
         B = np.broadcast_to(models.B, (M,) + models.B.shape[1:])
         Lg = np.broadcast_to(design.L, (M,) + design.L.shape[1:])
+        # rule-dependent gains may take the low-rank blend (rounding changes); common gains
+        # keep the exact blend of the models, bit for bit the stored numbers
+        per_rule = design.L.shape[0] > 1 or Mk > 1
         # (32) as printed: A_i X-hat + B_i (U - U0) + L_i (Y_p - C X-hat), one operator on
         # [X-hat, U - U0, innovation] (the innovation keeps per-rule L at 6 columns)
-        self.observer = BlendedOperator(np.concatenate([A, B, Lg], axis=2))
+        self.observer = BlendedOperator(np.concatenate([A, B, Lg], axis=2), compress=per_rule)
         self.output_map = BlendedOperator(C[0])
         self.reference_gain = BlendedOperator(-design.K2[:, :, :12])
         self.reference_feedback = -design.K2[0, :, :12]       # used when K2 is common
         if self.reference_gain.varying:     # per-rule K2: one operator on [X-hat, X_r]
             self.controller = BlendedOperator(np.concatenate(
-                [design.K_total, -design.K2[:, :, :12]], axis=2))
+                [design.K_total, -design.K2[:, :, :12]], axis=2), compress=per_rule)
         else:
-            self.controller = BlendedOperator(design.K_total)
+            self.controller = BlendedOperator(design.K_total, compress=per_rule)
 
     def _energy_terms(self, setup, signals):
         """|v|^2 + |delta_s|^2 of the disturbance energy (deterministic, once per setup),
@@ -234,6 +280,7 @@ class _Engine:
         i64 = lambda a: np.require(a, np.int64, ["C", "W"])    # noqa: E731
         premises, lower, inverse_span = self.bases
         need_bases = self.observer.varying or self.controller.varying
+        limited, u_low, u_high = _actuator_limits(setup.quadrotor)
         closed_loop(
             f64(x0), f64(xhat0), f64(self.u0), inp["hv"], inp["sensor_offset"], inp["xr"],
             inp["feedforward"], f64(sig["fs"][:T, 0]), f64(rz.measurement_noise),
@@ -241,7 +288,8 @@ class _Engine:
             np.require(rz.downlink.delayed, bool, ["C", "W"]), i64(rz.downlink.delay), int(L1),
             np.require(rz.uplink.delayed, bool, ["C", "W"]), i64(rz.uplink.delay), int(L2),
             *self.observer.packed, *self.controller.packed, *self.output_map.packed,
-            bool(self.reference_gain.varying), bool(need_bases), premises, lower, inverse_span,
+            bool(self.reference_gain.varying), bool(need_bases), limited, u_low, u_high,
+            premises, lower, inverse_span,
             np.array(quadrotor.OUTPUT_INDICES, dtype=np.int64), self.plant, self.bound,
             f64(self.q1), f64(self.q2), int(self.lag), self.actuator_coefficients,
             f64(self.deterministic_energy[:T]), bool(trajectories),
