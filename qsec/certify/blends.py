@@ -105,6 +105,12 @@ class BlendedLoops:
 
     def __init__(self, setup: Setup, design: ObserverBasedDesign,
                  models: AugmentedModels | None = None):
+        if design.K1.shape[0] != 1 or design.L.shape[0] != 1:
+            # with PDC gains the observer side is quadratic in h(X-hat) (B_j K_k): the affine
+            # blend below would be wrong
+            raise ValueError("design: BlendedLoops is written for common gains (M = 1), got "
+                             f"{design.K1.shape[0]} controller and {design.L.shape[0]} "
+                             "observer rules")
         if models is None:
             models = augmented_models(setup, attack_states=design.attack_states, rules="fuzzy")
         self.models = models

@@ -158,12 +158,27 @@ def _weights(setup: Setup, nb: int):
 
 # ----------------------------------------------------------------------------- assembly steps
 
-def _common(design: ObserverBasedDesign, name):
+def _gains(design: ObserverBasedDesign, name, n_rules):
+    """The gains ``name`` of every rule, shape (n_rules, ...): common gains broadcast."""
     arr = getattr(design, name)
-    if arr.shape[0] != 1:
-        raise ValueError(f"design.{name}: the certificate is written for common gains (M = 1), "
-                         f"got {arr.shape[0]} rules")
-    return arr[0]
+    if arr.shape[0] == 1:
+        return np.broadcast_to(arr, (n_rules,) + arr.shape[1:])
+    if arr.shape[0] != n_rules:
+        raise ValueError(f"design.{name}: gains must be common (M = 1) or one per rule "
+                         f"({n_rules}), got {arr.shape[0]}")
+    return arr
+
+
+def _controller_rules(models: AugmentedModels, obs_rules, controller_rules):
+    """Step 2: the controller's rule at each vertex (default the observer's), checked."""
+    if controller_rules is None:
+        return obs_rules
+    ctl = np.asarray(controller_rules, dtype=int)
+    if ctl.shape != obs_rules.shape:
+        raise ValueError("controller_rules: must have one rule per vertex")
+    if ctl.min() < 0 or ctl.max() >= models.n_rules:
+        raise ValueError(f"controller_rules: rule indices must lie in [0, {models.n_rules})")
+    return ctl
 
 
 def _check_models(setup: Setup, design: ObserverBasedDesign, models: AugmentedModels):
@@ -430,16 +445,17 @@ def _noise_and_output(setup: Setup, models: AugmentedModels, lay: _Layout):
 
 
 def lifted_loop(setup: Setup, design: ObserverBasedDesign, models: AugmentedModels | None = None,
-                vertices=None, observer_rules=None) -> LiftedLoop:
-    """Assemble the lifted loop (module docstring) for common gains at the given vertices.
+                vertices=None, observer_rules=None, controller_rules=None) -> LiftedLoop:
+    """Assemble the lifted loop (module docstring) for frozen gains at the given vertices.
 
     Parameters
     ----------
     setup : Setup
     design : ObserverBasedDesign
-        Common gains (M = 1). With attack states, the attack columns of K-bar = K1 + K2
-        must sum to -I over the lags of f_a and to 0 over the lags of f_s (the level of the
-        actuator attack is cancelled, the sensor attack's level is not fed back).
+        Common gains (M = 1) or rule-dependent (PDC) gains (M = number of rules). With
+        attack states, the attack columns of K-bar = K1 + K2 must sum to -I over the lags of
+        f_a and to 0 over the lags of f_s (the level of the actuator attack is cancelled, the
+        sensor attack's level is not fed back).
     models : AugmentedModels, optional
         Default ``augmented_models(setup, design.attack_states, 'fuzzy')``.
     vertices : sequence of int, optional
@@ -451,6 +467,11 @@ def lifted_loop(setup: Setup, design: ObserverBasedDesign, models: AugmentedMode
         (A_i - A_j) x + (B_i - B_j)(u_p + f_a) on its plant rows. The pairs (i, j) are the
         vertices of the double sum sum_i sum_j h_i(X) h_j(X-hat): a P that certifies every
         pair covers plant memberships from X and observer memberships from X-hat.
+        The observer gain L is that of the observer's rule j.
+    controller_rules : sequence of int, optional
+        The rule k whose controller gains K1_k, K2_k are used at each vertex (default: the
+        observer's rule j). With PDC gains the loop with plant and observer grades h is
+        sum_i sum_k h_i h_k of the loops at (i, i, k): B_i K_k is a product of two blends.
 
     Returns
     -------
@@ -459,21 +480,22 @@ def lifted_loop(setup: Setup, design: ObserverBasedDesign, models: AugmentedMode
     Raises
     ------
     ValueError
-        Per-rule gains, a lag mismatch, or attack columns that do not cancel the level.
+        Gains neither common nor one per rule, a lag mismatch, or attack columns that do not
+        cancel the level.
     """
     if models is None:
         models = augmented_models(setup, attack_states=design.attack_states, rules="fuzzy")
     _check_models(setup, design, models)
-    Kbar = _common(design, "K1") + _common(design, "K2")
-    K2 = _common(design, "K2")
-    Lg = _common(design, "L")
     vertices, obs_rules = _rule_indices(models, vertices, observer_rules)
+    ctl_rules = _controller_rules(models, obs_rules, controller_rules)
     sec = design.attack_states
     lay = _layout(setup, sec, models.n_states)
     Cmat = models.C[0][:, :12]
     Dmat = models.C[0][:, models.sensor_attack][:, :1] if sec else None
     Ar = np.array(setup.reference.reference_model_matrix)
-    Ku = _controller_output(lay, Kbar, K2)
+    K1, K2, Lg = (_gains(design, name, models.n_rules) for name in ("K1", "K2", "L"))
+    # one controller output map per distinct controller rule (common gains: the same map)
+    Ku = {int(k): _controller_output(lay, K1[k] + K2[k], K2[k]) for k in np.unique(ctl_rules)}
     modes = delay_modes(setup)
     T = len(modes)
     V = vertices.size
@@ -481,10 +503,12 @@ def lifted_loop(setup: Setup, design: ObserverBasedDesign, models: AugmentedMode
     Bout = np.zeros((V, T, lay.N, _NW))
     probs = np.array([p for _, _, p in modes])
     for t, (t1, t2, _) in enumerate(modes):
-        mt = _mode_terms(setup, models, lay, Ku, Cmat, Dmat, Ar, t1, t2)
-        for v_i, (rule, orule) in enumerate(zip(vertices, obs_rules)):
-            A, Bv = _vertex_blocks(setup, models, lay, mt, Lg, Ar, rule, orule)
-            _memory_rows(setup, lay, Ku, Cmat, A)
+        mt = {k: _mode_terms(setup, models, lay, Kk, Cmat, Dmat, Ar, t1, t2)
+              for k, Kk in Ku.items()}
+        for v_i, (rule, orule, crule) in enumerate(zip(vertices, obs_rules, ctl_rules)):
+            A, Bv = _vertex_blocks(setup, models, lay, mt[int(crule)], Lg[orule], Ar, rule,
+                                   orule)
+            _memory_rows(setup, lay, Ku[int(crule)], Cmat, A)
             Aout[v_i, t] = A
             Bout[v_i, t] = Bv
     Wm, Cz = _noise_and_output(setup, models, lay)

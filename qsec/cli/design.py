@@ -11,7 +11,8 @@ import numpy as np
 from qsec.cli.args import OneLineParser, int_at_least, number_at_least
 from qsec.cli.paths import PathError, checked_output_dir
 from qsec.design import (CONVENTIONAL_TARGET_FACTOR, QUICK_GRID, SECURITY_TARGET_FACTOR,
-                         conventional_design, save_result, security_design)
+                         conventional_design, pdc_conventional_design, pdc_security_design,
+                         save_result, security_design)
 from qsec.model.params import paper_setup
 from qsec.report.ablation import design_tables, save_design_tables
 
@@ -58,6 +59,9 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--observer", choices=("kalman", "hinf"), default="kalman",
                     help="security observer: Kalman weights that fly the nonlinear plant "
                          "(default) or the H-infinity filter grid synthesis")
+    ap.add_argument("--lmi", action="store_true",
+                    help="PDC gains from LMIs (Clarabel) for both architectures, stored as "
+                         "ours_pdc and conventional_pdc (qsec.design.lmi_designs)")
     return ap
 
 
@@ -71,6 +75,8 @@ def design_cli(argv: list[str] | None = None) -> int:
     """
     ap = _parser()
     args = ap.parse_args(argv)
+    if args.lmi and (args.rules is not None or args.observer != "kalman"):
+        ap.error("argument --lmi: the LMI designs take neither --rules nor --observer")
     if args.rules is not None and args.which != "conventional":
         # certify_design's mismatch check blends all rules; say so now, not after minutes
         ap.error("argument --rules: ours checks the membership mismatch over all 32 rules; "
@@ -115,7 +121,10 @@ def design_cli(argv: list[str] | None = None) -> int:
     status = 0
     todo = ("ours", "conventional") if args.which == "both" else (args.which,)
     for which in todo:
-        if which == "ours":
+        if args.lmi:
+            design = pdc_security_design if which == "ours" else pdc_conventional_design
+            res = design(max_eval=max_eval, progress=progress, certify_options=opts)
+        elif which == "ours":
             res = security_design(setup, vertices=rules, grid=grid, max_eval=max_eval,
                                   progress=progress, observer=args.observer,
                                   certify_options=opts)
@@ -139,7 +148,8 @@ def design_cli(argv: list[str] | None = None) -> int:
         if not args.no_save:
             path = save_result(res, setup, args.out)
             print(f"  stored {path}")
-    if status == 0 and not args.no_save and args.which == "both" and args.observer == "kalman":
+    if (status == 0 and not args.no_save and args.which == "both" and args.observer == "kalman"
+            and not args.lmi):
         tables = design_tables(setup, data_dir=Path(args.out).parent, progress=progress)
         save_design_tables(tables, setup, Path(args.out).parent / "design")
         print(f"  stored {Path(args.out).parent / 'design'} (ablation, scorecard, bound)")

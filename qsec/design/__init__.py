@@ -17,6 +17,11 @@ module                        contents
                               on the augmented model, actuator attack cancelled), certified
 :mod:`~.conventional`         :func:`conventional_design`: the baseline after [43] (no
                               attack states, designed without delays), certified with delays
+:mod:`~.lmi_designs`          :func:`pdc_security_design`, :func:`pdc_conventional_design`:
+                              PDC gains from LMIs (Clarabel), certified (``ours_pdc``,
+                              ``conventional_pdc``)
+:mod:`~.pdc`                  the LMIs: :func:`pdc_tracking_gains`,
+                              :func:`pdc_observer_gains`, :class:`LmiSolve` records
 :mod:`~.certificate`          :func:`certify_design` (lower bounds, common P, floating-point
                               proof, mismatch and pair checks), :func:`standin_certificate`
 :mod:`~.synthesis`            tracking and observer gains, the grid :func:`synthesize`,
@@ -34,8 +39,8 @@ module                        contents
                               the subpackage: it imports no other design module)
 ============================  ===============================================================
 
-Layers (import-linter contract "design layers"): security, conventional > certificate,
-synthesis > filters, weights, results > standin.
+Layers (import-linter contract "design layers"): security, conventional, lmi_designs >
+certificate, synthesis > filters, weights, results, pdc > standin.
 """
 
 from qsec.design import standin
@@ -43,6 +48,9 @@ from qsec.design.certificate import certify_design, standin_certificate
 from qsec.design.conventional import conventional_design
 from qsec.design.filters import (architecture_lower_bound, filter_level_bracket,
                                  hinf_filter_gain, observer_lmi, optimal_filter_level)
+from qsec.design.lmi_designs import pdc_conventional_design, pdc_gains, pdc_security_design
+from qsec.design.pdc import (LmiSolve, LmiSolveError, design_rules, gain_rule,
+                             pdc_observer_gains, pdc_tracking_gains)
 from qsec.design.results import DesignFailure, DesignResult, save_result
 from qsec.design.security import security_design
 from qsec.design.synthesis import (DEFAULT_GRID, QUICK_GRID, design_vertices,
@@ -56,6 +64,9 @@ from qsec.design.weights import (CHECKED_GRADE_MISMATCH, CONVENTIONAL_TARGET_FAC
 __all__ = [
     # the designs
     "security_design", "conventional_design",
+    # PDC gains from LMIs
+    "pdc_security_design", "pdc_conventional_design", "pdc_gains", "pdc_tracking_gains",
+    "pdc_observer_gains", "LmiSolve", "LmiSolveError", "design_rules", "gain_rule",
     # the certificate
     "certify_design", "standin_certificate",
     # synthesis

@@ -15,7 +15,8 @@ a certificate.
 The steps of :func:`certify_design`:
 
 1. The rules whose lifted matrices coincide are certified once (16 distinct of 32:
-   z2 enters only through linear drag; :func:`qsec.certify.distinct_rules`).
+   z2 enters only through linear drag; :func:`qsec.certify.distinct_rules`). With PDC
+   gains the vertices are the (rule, controller rule) pairs (``_vertex_set``).
 2. Rigorous lower bound: the mean-system bound (:func:`qsec.certify.mean_system_hinf`,
    a frequency grid; any frequency gives a valid bound) at every distinct vertex.
 3. With ``vertex_bisection``, the per-vertex optimum rho_v at the vertex of the largest
@@ -79,7 +80,11 @@ def certify_design(setup: Setup, design: ObserverBasedDesign, vertices=None,
     ----------
     setup : Setup
     design : ObserverBasedDesign
-        Common gains (M = 1).
+        Common gains (M = 1), or PDC gains (M = 32): then the vertices are the pairs (rule i,
+        controller rule k) with k over the distinct controller gains (the loop with plant and
+        observer on the same grades is sum_i sum_k h_i h_k of these loops, and (MS-BRL) is
+        convex in the loop matrices); ``mismatch`` and ``vertex_bisection`` need common
+        gains.
     vertices : sequence of int, optional
         Rules to certify (default all); with ``mismatch`` it must be None.
     models : DesignModels, optional
@@ -104,6 +109,8 @@ def certify_design(setup: Setup, design: ObserverBasedDesign, vertices=None,
                    seconds=time.perf_counter() - t0)
         return out
     rho_base, v_star = _record_lower_bound(out, lbs, rules, progress)
+    if vertex_bisection and design.K1.shape[0] > 1:
+        raise ValueError("vertex_bisection: written for common gains (M = 1)")
     if vertex_bisection:
         rho_base = _vertex_optimum(setup, design, am, loop, rules, v_star, margin, out, progress)
         if rho_base is None:
@@ -141,17 +148,38 @@ def certify_design(setup: Setup, design: ObserverBasedDesign, vertices=None,
     return out
 
 
+def _vertex_set(design, am, vertices):
+    """The certificate's vertices: (plant and observer rules, controller rules or None).
+
+    Common gains: the rules. PDC gains: every (rule i, controller rule k) pair, k over the
+    rules of distinct controller gains (the loop is sum_i sum_k h_i h_k of these loops).
+    """
+    rules = np.arange(am.n_rules) if vertices is None else np.asarray(vertices, dtype=int)
+    if design.K1.shape[0] == 1:
+        return rules, None
+    Kbar = design.K1 + design.K2
+    ks = [k for k in range(Kbar.shape[0])
+          if not any(np.array_equal(Kbar[k], Kbar[j]) and np.array_equal(design.K2[k],
+                                                                         design.K2[j])
+                     for j in range(k))]
+    return np.repeat(rules, len(ks)), np.tile(np.array(ks, dtype=int), rules.size)
+
+
 def _lower_bounds(setup, design, am, vertices, n_freq, margin, relative_margin, progress, t0):
     """Steps 1-2: the lifted loops (all requested rules, distinct rules) and the mean bounds."""
-    full = certify.lifted_loop(setup, design, am, vertices=vertices)
+    plant_rules, ctl_rules = _vertex_set(design, am, vertices)
+    full = certify.lifted_loop(setup, design, am, vertices=plant_rules,
+                               controller_rules=ctl_rules)
     first, _ = certify.distinct_rules(full)
     rules = [int(full.vertices[v]) for v in first]
-    loop = certify.lifted_loop(setup, design, am, vertices=rules)
+    ctl_first = None if ctl_rules is None else [int(ctl_rules[v]) for v in first]
+    loop = certify.lifted_loop(setup, design, am, vertices=rules, controller_rules=ctl_first)
     size = full.size()
     size["distinct_vertices"] = loop.n_vertices
     _progress(progress, f"analysis: lifted loop {size}")
     lbs = np.array([certify.mean_system_hinf(loop, v, n_freq)[0] for v in range(loop.n_vertices)])
     out = {"size": size, "lower_bounds_mean_system": lbs.tolist(), "distinct_rules": rules,
+           "distinct_controller_rules": ctl_first,
            "vertices": full.vertices.tolist(), "modes": [list(m) for m in loop.modes],
            "probabilities": loop.probabilities.tolist(), "margin": float(margin),
            "relative_margin": float(relative_margin),
@@ -275,6 +303,7 @@ def _extend_to_mismatch(full, loop, blend, g, gh, best, mismatch, margin, relati
 def _check_pairs(setup, design, am, rules, P, rho, margin, relative_margin, progress):
     """Step 5's unrestricted double sum: P at every (plant rule i, observer rule j), i != j."""
     t3 = time.perf_counter()
+    rules = sorted(set(rules))
     ij = [(i, j) for i in rules for j in rules if i != j]
     pl = certify.lifted_loop(setup, design, am, vertices=[i for i, _ in ij],
                              observer_rules=[j for _, j in ij])

@@ -156,6 +156,13 @@ def save_result(result, setup: Setup, out_dir="data/gains") -> Path:
                          "analysis_seconds": cert.get("seconds")},
              "certificate_file": pfile.name,
              "certificate_sha256": hashlib.sha256(pfile.read_bytes()).hexdigest()}
+    syn = d.info.get("synthesis", {})
+    if syn.get("method") == "lmi":
+        # issue 14: how the gains were made and what the certificate covers, at a glance
+        extra["synthesis"] = {k: syn[k] for k in ("method", "solver", "status", "seconds")}
+        mm = cert.get("mismatch") or {}
+        extra["certificate"] = {"mismatch_covered": bool(cert.get("mismatch_covered", False)),
+                                "mismatch_delta": mm.get("delta")}
     return save_design(d, out_dir / d.name, setup, manifest_extra=_jsonable(extra))
 
 

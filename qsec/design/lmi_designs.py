@@ -1,0 +1,209 @@
+"""Designs whose gains come out of LMIs: rule-dependent (PDC) gains, certified (ours).
+
+* :func:`pdc_security_design` (stored as ``ours_pdc``): the paper's architecture (observer (32)
+  on the augmented model (25) with the smoothed attack states, controller (33)-(34) cancelling
+  the estimated actuator attack) with PDC gains K_j, L_i from the LMIs of
+  :mod:`qsec.design.pdc` (controller: guaranteed-cost PDC state feedback with the LQR weights
+  :data:`~qsec.design.weights.TRACKING_WEIGHTS`; observer: H2 filter LMI with the noise
+  weights :data:`~qsec.design.weights.SECURITY_OBSERVER_WEIGHTS`), solved by Clarabel.
+* :func:`pdc_conventional_design` (stored as ``conventional_pdc``): the baseline after [43] by
+  the same synthesis, without attack states (attacks are disturbances), no cancellation.
+
+Both are certified by :func:`~qsec.design.certificate.certify_design` on the lifted loop with
+delays: for PDC gains its vertices are the pairs (model rule i, controller rule k), since the
+loop with plant and observer on the same grades h is sum_i sum_k h_i h_k of those loops and
+the (MS-BRL) matrix is convex in the loop matrices (so a P that holds at every pair holds for
+every h). A failed solve or certificate gives a :class:`~qsec.design.results.DesignFailure`.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from qsec.design import standin
+from qsec.design.certificate import certify_design
+from qsec.design.pdc import (GAIN_PREMISES, LmiSolveError, design_rules, gain_rule,
+                             pdc_observer_gains, pdc_tracking_gains)
+from qsec.design.results import DesignFailure, DesignResult, _jsonable, _progress
+from qsec.design.weights import (CONVENTIONAL_TARGET_FACTOR, SECURITY_OBSERVER_WEIGHTS,
+                                 SECURITY_TARGET_FACTOR, tracking_weights)
+from qsec.gains import ObserverBasedDesign
+from qsec.model import fuzzy
+from qsec.model.models import DesignModels, design_models
+from qsec.model.params import Setup, paper_setup
+
+__all__ = ["pdc_security_design", "pdc_conventional_design", "pdc_gains",
+           "CONVENTIONAL_DISTURBANCE_STD"]
+
+CONVENTIONAL_DISTURBANCE_STD = 0.05
+"""Process std of v assumed by the conventional observer (ours; the Kalman baseline's value)."""
+
+
+def _security_noise(weights=None):
+    w = dict(SECURITY_OBSERVER_WEIGHTS, **(weights or {}))
+    t = w["torque_increment_std"]
+    process = ([w["disturbance_std"]] * 12
+               + [w["thrust_increment_std"], t, t, w["yaw_torque_increment_std"],
+                  w["sensor_increment_std"]])
+    measurement = [w["position_noise_std"]] * 3 + [w["angle_noise_std"]] * 3
+    return process, measurement, w
+
+
+def pdc_gains(setup: Setup, attack_states: bool, *, models: DesignModels | None = None,
+              lqr_weights=None, observer_weights=None, rules=None, progress=None):
+    """PDC gains of one architecture from the LMIs of :mod:`qsec.design.pdc` (uncertified).
+
+    Parameters
+    ----------
+    setup : Setup
+    attack_states : bool
+        Security architecture (attack states, cancellation) or conventional.
+    models : DesignModels, optional
+        The models of ``setup``; default built here.
+    lqr_weights : dict, optional
+        Overrides of :data:`~qsec.design.weights.TRACKING_WEIGHTS`.
+    observer_weights : dict, optional
+        Overrides of :data:`~qsec.design.weights.SECURITY_OBSERVER_WEIGHTS` (security only).
+    rules : sequence of int, optional
+        Design rules (default :func:`qsec.design.pdc.design_rules`); every rule i takes the
+        gains of rule ``gain_rule(i)``, which must be among them.
+    progress : callable(str), optional
+
+    Returns
+    -------
+    (ObserverBasedDesign, dict)
+        Gains of all 32 rules (status 'uncertified') and the synthesis record (solves,
+        weights, seconds).
+
+    Raises
+    ------
+    LmiSolveError
+        A solve that did not end accurately (no gains are returned then).
+    """
+    models = design_models(setup) if models is None else models
+    models.check_setup(setup)
+    rules = design_rules() if rules is None else [int(r) for r in rules]
+    missing = sorted({gain_rule(i) for i in range(fuzzy.N_RULES)} - set(rules))
+    if missing:
+        raise ValueError(f"rules: every rule takes the gains of rule (i & mask); {missing} "
+                         "missing")
+    t0 = time.perf_counter()
+    state_w, input_w = tracking_weights(lqr_weights)
+    K, rec_k = pdc_tracking_gains(models, state_w, input_w, rules)
+    _progress(progress, f"synthesis: {rec_k.problem}: {rec_k.status}, {rec_k.iterations} "
+                        f"iterations, {rec_k.seconds:.1f} s")
+    if attack_states:
+        process, measurement, obs_w = _security_noise(observer_weights)
+    else:
+        process = [CONVENTIONAL_DISTURBANCE_STD] * 12
+        measurement = standin._measurement_std(setup, None).tolist()
+        obs_w = {"disturbance_std": CONVENTIONAL_DISTURBANCE_STD, "measurement_std": measurement}
+    L, rec_l = pdc_observer_gains(models, attack_states, process, measurement, rules)
+    _progress(progress, f"synthesis: {rec_l.problem}: {rec_l.status}, {rec_l.iterations} "
+                        f"iterations, {rec_l.seconds:.1f} s")
+    n = models.augmented(attack_states).n_states
+    K1 = np.zeros((fuzzy.N_RULES, 4, n))
+    K2 = np.zeros((fuzzy.N_RULES, 4, n))
+    Ls = np.zeros((fuzzy.N_RULES, n, 6))
+    for i in range(fuzzy.N_RULES):
+        K2[i, :, :12] = K[gain_rule(i)]
+        Ls[i] = L[gain_rule(i)]
+        if attack_states:
+            K1[i, :, 12:16] = -np.eye(4)        # cancel f-hat_a(k), form (33)
+    design = ObserverBasedDesign(name="tmp", K1=K1, K2=K2, L=Ls, attack_states=attack_states,
+                                 lag=setup.lag, status="uncertified", label="")
+    record = {"method": "lmi", "solver": "CLARABEL",
+              "status": {"controller": rec_k.status, "observer": rec_l.status},
+              "seconds": time.perf_counter() - t0,
+              "solves": [rec_k.as_dict(), rec_l.as_dict()],
+              "design_rules": rules, "gain_premises": list(GAIN_PREMISES),
+              "lqr_weights": {"state": list(state_w), "input": list(input_w)},
+              "observer_weights": _jsonable(obs_w),
+              "delays_in_synthesis": False}
+    return design, record
+
+
+def _design(setup, attack_states, name, label, target_factor, certify_options, models,
+            progress, lqr_weights=None, observer_weights=None, max_eval=3000):
+    t0 = time.perf_counter()
+    setup = paper_setup() if setup is None else setup
+    models = design_models(setup) if models is None else models
+    models.check_setup(setup)
+    try:
+        gains, syn = pdc_gains(setup, attack_states, models=models, lqr_weights=lqr_weights,
+                               observer_weights=observer_weights, progress=progress)
+    except LmiSolveError as exc:
+        return DesignFailure(name=name, stage="synthesis", reason=str(exc),
+                             report={"synthesis": exc.record.as_dict()})
+    opts = {"target_factor": target_factor}
+    opts.update(certify_options or {})
+    cert = certify_design(setup, gains, max_eval=max_eval, progress=progress, models=models,
+                          **opts)
+    rep = {k: v for k, v in cert.items() if k not in ("P", "check", "P_vertices")}
+    if "check" in cert:
+        rep["check_max_eigenvalues"] = cert["check"].max_eigenvalues.tolist()
+    rep["total_seconds"] = time.perf_counter() - t0
+    rep["mismatch_covered"] = False
+    info = {"synthesis": syn, "certificate": _jsonable(rep)}
+    kw = dict(name=name, K1=gains.K1, K2=gains.K2, L=gains.L, attack_states=attack_states,
+              lag=setup.lag, info=info)
+    if not cert.get("ok", False):
+        unc = ObserverBasedDesign(status="uncertified",
+                                  label=label + " [certificate FAILED: uncertified]", **kw)
+        return DesignFailure(name=name, stage="certificate", reason=cert.get("reason", "failed"),
+                             gains={"design": unc}, report=info)
+    design = ObserverBasedDesign(status="certified", label=label, **kw)
+    return DesignResult(design=design, P=cert["P"], rho=float(cert["rho"]), report=info)
+
+
+def pdc_security_design(setup: Setup | None = None, *, models: DesignModels | None = None,
+                        lqr_weights=None, observer_weights=None, certify_options=None,
+                        max_eval: int = 3000, progress=None):
+    """Our security design with PDC gains from LMIs (module docstring), certified.
+
+    Parameters
+    ----------
+    setup : Setup, optional
+        Default :func:`qsec.model.params.paper_setup`.
+    models : DesignModels, optional
+    lqr_weights, observer_weights : dict, optional
+        Overrides of the named weights (see :func:`pdc_gains`).
+    certify_options : dict, optional
+        Keyword arguments of :func:`~qsec.design.certificate.certify_design` (default
+        ``target_factor`` = :data:`~qsec.design.weights.SECURITY_TARGET_FACTOR`).
+    max_eval : int
+        Evaluation budget of the common-P search.
+    progress : callable(str), optional
+
+    Returns
+    -------
+    DesignResult or DesignFailure
+    """
+    label = ("ours (not the paper's): PDC gains from LMIs (Clarabel) scheduled on roll and "
+             "pitch, observer on the augmented model (d attack lags), estimated actuator "
+             "attack cancelled; certified by one common P over every (model rule, controller "
+             "rule) pair and delay mode (plant and observer on the same grades)")
+    return _design(setup, True, "ours_pdc", label, SECURITY_TARGET_FACTOR, certify_options,
+                   models, progress, lqr_weights, observer_weights, max_eval)
+
+
+def pdc_conventional_design(setup: Setup | None = None, *, models: DesignModels | None = None,
+                            lqr_weights=None, certify_options=None, max_eval: int = 3000,
+                            progress=None):
+    """The conventional baseline ([43]) by the same LMI synthesis, certified with delays.
+
+    No attack states (attacks are disturbances), no cancellation (K1 = 0), observer and
+    controller from the LMIs of :mod:`qsec.design.pdc` designed without delays; certified
+    against w = [v, n, f_a, f_s, r]. Parameters as :func:`pdc_security_design` (default
+    ``target_factor`` = :data:`~qsec.design.weights.CONVENTIONAL_TARGET_FACTOR`).
+
+    Returns
+    -------
+    DesignResult or DesignFailure
+    """
+    label = ("conventional baseline after [43] (ours): PDC gains from LMIs (Clarabel), "
+             "observer without attack states, no cancellation, designed without delays")
+    return _design(setup, False, "conventional_pdc", label, CONVENTIONAL_TARGET_FACTOR,
+                   certify_options, models, progress, lqr_weights, None, max_eval)

@@ -1,0 +1,339 @@
+"""Rule-dependent (PDC) gains of the controller (34) and the observer (32) from LMIs (ours).
+
+Theorem 3 as printed cannot be satisfied (REPRODUCTION.md), so the gains K_j, L_i of (32),
+(34) are synthesized here by the two-step convexification of the PDC literature (Tanaka &
+Wang, *Fuzzy Control Systems Design and Analysis*, 2001, ch. 2-3), controller then observer,
+each an LMI in cvxpy solved by Clarabel; the joint loop with delays and attacks is certified
+afterwards by :func:`qsec.design.certificate.certify_design` (the judge; nothing here is a
+certificate of the loop).
+
+Controller (guaranteed-cost PDC state feedback, delta form)
+    u = sum_j h_j K_j (x - X_r) on the local plant models (A_i, B_i) = (I + h F_i, h G_i).
+    With X = P^{-1}, Y_j = K_j X and the pair matrices H_ij = F_i X + G_i Y_j, the LQR
+    inequality (A_cl^T P A_cl - P + Q + K^T R K <= 0) divided by h reads, by Schur, ::
+
+        [ -(H + H^T)    sqrt(h) H^T   X Q^1/2 / sqrt(h)   Y^T R^1/2 / sqrt(h) ]
+        [  sqrt(h) H    X             0                   0                   ]  >= 0
+        [  ...          0             I                   0                   ]
+        [  ...          0             0                   I                   ]
+
+    at H = (H_ij + H_ji)/2, Y = (Y_i + Y_j)/2 for every pair i <= j of the design rules
+    (the relaxation of Tanaka-Wang Theorem 2.2: sum_ij h_i h_j of these pair matrices is the
+    blended closed loop). Objective: maximize trace(T^T X T), T the Cholesky-type scaling of
+    the hover Riccati solution. At one rule the optimum is the LQR gain (tested against
+    ``control.dlqr``). Dividing by h is what makes the LMI well posed at h = 0.01: written in
+    x(k+1) form the same problem ends ``optimal_inaccurate`` with gains 14 % off (measured).
+
+Observer (H2 / Kalman-type PDC filter, information form)
+    e(k+1) = (A_i - L_i C) e + G w - L_i n for the augmented models (25), cov w = Q_N,
+    cov n = R_N. With P = Sigma^{-1} and Z_i = P L_i, the covariance inequality
+    Sigma >= A_L Sigma A_L^T + B_L B_L^T is, after the congruence diag(P, P, I), ::
+
+        [ P            P A_i - Z_i C   P G Q_N^1/2   -Z_i R_N^1/2 ]
+        [ ...          P               0             0            ]  >= 0
+        [ ...          0               I             0            ]
+        [ ...          0               0             I            ]
+
+    at every design rule (the error dynamics are affine in the observer's grades: no pairs),
+    with one common P; objective maximize trace(P). States are scaled by the hover Kalman
+    covariance (e = Sigma_0^{1/2} e~: the shipped P of the old design had cond 1.5e10, here
+    the scaled P is near I) and the outputs by R_N^{-1/2}. At one rule the optimum is the
+    Kalman predictor gain (tested against ``control.dlqe``).
+
+Gains are scheduled on the premises that move the local models (roll phi and pitch theta,
+:data:`GAIN_PREMISES`: the four design rules of :func:`~qsec.design.synthesis.design_vertices`);
+the other premises change the models by about 3e-6 relative and share the gains (rule i takes
+the gains of rule ``i & GAIN_RULE_MASK``). The delays are not in the synthesis LMIs: they are
+in the certificate (mean square, exact). Every solve is recorded (:class:`LmiSolve`: solver,
+status, iterations, seconds, cone sides, variables) and re-checked by our own eigenvalues at
+the returned point; a status other than 'optimal' or a re-check below ``-RECHECK_TOLERANCE``
+raises :class:`LmiSolveError`, never gains.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+
+import control
+import numpy as np
+
+from qsec.lmi import symmetric_block_matrix
+from qsec.model import fuzzy
+from qsec.model.models import DesignModels
+
+__all__ = ["LmiSolve", "LmiSolveError", "GAIN_PREMISES", "GAIN_RULE_MASK", "gain_rule",
+           "design_rules", "pdc_tracking_gains", "pdc_observer_gains", "RECHECK_TOLERANCE",
+           "CLARABEL_OPTIONS"]
+
+GAIN_PREMISES = ("phi", "theta")
+"""Premises the PDC gains are scheduled on (ours): roll and pitch, which move the local models
+by about 2e-4 where z-dot, phi-dot and theta-dot move them by about 3e-6 (FINDINGS.md)."""
+
+GAIN_RULE_MASK = sum(1 << (len(fuzzy.PREMISE_NAMES) - 1 - fuzzy.PREMISE_NAMES.index(p))
+                     for p in GAIN_PREMISES)
+"""Bits of a rule index (z2 most significant, :func:`qsec.model.fuzzy.rule_table`) that pick
+its gains: rule i uses the gains of rule ``i & GAIN_RULE_MASK``."""
+
+RECHECK_TOLERANCE = 1e-7
+"""Smallest eigenvalue, relative to the matrix norm, that the re-check of a returned LMI
+point accepts (the interior-point tolerance is 1e-8)."""
+
+CLARABEL_OPTIONS = {"direct_solve_method": "faer", "static_regularization_constant": 1e-7}
+"""Clarabel settings (ours): the supernodal 'faer' factorization was 1.6 x faster than
+'qdldl' on the observer LMI (one cone of side 87: 65 s against 102 s, loaded machine)."""
+
+
+class LmiSolveError(RuntimeError):
+    """An LMI solve that ended without an accurate optimum (``record`` says how)."""
+
+    def __init__(self, message: str, record: "LmiSolve"):
+        super().__init__(message)
+        self.record = record
+
+
+@dataclass(frozen=True)
+class LmiSolve:
+    """Record of one LMI solve and of its re-check.
+
+    Attributes
+    ----------
+    problem : str
+    solver : str
+    status : str
+        The solver's status as cvxpy reports it.
+    seconds : float
+    iterations : int
+    cone_sides : tuple of int
+        Side of every PSD cone.
+    variables : int
+        Scalar decision variables.
+    objective : float
+    recheck_min_relative : float
+        Smallest eigenvalue of the LMI matrices at the returned point, each relative to its
+        norm (our own ``numpy.linalg.eigvalsh``), minimum over the LMIs.
+    ok : bool
+        ``status == 'optimal'`` and ``recheck_min_relative >= -RECHECK_TOLERANCE``.
+    """
+
+    problem: str
+    solver: str
+    status: str
+    seconds: float
+    iterations: int
+    cone_sides: tuple
+    variables: int
+    objective: float
+    recheck_min_relative: float
+    ok: bool
+
+    def as_dict(self) -> dict:
+        """JSON-able record (for the design manifest)."""
+        d = asdict(self)
+        d["cone_sides"] = list(self.cone_sides)
+        return d
+
+
+def gain_rule(rule: int) -> int:
+    """The design rule whose gains rule ``rule`` uses (:data:`GAIN_RULE_MASK`)."""
+    return int(rule) & GAIN_RULE_MASK
+
+
+def design_rules() -> list:
+    """The distinct gain rules (the four corners of roll and pitch): [0, 2, 8, 10]."""
+    return sorted({gain_rule(i) for i in range(fuzzy.N_RULES)})
+
+
+def _sym_sqrt(M):
+    ev, V = np.linalg.eigh(0.5 * (M + M.T))
+    if ev[0] <= 0:
+        raise ValueError("scaling: the Riccati solution must be positive definite")
+    return (V * np.sqrt(ev)) @ V.T, (V / np.sqrt(ev)) @ V.T
+
+
+def _solve(problem, name, cones, variables, recheck):
+    """Solve a cvxpy problem with Clarabel; record; re-check; raise on failure."""
+    import cvxpy as cp
+    t0 = time.perf_counter()
+    try:
+        problem.solve(solver=cp.CLARABEL, **CLARABEL_OPTIONS)
+        status = problem.status
+    except cp.SolverError as exc:          # a numerical breakdown is a failed solve
+        status = f"solver error: {exc}"
+    seconds = time.perf_counter() - t0
+    stats = problem.solver_stats
+    iters = int(stats.num_iters) if stats is not None and stats.num_iters is not None else -1
+    worst = recheck() if status == "optimal" else float("nan")
+    ok = status == "optimal" and worst >= -RECHECK_TOLERANCE
+    rec = LmiSolve(problem=name, solver="CLARABEL", status=str(status), seconds=seconds,
+                   iterations=iters, cone_sides=tuple(int(c) for c in cones),
+                   variables=int(variables),
+                   objective=float(problem.value) if ok else float("nan"),
+                   recheck_min_relative=float(worst), ok=bool(ok))
+    if not ok:
+        raise LmiSolveError(f"{name}: Clarabel status {status!r}, re-check {worst:.2e} "
+                            f"(need 'optimal' and >= {-RECHECK_TOLERANCE:g})", rec)
+    return rec
+
+
+def _min_relative_eigenvalue(mats) -> float:
+    worst = np.inf
+    for F in mats:
+        F = 0.5 * (F + F.T)
+        worst = min(worst, np.linalg.eigvalsh(F)[0] / max(np.linalg.norm(F, 2), 1e-300))
+    return float(worst)
+
+
+def _checked_rules(rules):
+    rules = design_rules() if rules is None else [int(r) for r in rules]
+    if not rules or min(rules) < 0 or max(rules) >= fuzzy.N_RULES or len(set(rules)) != len(rules):
+        raise ValueError(f"rules: distinct rule indices in [0, {fuzzy.N_RULES}), got {rules}")
+    return rules
+
+
+def _tracking_pair_matrix(H, X, Y, Qh, Rh, h):
+    """The pair LMI of the module docstring at (H, Y); numpy or cvxpy blocks."""
+    n, m = X.shape[0], Y.shape[0]
+    s = np.sqrt(h)
+    return symmetric_block_matrix({(0, 0): -(H + H.T), (0, 1): s * H.T,
+                                   (0, 2): X @ Qh / s, (0, 3): Y.T @ Rh / s,
+                                   (1, 1): X, (2, 2): np.eye(n), (3, 3): np.eye(m)},
+                                  [n, n, n, m])
+
+
+def pdc_tracking_gains(models: DesignModels, state_weights, input_weights, rules=None):
+    """Rule-dependent tracking gains K_j of (34) from the guaranteed-cost PDC LMI (module doc).
+
+    Parameters
+    ----------
+    models : DesignModels
+        Their plant models (the augmented models without attack states: (A_i, B_i) of (23)
+        discretized, 12 states) are used at ``rules``.
+    state_weights, input_weights : sequence of float
+        Diagonals of the LQR weights Q (12) and R (4) (e.g.
+        :func:`qsec.design.weights.tracking_weights`).
+    rules : sequence of int, optional
+        Design rules (default :func:`design_rules`).
+
+    Returns
+    -------
+    (dict, LmiSolve)
+        ``{rule: K}`` with u - U0 = K (x-hat - X_r), K of shape (4, 12), and the solve record.
+
+    Raises
+    ------
+    LmiSolveError
+        If Clarabel does not end 'optimal' or the re-check fails.
+    """
+    import cvxpy as cp
+    rules = _checked_rules(rules)
+    Q = np.diag(np.asarray(state_weights, dtype=float))
+    R = np.diag(np.asarray(input_weights, dtype=float))
+    if Q.shape != (12, 12) or R.shape != (4, 4) or min(np.diag(Q)) < 0 or min(np.diag(R)) <= 0:
+        raise ValueError("state_weights, input_weights: 12 values >= 0 and 4 values > 0")
+    h = models.setup.h
+    m = models.conventional
+    hov = models.hover_conventional
+    # a common factor of (Q, R) leaves K unchanged: scale both to O(1)
+    c = float(np.sqrt(np.diag(Q).max() * np.diag(R).max()))
+    Q, R = Q / c, R / c
+    _, P0, _ = control.dlqr(hov.A[0], hov.B[0], Q, R)
+    T = _sym_sqrt(np.linalg.inv(np.asarray(P0)))[0]       # x = T x~: the hover P becomes I
+    Ti = np.linalg.inv(T)
+    F = {i: Ti @ ((m.A[i] - np.eye(12)) / h) @ T for i in rules}
+    G = {i: Ti @ (m.B[i] / h) for i in rules}
+    Qh = _sym_sqrt(T.T @ Q @ T)[0]
+    Rh = np.sqrt(R)
+    X = cp.Variable((12, 12), symmetric=True)
+    Y = {j: cp.Variable((4, 12)) for j in rules}
+    pairs = [(i, j) for a, i in enumerate(rules) for j in rules[a:]]
+
+    def pair(i, j, Xv, Yv):
+        H = 0.5 * (F[i] @ Xv + G[i] @ Yv[j] + F[j] @ Xv + G[j] @ Yv[i])
+        return _tracking_pair_matrix(H, Xv, 0.5 * (Yv[i] + Yv[j]), Qh, Rh, h)
+
+    cons = [pair(i, j, X, Y) >> 0 for i, j in pairs]
+    prob = cp.Problem(cp.Maximize(cp.trace(X)), cons)
+
+    def recheck():
+        Xv, Yv = X.value, {j: Y[j].value for j in rules}
+        return _min_relative_eigenvalue([pair(i, j, Xv, Yv) for i, j in pairs])
+
+    rec = _solve(prob, f"PDC tracking LMI ({len(rules)} rules, {len(pairs)} pairs)",
+                 [40] * len(pairs), 78 + 48 * len(rules), recheck)
+    Xi = np.linalg.inv(X.value)
+    # K~ = Y X^-1 acts on x~ = T^-1 x: K = K~ T^-1; u - U0 = K (x - X_r)
+    return {j: Y[j].value @ Xi @ Ti for j in rules}, rec
+
+
+def pdc_observer_gains(models: DesignModels, attack_states: bool, process_std, measurement_std,
+                       rules=None):
+    """Rule-dependent observer gains L_i of (32) from the PDC H2 filter LMI (module doc).
+
+    Parameters
+    ----------
+    models : DesignModels
+    attack_states : bool
+        Augmented models (25) with the smoothed attack states (the security observer) or the
+        12-state plant (the conventional observer).
+    process_std : sequence of float
+        Std per sample of the process inputs of G-bar: v (12) then, with attack states,
+        delta_a (4) and delta_s (1).
+    measurement_std : sequence of 6 float
+        Std of the measurement noise assumed on x, y, z, phi, theta, psi.
+    rules : sequence of int, optional
+        Design rules (default :func:`design_rules`).
+
+    Returns
+    -------
+    (dict, LmiSolve)
+        ``{rule: L}`` with L of shape (n, 6), and the solve record.
+
+    Raises
+    ------
+    LmiSolveError
+        If Clarabel does not end 'optimal' or the re-check fails.
+    """
+    import cvxpy as cp
+    rules = _checked_rules(rules)
+    m = models.augmented(attack_states)
+    hov = models.augmented(attack_states, rules="hover")
+    n = m.n_states
+    cols = np.r_[0:12, 18:23] if attack_states else np.r_[0:12]
+    qstd = np.asarray(process_std, dtype=float)
+    rstd = np.asarray(measurement_std, dtype=float)
+    if qstd.shape != (cols.size,) or not np.all(qstd > 0):
+        raise ValueError(f"process_std: {cols.size} values > 0 (v, then delta_a, delta_s with "
+                         f"attack states), got {np.shape(process_std)}")
+    if rstd.shape != (6,) or not np.all(rstd > 0):
+        raise ValueError(f"measurement_std: 6 values > 0, got {np.shape(measurement_std)}")
+    Gq = hov.G[:, cols] * qstd
+    C = m.C[0]
+    if np.any(m.C != C):
+        raise ValueError("models: the output matrix C-bar_i must not vary with i")
+    _, Sig0, _ = control.dlqe(hov.A[0], Gq, C, np.eye(cols.size), np.diag(rstd**2))
+    S, Si = _sym_sqrt(np.asarray(Sig0))          # e = S e~: the hover covariance becomes I
+    Ct = (C @ S) / rstd[:, None]
+    Gt = Si @ Gq
+    At = {i: Si @ m.A[i] @ S for i in rules}
+    nw = Gt.shape[1]
+    P = cp.Variable((n, n), symmetric=True)
+    Z = {i: cp.Variable((n, 6)) for i in rules}
+
+    def block(i, Pv, Zi):
+        return symmetric_block_matrix({(0, 0): Pv, (0, 1): Pv @ At[i] - Zi @ Ct,
+                                       (0, 2): Pv @ Gt, (0, 3): -Zi, (1, 1): Pv,
+                                       (2, 2): np.eye(nw), (3, 3): np.eye(6)}, [n, n, nw, 6])
+
+    cons = [block(i, P, Z[i]) >> 0 for i in rules]
+    prob = cp.Problem(cp.Maximize(cp.trace(P)), cons)
+
+    def recheck():
+        return _min_relative_eigenvalue([block(i, P.value, Z[i].value) for i in rules])
+
+    rec = _solve(prob, f"PDC observer LMI ({'security' if attack_states else 'conventional'}, "
+                       f"{len(rules)} rules)", [2 * n + nw + 6] * len(rules),
+                 n * (n + 1) // 2 + 6 * n * len(rules), recheck)
+    Pv = P.value
+    # L~ = P^-1 Z acts on scaled outputs: L = S L~ diag(1/r)
+    return {i: S @ np.linalg.solve(Pv, Z[i].value) / rstd[None, :] for i in rules}, rec
