@@ -36,6 +36,7 @@ __all__ = [
     "Setup",
     "paper_setup",
     "PAPER_PREMISE_POINTS",
+    "PRE_FLIGHT_HISTORIES",
 ]
 
 
@@ -105,6 +106,10 @@ class QuadrotorParams:
         _check_finite(o, "wiener_gain", self.wiener_gain)
 
 
+PRE_FLIGHT_HISTORIES = ("zero", "first_packet")
+"""Values of :attr:`NetworkParams.pre_flight_history`."""
+
+
 @dataclass(frozen=True)
 class NetworkParams:
     """Bernoulli delay channels, eqs. (4)-(5), Assumption 1 and Section V."""
@@ -119,6 +124,17 @@ class NetworkParams:
     of h = 0.01 s."""
     uplink_delay_bounds: tuple = (0, 2)
     """Deviation (reading): (d_2m, d_2M) in samples; printed d_2M = 0.02, read as 2 samples."""
+    pre_flight_history: str = field(default="zero", metadata={"hash_neutral_default": True})
+    """Deviation (switch, default off = the paper): what a packet delayed back to before the
+    flight (tau(k) > k) delivers. 'zero' (default, the paper's Assumption 2 and the behaviour
+    every stored table was made with): the zero signal, so the plant can receive U_p = 0
+    while the observer, fed the undelayed command (Remark 9), integrates U(0) (37 N, 27 N m
+    at X-hat(0)); about 2 delta-bar^2/9 = 5.6e-4 of the runs are lost this way
+    (REPRODUCTION.md, 'Run 359'). 'first_packet': a start-up hold, the channels carry their
+    first packet (U(0), Y(0)) during the d_M samples before the flight, i.e. tau(k) is
+    clipped to k; plant and observer then start from the same command (the mismatch is
+    U(1) - U(0) for one step at most). Both channels. Kept out of Setup.hash() at its
+    default, so the stored designs and tables keep their setup hash."""
 
     def __post_init__(self):
         o = "NetworkParams"
@@ -140,6 +156,9 @@ class NetworkParams:
             if lo > hi:
                 _fail(o, name, f"d_m must be <= d_M, got d_m={lo} > d_M={hi}")
             object.__setattr__(self, name, (lo, hi))
+        if self.pre_flight_history not in PRE_FLIGHT_HISTORIES:
+            _fail(o, "pre_flight_history", f"must be one of {PRE_FLIGHT_HISTORIES}, "
+                  f"got {self.pre_flight_history!r}")
 
     @property
     def max_delay(self) -> int:
@@ -458,13 +477,17 @@ class WeightParams:
         return q
 
 
-def _jsonable(obj):
+def _jsonable(obj, hashing: bool = False):
     if dataclasses.is_dataclass(obj):
-        return {f.name: _jsonable(getattr(obj, f.name)) for f in fields(obj)}
+        # hashing: a field added after designs were stored stays out of the hash at its
+        # default (metadata hash_neutral_default), so their setup hash does not move
+        return {f.name: _jsonable(getattr(obj, f.name), hashing) for f in fields(obj)
+                if not (hashing and f.metadata.get("hash_neutral_default")
+                        and getattr(obj, f.name) == f.default)}
     if isinstance(obj, np.ndarray):
-        return [_jsonable(v) for v in obj.tolist()]
+        return [_jsonable(v, hashing) for v in obj.tolist()]
     if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
+        return [_jsonable(v, hashing) for v in obj]
     if isinstance(obj, float):
         return float(repr(obj)) if math.isfinite(obj) else str(obj)
     return obj
@@ -510,8 +533,12 @@ class Setup:
         return _jsonable(self)
 
     def hash(self) -> str:
-        """SHA-256 of the canonical JSON of all parameters (stored in data manifests)."""
-        text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+        """SHA-256 of the canonical JSON of all parameters (stored in data manifests).
+
+        Fields marked ``hash_neutral_default`` (added after data was stored, e.g.
+        ``network.pre_flight_history``) enter only when they differ from their default.
+        """
+        text = json.dumps(_jsonable(self, hashing=True), sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()
 
     def with_changes(self, **changes) -> "Setup":

@@ -68,7 +68,9 @@ def draw_realization(setup: Setup, runs: int = 1, seed: int | np.random.SeedSequ
     Run r uses ``numpy.random.default_rng(SeedSequence(seed).spawn(first_run + runs)[r])``
     and draws, in this order: measurement noise (steps, 6), Wiener increments (steps,),
     torque-attack normals (steps, 3), downlink occurrences and delays, uplink occurrences
-    and delays.
+    and delays. With ``setup.network.pre_flight_history == 'first_packet'`` the delays are
+    then clipped to k (tau(k) <= k: each channel's history before the flight holds its first
+    packet); the draws themselves do not change.
 
     Parameters
     ----------
@@ -111,6 +113,11 @@ def draw_realization(setup: Setup, runs: int = 1, seed: int | np.random.SeedSequ
         dl = draw_channel(rng, net.downlink_delay_probability, net.downlink_delay_bounds, steps)
         ul = draw_channel(rng, net.uplink_delay_probability, net.uplink_delay_bounds, steps)
         dl_on[r], dl_tau[r], ul_on[r], ul_tau[r] = dl.delayed, dl.delay, ul.delayed, ul.delay
+    if net.pre_flight_history == "first_packet":
+        # start-up hold: a delay back to before the flight delivers the packet of k = 0
+        k = np.arange(steps)
+        np.minimum(dl_tau, k, out=dl_tau)
+        np.minimum(ul_tau, k, out=ul_tau)
     return Realization(seed=seed if isinstance(seed, np.random.SeedSequence) else int(seed),
                        runs=runs, steps=steps, measurement_noise=noise,
                        wiener=wiener, torque_attack_noise=torque,

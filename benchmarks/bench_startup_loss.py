@@ -1,0 +1,103 @@
+"""Benchmark: runs lost at the start-up, with the zero pre-flight history and the start-up hold.
+
+Run:  python benchmarks/bench_startup_loss.py [--runs 20000] [--seed 0] [--design ours_security]
+                                              [--history zero first_packet]
+
+Flies a stored design (``data/gains``) on the paper's scenario (psi(0) = 0 as printed) for
+``--runs`` seeded runs with each value of ``network.pre_flight_history`` (the same draws for
+both: the start-up hold only clips the delays that reach before the flight), and prints per
+setting the lost runs (count / runs), the loss rate with its exact (Clopper-Pearson) 95 %
+interval, and for every lost run its divergence time and whether its first two downlink
+packets were delayed back to before the flight (the start-up cause of REPRODUCTION.md,
+'Run 359': tau(0) >= 1 and tau(1) = 2, probability 2 delta-bar^2 / 9 = 5.6e-4 at
+delta-bar = 0.05).
+
+Runs are drawn and flown in chunks of ``--chunk`` (``draw_realization(..., first_run=...)``),
+so run r is the same as in ``qsec.simulate(setup, design, runs=N, seed=seed)`` for any N > r.
+Not a unit test: about 3 minutes per setting for 20,000 runs on one core. Writes nothing.
+The exit status is 0 when the last setting's loss rate is <= --target (default 1e-4).
+"""
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+from scipy.stats import beta
+
+import qsec
+from qsec.gains import load_design
+from qsec.model.params import PRE_FLIGHT_HISTORIES
+from qsec.simulation import draw_realization
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def clopper_pearson(lost: int, runs: int, level: float = 0.95) -> tuple[float, float]:
+    """Exact two-sided interval of a binomial rate (lost of runs)."""
+    a = 1.0 - level
+    lo = 0.0 if lost == 0 else float(beta.ppf(a / 2, lost, runs - lost + 1))
+    hi = 1.0 if lost == runs else float(beta.ppf(1 - a / 2, lost + 1, runs - lost))
+    return lo, hi
+
+
+def startup_cause(rz, run: int) -> bool:
+    """Whether the first two downlink packets of ``run`` were delayed back to before k = 0
+    (as drawn, before any clipping: the delays of the 'zero' setting)."""
+    on, tau = rz.downlink.delayed[run], rz.downlink.delay[run]
+    return bool(on[0] and tau[0] >= 1 and on[1] and tau[1] >= 2)
+
+
+def lost_runs(setup, design, runs: int, seed: int, chunk: int):
+    """(lost run indices, divergence times in s, start-up cause per lost run) of ``runs`` runs."""
+    zero = setup.with_changes(network__pre_flight_history="zero")
+    lost, when, cause = [], [], []
+    for first in range(0, runs, chunk):
+        count = min(chunk, runs - first)
+        rz = draw_realization(setup, count, seed, first_run=first)
+        res = qsec.simulate(setup, design, realization=rz, trajectories=False)
+        raw = (rz if setup.network.pre_flight_history == "zero"
+               else draw_realization(zero, count, seed, first_run=first))
+        for r in np.flatnonzero(res.diverged):
+            lost.append(first + int(r))
+            when.append(float(res.t[int(res.divergence_step[r])]))
+            cause.append(startup_cause(raw, int(r)))
+    return lost, when, cause
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=20000)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--chunk", type=int, default=1000)
+    ap.add_argument("--design", default="ours_security")
+    ap.add_argument("--history", nargs="+", default=list(PRE_FLIGHT_HISTORIES),
+                    choices=PRE_FLIGHT_HISTORIES)
+    ap.add_argument("--target", type=float, default=1e-4)
+    args = ap.parse_args(argv)
+    if args.runs < 1 or args.chunk < 1:
+        ap.error("--runs and --chunk must be >= 1")
+    paper = qsec.paper_setup()
+    design = load_design(ROOT / "data" / "gains" / args.design, paper)
+    delta = paper.network.downlink_delay_probability
+    print(f"design {args.design}, {args.runs} runs of seed {args.seed}, psi(0) = "
+          f"{paper.initial.plant_state[10]}, start-up cause probability 2 delta^2/9 = "
+          f"{2 * delta**2 / 9:.2e}")
+    rate = None
+    for history in args.history:
+        setup = paper.with_changes(network__pre_flight_history=history)
+        lost, when, cause = lost_runs(setup, design, args.runs, args.seed, args.chunk)
+        rate = len(lost) / args.runs
+        lo, hi = clopper_pearson(len(lost), args.runs)
+        print(f"pre_flight_history={history!r}: {len(lost)} / {args.runs} runs lost, rate "
+              f"{rate:.2e} (95 % interval {lo:.1e} - {hi:.1e}); start-up cause in "
+              f"{sum(cause)} of them")
+        for r, t, c in zip(lost, when, cause):
+            print(f"    run {r}: diverged at {t:.2f} s{' (start-up: first two commands delayed)' if c else ''}")
+    ok = rate is not None and rate <= args.target
+    print(f"target: loss rate <= {args.target:g} with {args.history[-1]!r}:",
+          "met" if ok else "MISSED")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
