@@ -17,13 +17,18 @@ the setup or whose hash does not match its content.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import platform
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:  # pragma: no cover
+    from qsec.model.params import Setup
 
 __all__ = ["ObserverBasedDesign", "save_design", "load_design", "load_certificate",
            "checked_manifest", "read_manifest", "seal_manifest", "write_manifest",
@@ -70,6 +75,12 @@ class ObserverBasedDesign:
         Human-readable provenance, e.g. 'stand-in (ours): dlqr/dlqe at hover'.
     info : dict
         JSON-able metadata (rho, margins, weights, timings ...).
+    model_setup : Setup, optional
+        The setup whose models the gains were designed on: the observer's augmented models
+        (25), its fuzzy bases (24) and the hover feed-forward U0 of (34) are built from it when
+        the design flies (:func:`qsec.simulate`), whatever plant is flown. :func:`load_design`
+        sets it to the setup whose hash the manifest names. None (a design not tied to a
+        setup): the models are built from the flown setup, plant and model then agree.
     """
 
     name: str
@@ -81,8 +92,13 @@ class ObserverBasedDesign:
     status: str = "uncertified"
     label: str = ""
     info: dict = field(default_factory=dict)
+    model_setup: "Setup | None" = None
 
     def __post_init__(self):
+        from qsec.model.params import Setup   # lazy: the type module stays light
+        if self.model_setup is not None and not isinstance(self.model_setup, Setup):
+            raise ValueError("ObserverBasedDesign.model_setup: must be a Setup or None, got "
+                             f"{type(self.model_setup).__name__}")
         n = 12 + 5 * (self.lag + 1) if self.attack_states else 12
         if int(self.lag) != self.lag or self.lag < 0:
             raise ValueError(f"ObserverBasedDesign.lag: must be an integer >= 0, got {self.lag}")
@@ -107,6 +123,20 @@ class ObserverBasedDesign:
     def K_total(self) -> np.ndarray:
         """K-bar_j = K1_j + K2_j (the gain on X-hat, notation after (35))."""
         return self.K1 + self.K2
+
+    def with_model(self, model_setup) -> "ObserverBasedDesign":
+        """The same gains tied to ``model_setup`` (or to none, with None).
+
+        Parameters
+        ----------
+        model_setup : Setup or None
+            The setup the observer/controller models are built from when the design flies.
+
+        Returns
+        -------
+        ObserverBasedDesign
+        """
+        return dataclasses.replace(self, model_setup=model_setup)
 
 
 def _versions() -> dict:
@@ -249,10 +279,20 @@ def save_design(design: ObserverBasedDesign, path, setup, manifest_extra: dict |
     path : str or Path
         Without suffix, e.g. ``data/gains/ours_security``.
     setup : Setup
-        The setup the design belongs to (its hash goes into the manifest).
+        The setup the design belongs to (its hash goes into the manifest, and names the
+        design's model setup: :func:`load_design` ties the loaded design to it).
     manifest_extra : dict, optional
         Solver, timings ... (JSON-able).
+
+    Raises
+    ------
+    ValueError
+        If ``design.model_setup`` is set and is not ``setup`` (by hash).
     """
+    if design.model_setup is not None and design.model_setup.hash() != setup.hash():
+        raise ValueError(f"ObserverBasedDesign.model_setup: the design was made on setup "
+                         f"{design.model_setup.hash()[:12]}..., it cannot be stored for setup "
+                         f"{setup.hash()[:12]}... (the manifest's setup hash names its model)")
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     npz = path.with_suffix(".npz")
@@ -272,6 +312,24 @@ def save_design(design: ObserverBasedDesign, path, setup, manifest_extra: dict |
 def load_design(path, setup, check_setup: bool = True) -> ObserverBasedDesign:
     """Load a design stored by :func:`save_design`, checking its manifest.
 
+    Parameters
+    ----------
+    path : str or Path
+        Without suffix, e.g. ``data/gains/ours_security``.
+    setup : Setup
+        The setup the design was made for: its hash must be the manifest's ``setup_hash``.
+    check_setup : bool
+        Refuse a design stored for another setup (default). With False such a design loads
+        too, but without a model setup.
+
+    Returns
+    -------
+    ObserverBasedDesign
+        With ``model_setup = setup`` when the manifest's ``setup_hash`` is ``setup.hash()``
+        (the manifest names the setup the gains were designed on by its hash), so that
+        ``qsec.simulate(other_plant, design)`` flies ``other_plant`` with the design's own
+        models; ``model_setup = None`` otherwise (``check_setup=False`` and another hash).
+
     Raises
     ------
     ValueError
@@ -281,7 +339,8 @@ def load_design(path, setup, check_setup: bool = True) -> ObserverBasedDesign:
     path = Path(path)
     npz, js = path.with_suffix(".npz"), path.with_suffix(".json")
     manifest = checked_manifest(npz, js, "npz_sha256", required=DESIGN_KEYS)
-    if check_setup and manifest["setup_hash"] != setup.hash():
+    same_setup = manifest["setup_hash"] == setup.hash()
+    if check_setup and not same_setup:
         raise ValueError(f"{js}: stored for setup {str(manifest['setup_hash'])[:12]}..., "
                          f"current setup is {setup.hash()[:12]}...; recompute the design "
                          "(qsec design) or load with the setup it was made for")
@@ -290,7 +349,7 @@ def load_design(path, setup, check_setup: bool = True) -> ObserverBasedDesign:
     return ObserverBasedDesign(name=manifest["name"], attack_states=manifest["attack_states"],
                                lag=manifest["lag"], status=manifest["status"],
                                label=manifest.get("label", ""), info=manifest.get("info", {}),
-                               **arrays)
+                               model_setup=setup if same_setup else None, **arrays)
 
 
 def load_certificate(path) -> tuple[np.ndarray, float]:

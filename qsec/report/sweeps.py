@@ -23,7 +23,7 @@ import numpy as np
 
 from qsec.gains import ObserverBasedDesign, checked_manifest, load_design, write_manifest
 from qsec.model.params import Setup, paper_setup
-from qsec.simulation import draw_realization, simulate
+from qsec.simulation import draw_realization, flight_model_setup, simulate
 
 __all__ = ["sweep", "grid_setups", "noise_sweep", "noise_delay_sweep", "noise_delay_maps",
            "load_sweep_table", "save_sweep_table", "regenerate_noise_delay",
@@ -47,17 +47,19 @@ NOISE_DELAY_RUNS = 100
 NOISE_DELAY_SEED = 0
 
 
-def grid_setups(setup: Setup, grid: dict, design: ObserverBasedDesign | None = None) -> list:
+def grid_setups(setup: Setup, grid, design: ObserverBasedDesign | None = None) -> list:
     """All points of ``grid`` as (values, Setup), validated before any simulation.
 
     Parameters
     ----------
     setup : Setup
         The base setup.
-    grid : dict
+    grid : dict or list of dict
         ``{field: [values]}`` with fields in the :meth:`Setup.with_changes` convention
         (``group__name``, e.g. ``noise__measurement_noise_std``); Cartesian product, the last
-        field varying fastest.
+        field varying fastest. Or a list of points ``[{field: value, ...}, ...]``, each one
+        set of changes (fields that move together, e.g. both delay probabilities), all with
+        the same fields.
     design : ObserverBasedDesign, optional
         Checked against every point (its attack-model lag must match the setup's).
 
@@ -71,8 +73,10 @@ def grid_setups(setup: Setup, grid: dict, design: ObserverBasedDesign | None = N
         Naming the field and the rule, for an unknown field, an empty value list or a value
         that the parameter's validation refuses.
     """
+    if isinstance(grid, (list, tuple)):
+        return _listed_points(setup, grid, design)
     if not isinstance(grid, dict) or not grid:
-        raise ValueError("grid: must be a non-empty dict {field: [values]}")
+        raise ValueError("grid: must be a non-empty dict {field: [values]} or a list of points")
     fields = list(grid)
     for name in fields:
         if not isinstance(name, str) or "__" not in name:
@@ -88,18 +92,41 @@ def grid_setups(setup: Setup, grid: dict, design: ObserverBasedDesign | None = N
                 setup.with_changes(**{name: value})
             except (TypeError, ValueError) as exc:
                 raise ValueError(f"grid.{name} = {value!r}: {exc}") from None
-    points = []
-    for combo in itertools.product(*(list(grid[f]) for f in fields)):
-        values = dict(zip(fields, combo))
-        try:
-            point = setup.with_changes(**values)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"grid point {values}: {exc}") from None
-        if design is not None and design.attack_states and design.lag != point.lag:
-            raise ValueError(f"grid point {values}: design {design.name!r} was made for lag "
-                             f"d = {design.lag}, the point has d = {point.lag}")
-        points.append((values, point))
-    return points
+    return [_grid_point(setup, dict(zip(fields, combo)), design)
+            for combo in itertools.product(*(list(grid[f]) for f in fields))]
+
+
+def _grid_point(setup: Setup, values: dict, design) -> tuple:
+    """(values, setup.with_changes(**values)), the error naming the point."""
+    try:
+        point = setup.with_changes(**values)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"grid point {values}: {exc}") from None
+    if design is not None and design.attack_states and design.lag != point.lag:
+        raise ValueError(f"grid point {values}: design {design.name!r} was made for lag "
+                         f"d = {design.lag}, the point has d = {point.lag}")
+    return values, point
+
+
+def _listed_points(setup: Setup, grid, design) -> list:
+    """The points of a listed grid ``[{field: value}, ...]`` (see :func:`grid_setups`)."""
+    if not grid:
+        raise ValueError("grid: a list of points needs at least one point")
+    fields = None
+    for i, values in enumerate(grid):
+        if not isinstance(values, dict) or not values:
+            raise ValueError(f"grid[{i}]: must be a non-empty dict {{field: value}}, got "
+                             f"{values!r}")
+        for name in values:
+            if not isinstance(name, str) or "__" not in name:
+                raise ValueError(f"grid[{i}]: field {name!r} must be 'group__name' (the "
+                                 "Setup.with_changes convention)")
+        if fields is None:
+            fields = list(values)
+        elif set(values) != set(fields):
+            raise ValueError(f"grid[{i}]: fields {sorted(values)} differ from grid[0]'s "
+                             f"{sorted(fields)}; every point must set the same fields")
+    return [_grid_point(setup, {f: values[f] for f in fields}, design) for values in grid]
 
 
 def _point_seed(seed: int, point: int) -> np.random.SeedSequence:
@@ -108,19 +135,27 @@ def _point_seed(seed: int, point: int) -> np.random.SeedSequence:
 
 
 def _run_chunk(setup: Setup, design: ObserverBasedDesign, seed, first: int, count: int,
-               steps: int | None):
+               steps: int | None, model_setup=None):
     """Summary columns of runs ``first .. first + count - 1`` of one grid point."""
     rz = draw_realization(setup, count, seed, steps, first_run=first)
-    table = simulate(setup, design, realization=rz, trajectories=False).summary()
+    table = simulate(setup, design, realization=rz, trajectories=False,
+                     model_setup=model_setup).summary()
     out = {col: table[col].to_numpy() for col in SUMMARY_COLUMNS}
     out["run"] = np.arange(first, first + count)
     return out
 
 
-def sweep(setup: Setup, design: ObserverBasedDesign, grid: dict, runs: int, seed: int = 0,
+def sweep(setup: Setup, design: ObserverBasedDesign, grid, runs: int, seed: int = 0,
           client=None, chunk_runs: int | None = None, steps: int | None = None,
-          common_random_numbers: bool = False, progress=None):
+          common_random_numbers: bool = False, progress=None, model_setup=None):
     """Monte Carlo over a Cartesian grid of Setup changes: one row per grid point and run.
+
+    Each point changes the *flown* setup. What the observer and controller are built from
+    is ``model_setup`` (as in :func:`qsec.simulate`): by default the design's own model
+    setup, so a grid over plant fields (``quadrotor__mass``, ``quadrotor__inertia``, drag,
+    attack magnitudes, ...) with a design from :func:`qsec.gains.load_design` is "plant
+    changed, model fixed"; ``model_setup="flown"`` rebuilds the models at every point
+    (plant and model agree, as for a design without a model setup).
 
     Parameters
     ----------
@@ -128,9 +163,10 @@ def sweep(setup: Setup, design: ObserverBasedDesign, grid: dict, runs: int, seed
         Base setup; each grid point is ``setup.with_changes(**point)``.
     design : ObserverBasedDesign
         Fixed gains, simulated at every point.
-    grid : dict
+    grid : dict or list of dict
         ``{field: [values]}``, fields as in :meth:`Setup.with_changes`
-        (``noise__measurement_noise_std``, ``network__uplink_delay_probability``, ...).
+        (``noise__measurement_noise_std``, ``network__uplink_delay_probability``, ...), or a
+        list of points ``[{field: value}, ...]`` (see :func:`grid_setups`).
     runs : int
         Monte Carlo runs per point.
     seed : int
@@ -148,6 +184,8 @@ def sweep(setup: Setup, design: ObserverBasedDesign, grid: dict, runs: int, seed
         ``simulate(..., seed=seed)``), e.g. to compare noise levels on the same normals.
     progress : callable, optional
         ``progress(done, total)`` after each finished task (no timings).
+    model_setup : Setup, 'flown' or None
+        The setup of the observer/controller models at every point (see above).
 
     Returns
     -------
@@ -164,13 +202,15 @@ def sweep(setup: Setup, design: ObserverBasedDesign, grid: dict, runs: int, seed
     """
     runs, seed = _checked_sweep_arguments(runs, seed, chunk_runs)
     points = grid_setups(setup, grid, design)
+    for _, point in points:       # a bad model_setup is refused before any simulation
+        flight_model_setup(point, design, model_setup)
     if chunk_runs is None:
         chunk_runs = _default_chunk_runs(client, len(points), runs)
     tasks = _sweep_tasks(points, runs, seed, int(chunk_runs), common_random_numbers)
     if client is None:
-        results = _run_here(tasks, design, steps, progress)
+        results = _run_here(tasks, design, steps, progress, model_setup)
     else:
-        results = _run_on_client(client, tasks, design, steps, progress)
+        results = _run_on_client(client, tasks, design, steps, progress, model_setup)
     return _sweep_table(points, tasks, results, design, runs)
 
 
@@ -203,24 +243,26 @@ def _sweep_tasks(points: list, runs: int, seed: int, chunk_runs: int,
     return tasks
 
 
-def _run_here(tasks: list, design: ObserverBasedDesign, steps: int | None, progress) -> dict:
+def _run_here(tasks: list, design: ObserverBasedDesign, steps: int | None, progress,
+              model_setup=None) -> dict:
     """The chunks run one after the other in this process: (point, first run) -> columns."""
     results = {}
     for i, (p, point, point_seed, first, count) in enumerate(tasks):
-        results[(p, first)] = _run_chunk(point, design, point_seed, first, count, steps)
+        results[(p, first)] = _run_chunk(point, design, point_seed, first, count, steps,
+                                         model_setup)
         if progress is not None:
             progress(i + 1, len(tasks))
     return results
 
 
 def _run_on_client(client, tasks: list, design: ObserverBasedDesign, steps: int | None,
-                   progress) -> dict:
+                   progress, model_setup=None) -> dict:
     """The chunks spread over a ``dask.distributed`` client: (point, first run) -> columns."""
     # lazy: dask.distributed is heavy and only needed when a client is given
     from distributed import as_completed
     design_future = client.scatter(design, broadcast=True)
     futures = {client.submit(_run_chunk, point, design_future, point_seed, first, count,
-                             steps, pure=False): (p, first)
+                             steps, model_setup, pure=False): (p, first)
                for p, point, point_seed, first, count in tasks}
     results = {}
     for i, future in enumerate(as_completed(futures)):

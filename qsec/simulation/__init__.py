@@ -10,10 +10,10 @@ Imports only :mod:`qsec.model` and :mod:`qsec.gains`: never the design or certif
 machinery, nor cvxpy.
 """
 
-from qsec.simulation.engine import simulate
+from qsec.simulation.engine import flight_model_setup, simulate
 from qsec.simulation.realization import (Realization, draw_realization, initial_states,
                                          scenario_signals)
 from qsec.simulation.results import SimulationResult
 
-__all__ = ["simulate", "draw_realization", "Realization", "SimulationResult",
+__all__ = ["simulate", "flight_model_setup", "draw_realization", "Realization", "SimulationResult",
            "initial_states", "scenario_signals"]

@@ -32,7 +32,7 @@ from qsec.simulation.realization import (Realization, concat_realizations, distu
 from qsec.simulation.results import SimulationResult
 
 __all__ = ["Realization", "draw_realization", "disturbance", "SimulationResult", "simulate",
-           "BlendedOperator", "DEFAULT_DIVERGENCE_BOUND", "initial_states", "scenario_signals"]
+           "flight_model_setup", "BlendedOperator", "DEFAULT_DIVERGENCE_BOUND", "initial_states", "scenario_signals"]
 
 DEFAULT_DIVERGENCE_BOUND = np.array([1e3, 1e3, 1e3, 1e3, 1e3, 1e3,
                                      np.pi / 2, 1e3, np.pi / 2, 1e3, 1e3, 1e3])
@@ -43,12 +43,25 @@ model (1) stops being valid) marks a run as diverged."""
 def simulate(setup: Setup, design: ObserverBasedDesign, runs: int = 1, seed: int = 0,
              realization: Realization | None = None, steps: int | None = None,
              trajectories: bool | None = None, chunk: int = 100,
-             divergence_bound=None) -> SimulationResult:
+             divergence_bound=None, model_setup=None) -> SimulationResult:
     """Simulate the networked closed loop (6), (32), (34) for ``runs`` Monte Carlo runs.
+
+    **Plant and model are two setups.** The plant that flies (mass, inertia, drag, attacks,
+    noise, channels, initial states, horizon) is always ``setup``. The observer (32) and the
+    controller (34), i.e. the augmented models (25), the fuzzy bases (24) and the hover
+    feed-forward U0, are built from the *model setup*: ``model_setup`` if given, else
+    ``design.model_setup`` (a design loaded with :func:`qsec.gains.load_design` carries the
+    setup it was designed on), else ``setup`` itself. So
+    ``simulate(paper.with_changes(quadrotor__mass=2.4), load_design(path, paper))`` flies a
+    heavier plant with the paper's models (the design does not know the mass changed), while
+    a design without a model setup (e.g. fresh from :mod:`qsec.design`) is rebuilt on the
+    flown setup as before. Pass ``model_setup="flown"`` to build the models from ``setup``
+    whatever the design carries (plant and model agree).
 
     Parameters
     ----------
     setup : Setup
+        The flown plant and scenario.
     design : ObserverBasedDesign
         Any fuzzy or common gains, with or without attack states.
     runs : int
@@ -65,14 +78,16 @@ def simulate(setup: Setup, design: ObserverBasedDesign, runs: int = 1, seed: int
         Runs drawn and simulated per kernel call (bounds memory; changes no number).
     divergence_bound : array_like (12,), optional
         Default :data:`DEFAULT_DIVERGENCE_BOUND`.
+    model_setup : Setup or 'flown', optional
+        The setup the observer/controller models are built from (see above); default
+        ``design.model_setup``, else ``setup``. Its attack-model lag must be the setup's.
 
     Returns
     -------
     SimulationResult
+        ``result.model_setup`` is the model setup used.
     """
-    if design.attack_states and design.lag != setup.lag:
-        raise ValueError(f"design.lag: the design was made for d = {design.lag}, the setup has "
-                         f"d = {setup.lag}")
+    model = flight_model_setup(setup, design, model_setup)
     draw, total, steps = _draws(setup, runs, seed, realization, steps)
     if trajectories is None:
         trajectories = total <= 20
@@ -80,8 +95,8 @@ def simulate(setup: Setup, design: ObserverBasedDesign, runs: int = 1, seed: int
     if bound.shape != (12,):
         raise ValueError("divergence_bound: must have 12 entries")
     signals = scenario_signals(setup, steps)
-    models = augmented_models(setup, attack_states=design.attack_states)
-    engine = _Engine(setup, design, models, signals, bound)
+    models = augmented_models(model, attack_states=design.attack_states)
+    engine = _Engine(setup, design, models, signals, bound, model_setup=model)
     parts, drawn = [], []
     for first in range(0, total, chunk):
         rz = draw(first, min(chunk, total - first))
@@ -100,7 +115,46 @@ def simulate(setup: Setup, design: ObserverBasedDesign, runs: int = 1, seed: int
     t = np.arange(steps + 1) * setup.h
     return SimulationResult(setup=setup, design_name=design.name, t=t, xr=signals["xr"],
                             fs=signals["fs"], attack_states=design.attack_states,
-                            realization=keep_realization, **merged)
+                            realization=keep_realization, model_setup=model, **merged)
+
+
+def flight_model_setup(setup: Setup, design: ObserverBasedDesign, model_setup=None) -> Setup:
+    """The setup :func:`simulate` builds the observer/controller models from.
+
+    Parameters
+    ----------
+    setup : Setup
+        The flown plant.
+    design : ObserverBasedDesign
+    model_setup : Setup, 'flown' or None
+        As in :func:`simulate`: a Setup is used as is, ``'flown'`` means ``setup``, None
+        means ``design.model_setup`` or, when the design carries none, ``setup``.
+
+    Returns
+    -------
+    Setup
+
+    Raises
+    ------
+    ValueError
+        For another ``model_setup`` value, or when the design's attack-model lag differs from
+        the model's or the flown setup's.
+    """
+    if isinstance(model_setup, str) and model_setup == "flown":
+        model = setup
+    elif model_setup is None:
+        model = setup if design.model_setup is None else design.model_setup
+    elif isinstance(model_setup, Setup):
+        model = model_setup
+    else:
+        raise ValueError(f"model_setup: must be a Setup, 'flown' or None, got {model_setup!r}")
+    if design.attack_states and design.lag != setup.lag:
+        raise ValueError(f"design.lag: the design was made for d = {design.lag}, the setup has "
+                         f"d = {setup.lag}")
+    if model.lag != setup.lag:
+        raise ValueError(f"model_setup.attacks: the model has lag d = {model.lag}, the flown "
+                         f"setup d = {setup.lag}; they must agree")
+    return model
 
 
 def _is_int(value) -> bool:
@@ -135,19 +189,22 @@ class _Engine:
     ``NUMBA_DISABLE_JIT=1`` to run the same code as plain Python (slow; for debugging).
     """
 
-    def __init__(self, setup, design, models, signals, bound):
+    def __init__(self, setup, design, models, signals, bound, model_setup=None):
+        # model side (observer, controller: U0 and the fuzzy bases) from the model setup;
+        # everything else (plant, channels, attacks, errors) from the flown setup
+        model = setup if model_setup is None else model_setup
         self.setup = setup
         self.signals = signals
         self.bound = np.ascontiguousarray(bound, dtype=float)
         n = models.n_states
         self.n = n
         self._operators(design, models)
-        self.u0 = quadrotor.hover_input(setup.quadrotor)
+        self.u0 = quadrotor.hover_input(model.quadrotor)
         self.q1 = setup.weights.estimation_diagonal(n)
         self.q2 = setup.weights.tracking_diagonal()
         self.lag = setup.lag
         self.plant = plant_constants(setup.quadrotor, setup.h)
-        bases = fuzzy.FuzzyBases(setup)     # checks the binary rule numbering bases_at needs
+        bases = fuzzy.FuzzyBases(model)     # checks the binary rule numbering bases_at needs
         self.bases = (np.array(fuzzy.PREMISE_INDICES, dtype=np.int64),
                       np.array(bases.lower, dtype=float), np.array(bases.inverse_span, dtype=float))
         self._energy_terms(setup, signals)

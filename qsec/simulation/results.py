@@ -56,6 +56,8 @@ class SimulationResult:
     fa: np.ndarray | None = None
     realization: Realization | None = None
     info: dict = field(default_factory=dict)
+    model_setup: Setup | None = None
+    """The setup the observer/controller models were built from (None: ``setup``)."""
 
     @property
     def runs(self) -> int:
