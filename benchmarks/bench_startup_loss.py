@@ -7,10 +7,10 @@ Flies a stored design (``data/gains``) on the paper's scenario (psi(0) = 0 as pr
 ``--runs`` seeded runs with each value of ``network.pre_flight_history`` (the same draws for
 both: the start-up hold only clips the delays that reach before the flight), and prints per
 setting the lost runs (count / runs), the loss rate with its exact (Clopper-Pearson) 95 %
-interval, and for every lost run its divergence time and whether its first two downlink
-packets were delayed back to before the flight (the start-up cause of REPRODUCTION.md,
-'Run 359': tau(0) >= 1 and tau(1) = 2, probability 2 delta-bar^2 / 9 = 5.6e-4 at
-delta-bar = 0.05).
+interval, and for every lost run its divergence time and how many of its first packets were
+delayed back to before the flight (commands on the downlink, measurements on the uplink; the
+start-up cause of REPRODUCTION.md, 'Run 359', is the first two commands: tau(0) >= 1 and
+tau(1) = 2, probability 2 delta-bar^2 / 9 = 5.6e-4 at delta-bar = 0.05).
 
 Runs are drawn and flown in chunks of ``--chunk`` (``draw_realization(..., first_run=...)``),
 so run r is the same as in ``qsec.simulate(setup, design, runs=N, seed=seed)`` for any N > r.
@@ -40,9 +40,20 @@ def clopper_pearson(lost: int, runs: int, level: float = 0.95) -> tuple[float, f
     return lo, hi
 
 
+def pre_flight_packets(rz, run: int) -> tuple[int, int]:
+    """(commands, measurements) of ``run`` received from before the flight (k - tau(k) < 0),
+    as drawn (before any clipping: what the 'zero' setting delivers as zeros)."""
+    counts = []
+    for ch in (rz.downlink, rz.uplink):
+        on, tau = ch.delayed[run], ch.delay[run]
+        k = np.arange(min(on.size, 3))
+        counts.append(int(np.sum(on[k] & (tau[k] > k))))
+    return counts[0], counts[1]
+
+
 def startup_cause(rz, run: int) -> bool:
     """Whether the first two downlink packets of ``run`` were delayed back to before k = 0
-    (as drawn, before any clipping: the delays of the 'zero' setting)."""
+    (the start-up cause of 'Run 359', probability 2 delta-bar^2 / 9)."""
     on, tau = rz.downlink.delayed[run], rz.downlink.delay[run]
     return bool(on[0] and tau[0] >= 1 and on[1] and tau[1] >= 2)
 
@@ -60,7 +71,7 @@ def lost_runs(setup, design, runs: int, seed: int, chunk: int):
         for r in np.flatnonzero(res.diverged):
             lost.append(first + int(r))
             when.append(float(res.t[int(res.divergence_step[r])]))
-            cause.append(startup_cause(raw, int(r)))
+            cause.append((startup_cause(raw, int(r)), pre_flight_packets(raw, int(r))))
     return lost, when, cause
 
 
@@ -89,10 +100,12 @@ def main(argv=None):
         rate = len(lost) / args.runs
         lo, hi = clopper_pearson(len(lost), args.runs)
         print(f"pre_flight_history={history!r}: {len(lost)} / {args.runs} runs lost, rate "
-              f"{rate:.2e} (95 % interval {lo:.1e} - {hi:.1e}); start-up cause in "
-              f"{sum(cause)} of them")
-        for r, t, c in zip(lost, when, cause):
-            print(f"    run {r}: diverged at {t:.2f} s{' (start-up: first two commands delayed)' if c else ''}")
+              f"{rate:.2e} (95 % interval {lo:.1e} - {hi:.1e}); first two commands from before "
+              f"the flight in {sum(c[0] for c in cause)}, some packet from before the flight "
+              f"in {sum(sum(c[1]) > 0 for c in cause)}")
+        for r, t, (two, (nu, ny)) in zip(lost, when, cause):
+            print(f"    run {r}: diverged at {t:.2f} s; packets from before the flight: {nu} "
+                  f"command(s), {ny} measurement(s)" + (" (first two commands)" if two else ""))
     ok = rate is not None and rate <= args.target
     print(f"target: loss rate <= {args.target:g} with {args.history[-1]!r}:",
           "met" if ok else "MISSED")

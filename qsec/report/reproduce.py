@@ -63,7 +63,7 @@ SECTION5_NOTEBOOKS = ("04_attacks.ipynb", "05_flight.ipynb", "06_estimation.ipyn
                       "07_inputs_network.ipynb", "08_performance.ipynb")
 """The Section V notebooks (``notebooks/``)."""
 DATA_NOTEBOOKS = ("01_models.ipynb", "02_theorem3.ipynb", "03_design.ipynb") + SECTION5_NOTEBOOKS + (
-    "09_sweeps.ipynb",)
+    "09_sweeps.ipynb", "10_robustness.ipynb")
 """Every notebook whose printed numbers follow the setup or the stored designs: re-executed by
 :func:`execute_notebooks` (``qsec reproduce --notebooks``)."""
 
