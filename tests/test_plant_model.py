@@ -186,3 +186,19 @@ def test_run_359_is_lost_with_the_zero_history_and_flies_with_the_hold(paper, de
     assert not kept.diverged[0]
     assert np.array_equal(kept.up[0, 0], kept.u[0, 0])                # U(0) held
     assert np.array_equal(kept.up[0, 1], kept.u[0, 0])
+
+
+def test_engine_takes_u0_and_fuzzy_bases_from_the_model(paper, heavy, design):
+    # the fuzzy bases blend per-rule gains (and set the observer's rule weights): model side
+    from qsec.model import fuzzy
+    from qsec.model.params import FuzzyParams
+    from qsec.simulation.engine import DEFAULT_DIVERGENCE_BOUND, _Engine, scenario_signals
+    model = paper.with_changes(fuzzy=FuzzyParams.printed())
+    signals = scenario_signals(heavy, 10)
+    models = augmented_models(model, attack_states=True)
+    engine = _Engine(heavy, design, models, signals, DEFAULT_DIVERGENCE_BOUND, model_setup=model)
+    expected = fuzzy.FuzzyBases(model)
+    assert np.array_equal(engine.bases[1], np.array(expected.lower, dtype=float))
+    assert not np.array_equal(engine.bases[1], np.array(fuzzy.FuzzyBases(heavy).lower, dtype=float))
+    assert engine.u0[0] == pytest.approx(2.0 * 9.8)
+    assert engine.plant[0] == pytest.approx(heavy.h / 2.4)        # the plant stays the flown one

@@ -123,3 +123,20 @@ def test_cli_writes_the_table(tmp_path, capsys):
     table = pd.read_csv(out)
     assert len(table) == 4 and table.run.tolist() == [0, 1, 0, 1]
     assert "4 rows written" in capsys.readouterr().out
+
+
+def test_cli_plant_grid_keeps_the_model_unless_matched(tmp_path, capsys):
+    # issue 15: a grid over a plant field flies the design's own model; --matched-model rebuilds it
+    from qsec.cli import main
+    tables = {}
+    for flag in ([], ["--matched-model"]):
+        out = tmp_path / f"mass{len(flag)}.csv"
+        assert main(["sweep", "--design", "ours_security", "--grid", "quadrotor__mass=2.0,2.4",
+                     "--runs", "1", "--steps", "200", "--common-random-numbers",
+                     "--out", str(out), *flag]) == 0
+        tables[len(flag)] = pd.read_csv(out, float_precision="round_trip")
+    printed = capsys.readouterr().out
+    assert "models: the design's own" in printed and "models: rebuilt from every grid point" in printed
+    fixed, matched = tables[0], tables[1]
+    assert fixed.MISE_T[0] == matched.MISE_T[0]          # 2.0 kg: the model's own mass
+    assert fixed.MISE_T[1] != matched.MISE_T[1]          # 2.4 kg: model fixed vs rebuilt

@@ -6,6 +6,13 @@ Example::
         --grid network__uplink_delay_probability=0.05,0.2 --runs 100 --seed 0 \\
         --workers 2 --out sweep.csv
 
+Each grid point changes the flown plant; the observer and controller keep the design's own models
+(the setup it was stored for) unless ``--matched-model`` rebuilds them from every point, e.g.::
+
+    qsec sweep --design ours_security --grid quadrotor__mass=1.8,2.0,2.2 --runs 100
+
+flies three plant masses with the model of a 2 kg quadrotor.
+
 Bad arguments print one line to stderr and exit with status 2 (no traceback).
 """
 
@@ -83,6 +90,10 @@ def add_parser(subparsers=None) -> argparse.ArgumentParser:
     p.add_argument("--chunk-runs", type=int, default=None, help="runs per task")
     p.add_argument("--common-random-numbers", action="store_true",
                    help="the same draws at every grid point")
+    p.add_argument("--matched-model", action="store_true",
+                   help="rebuild the observer/controller models from every grid point (plant and "
+                        "model agree); default: the design's own models, so a grid over plant "
+                        "fields (quadrotor__mass=1.8,2.2) flies a changed plant with a fixed model")
     where = p.add_mutually_exclusive_group()
     where.add_argument("--scheduler", metavar="ADDRESS", default=None,
                        help="dask.distributed scheduler, e.g. tcp://10.0.0.5:8786")
@@ -171,7 +182,8 @@ def run(args) -> int:
                 client = Client(cluster)
         table = sweep(setup, design, grid, args.runs, args.seed, client=client,
                       chunk_runs=args.chunk_runs, steps=args.steps,
-                      common_random_numbers=args.common_random_numbers, progress=_progress)
+                      common_random_numbers=args.common_random_numbers, progress=_progress,
+                      model_setup="flown" if args.matched_model else None)
     finally:
         if client is not None:
             client.close()
@@ -187,7 +199,9 @@ def run(args) -> int:
     summary = by_point[list(grid)].first()
     summary["diverged"] = by_point.diverged.sum()
     summary["MISE_T_median"] = by_point.MISE_T.median()
-    print(f"design: {design.name}, runs per point: {args.runs}, seed: {args.seed}")
+    print(f"design: {design.name}, runs per point: {args.runs}, seed: {args.seed}, models: "
+          + ("rebuilt from every grid point" if args.matched_model else
+             "the design's own (the paper setup)"))
     print(summary.to_string())
     return 0
 
