@@ -105,6 +105,23 @@ API_CASES = [
     (lambda: _setup().with_changes(quadrotor__mass=-1), "QuadrotorParams.mass: must be > 0, got -1"),
     (lambda: qsec.sweep(_setup(), _design(), {"noise__nope": [1]}, runs=1),
      "NoiseParams.nope: no such parameter"),
+    # issue 15: plant and model apart, the start-up hold, listed grids, the robustness map
+    (lambda: qsec.simulate(_setup(), _design(), steps=5, model_setup="paper"),
+     "model_setup: must be a Setup, 'flown' or None, got 'paper'"),
+    (lambda: qsec.simulate(_setup(), _design(), steps=5, model_setup=_setup().with_changes(
+        attacks__actuator_coefficients=(0.9, 0.06, 0.04), attacks__sensor_coefficients=(0.96, 0.02, 0.02))),
+     "model_setup.attacks: the model has lag d = 2, the flown setup d = 3; they must agree"),
+    (lambda: _design().with_model({"mass": 2.0}),
+     "ObserverBasedDesign.model_setup: must be a Setup or None, got dict"),
+    (lambda: _setup().with_changes(network__pre_flight_history="hover"),
+     "NetworkParams.pre_flight_history: must be one of ('zero', 'first_packet'), got 'hover'"),
+    (lambda: qsec.sweep(_setup(), _design(), [{"quadrotor__mass": 2.0},
+                                              {"quadrotor__inertia": (1, 1, 2)}], runs=1),
+     "grid[1]: fields ['quadrotor__inertia'] differ from grid[0]'s ['quadrotor__mass']"),
+    (lambda: qsec.sweep(_setup(), _design(), {"quadrotor__mass": [2.0]}, runs=1, model_setup=1),
+     "model_setup: must be a Setup, 'flown' or None, got 1"),
+    (lambda: __import__("qsec.report.robustness", fromlist=["x"]).robustness_points(
+        _setup(), mass_factors=(-1,)), "mass_factors: factors must be finite and > 0, got (-1.0,)"),
 ]
 
 
@@ -168,5 +185,8 @@ def test_no_refused_command_touches_stored_data(capsys, monkeypatch):
             main(list(argv))
         except SystemExit:
             pass
+    from qsec.report import robustness       # the stored robustness table, without --force
+    assert robustness.main([]) == 2
+    assert "force: data/design/robustness_map.csv exists" in capsys.readouterr().err
     capsys.readouterr()
     assert {d: _tree_digest(ROOT / d) for d in ("data", "paper_figures")} == before

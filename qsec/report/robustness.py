@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -435,7 +436,7 @@ def main(argv=None) -> int:
         manifest = regenerate_robustness(args.out, args.gains_dir, force=args.force,
                                          progress=None)
     except ValueError as exc:
-        print(f"qsec robustness: error: {exc}")
+        print(f"qsec robustness: error: {exc}", file=sys.stderr)
         return 2
     print(f"written: {args.out} and {manifest}")
     return 0
