@@ -1,7 +1,8 @@
 """What Section V shows, as numbers and figures: scorecard, ablation, the scenario tables,
 figures, sweeps and the ``qsec reproduce`` pipeline.
 
-Layers (import-linter contract "report layers"): ``reproduce`` > ``section5`` (the flight's
+Layers (import-linter contract "report layers"): ``robustness`` (plant-model mismatch maps,
+notebook 10) > ``reproduce`` > ``section5`` (the flight's
 tables; the face of ``flight`` and ``montecarlo``) | ``ablation`` > ``montecarlo`` >
 ``flight`` | ``figures`` (Figs. 3-10; the face of ``metric_figures`` too) | ``scorecard`` |
 ``sweeps`` > ``metric_figures`` (Figs. 11-13, sweep maps) > ``_plotting``.
