@@ -15,7 +15,9 @@ tau(1) = 2, probability 2 delta-bar^2 / 9 = 5.6e-4 at delta-bar = 0.05).
 Runs are drawn and flown in chunks of ``--chunk`` (``draw_realization(..., first_run=...)``),
 so run r is the same as in ``qsec.simulate(setup, design, runs=N, seed=seed)`` for any N > r.
 Not a unit test: about 3 minutes per setting for 20,000 runs on one core. Writes nothing.
-The exit status is 0 when the last setting's loss rate is <= --target (default 1e-4).
+The exit status is 0 when the last setting's measured loss rate is <= --target (default 1e-4);
+the last line also says whether the 95 % upper bound is below it (0 lost needs about 37,000
+runs for that).
 """
 
 import argparse
@@ -108,7 +110,8 @@ def main(argv=None):
                   f"command(s), {ny} measurement(s)" + (" (first two commands)" if two else ""))
     ok = rate is not None and rate <= args.target
     print(f"target: loss rate <= {args.target:g} with {args.history[-1]!r}:",
-          "met" if ok else "MISSED")
+          "met" if ok else "MISSED", f"(measured rate; its 95 % upper bound {hi:.1e} is "
+          + ("below" if hi <= args.target else "above") + " the target)")
     return 0 if ok else 1
 
 
