@@ -125,8 +125,8 @@ class NetworkParams:
     uplink_delay_bounds: tuple = (0, 2)
     """Deviation (reading): (d_2m, d_2M) in samples; printed d_2M = 0.02, read as 2 samples."""
     pre_flight_history: str = field(default="zero", metadata={"hash_neutral_default": True})
-    """Deviation (switch, default off = the paper): what a packet delayed back to before the
-    flight (tau(k) > k) delivers. 'zero' (default, the paper's Assumption 2 and the behaviour
+    """Switch (default 'zero' = the paper; 'first_packet' is deviation D19 of REPRODUCTION.md): what
+    a packet delayed back to before the flight (tau(k) > k) delivers. 'zero' (default, the paper's Assumption 2 and the behaviour
     every stored table was made with): the zero signal, so the plant can receive U_p = 0
     while the observer, fed the undelayed command (Remark 9), integrates U(0) (37 N, 27 N m
     at X-hat(0)); about 2 delta-bar^2/9 = 5.6e-4 of the runs are lost this way
