@@ -1,0 +1,330 @@
+"""Actuators a reader believes (issue 15, item 8): the Section V Monte Carlo with and without
+thrust and torque limits, and where a flight leaves the physical range (below the ground).
+
+The paper's actuators are unlimited (and so are ours by default: deviation D20 of
+REPRODUCTION.md is a switch, :attr:`qsec.model.params.QuadrotorParams.thrust_limits` and
+``torque_limit``). :func:`vehicle_limits` derives a physical pair from the vehicle:
+thrust in (0, 2 m g) (:meth:`~qsec.model.params.QuadrotorParams.physical_thrust_limits`) and
+a torque limit from an arm length read off the printed inertia (:func:`vehicle_torque_limit`).
+:func:`actuator_comparison` flies given designs over the same realizations with the limits off
+and on and returns one row per (design, limits); :func:`below_ground` and
+:func:`ground_verdict` say whether and when a flight goes below z = 0.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from qsec.gains import ObserverBasedDesign, load_design
+from qsec.model.params import QuadrotorParams, Setup, paper_setup
+from qsec.report.flight import DESIGN_FILES, SETTLING_TIME_S, _check_int, _realization
+from qsec.simulation import SimulationResult, simulate
+
+__all__ = ["vehicle_arm_length", "vehicle_torque_limit", "vehicle_limits", "limited_setup",
+           "below_ground", "ground_verdict", "actuator_comparison", "shipped_designs",
+           "ACTUATOR_COLUMNS"]
+
+_Z = 4                      # index of z in the state (qsec.model.quadrotor.STATE_NAMES)
+_AXES = (0, 2, 4)           # x, y, z
+_CHUNK = 50                 # runs simulated together with trajectories (about 170 MB)
+
+ACTUATOR_COLUMNS = {
+    "design": "name of the design",
+    "limits": "'off' (the paper's unlimited actuators) or 'on' (thrust (0, F_max), |tau| <= tau_max)",
+    "runs": "Monte Carlo runs",
+    "lost_runs": "runs that diverged (a state beyond the engine's bound, e.g. |phi| >= pi/2)",
+    "tracking_rms_after_10s_x": "median over runs of the RMS of x - x_r for t >= 10 s (m)",
+    "tracking_rms_after_10s_y": "median over runs of the RMS of y - y_r for t >= 10 s (m)",
+    "tracking_rms_after_10s_z": "median over runs of the RMS of z - z_r for t >= 10 s (m)",
+    "min_z": "smallest z over the flight and the runs (m)",
+    "share_runs_below_ground": "share of the flying runs with z < 0 at some sample",
+    "first_below_ground_s": "median over those runs of the first time with z < 0 (s)",
+    "max_abs_thrust_command": "largest |F(kh)| of the controller's command (N)",
+    "min_thrust_command": "smallest F(kh) of the controller's command (N)",
+    "share_thrust_clipped": "share of samples whose thrust input U_p + f_a lies outside "
+                            "(0, F_max): clipped with limits on, would be clipped with them off",
+    "share_torque_clipped": "share of samples with some |tau input| > tau_max (the same reading)",
+}
+"""Columns of :func:`actuator_comparison` -> what they measure (statistics over flying runs)."""
+
+
+def vehicle_arm_length(quad: QuadrotorParams) -> float:
+    """Arm length l = sqrt(2 J_phi / m) of a quadrotor with the printed mass and inertia.
+
+    The paper prints no arm length. Four rotors of mass m/4 each at distance l from the
+    centre on the body axes ('+' frame) give J_phi = J_theta = m l^2 / 2 and J_psi = m l^2;
+    with J_phi = 1.25 and m = 2 that is l = 1.118 m, and it predicts J_psi = 2.5 against the
+    printed 2.2 (a hub and arms of their own mass account for the rest), so the reading is
+    consistent. Any mass nearer the centre would need longer arms: l is a lower bound.
+
+    Parameters
+    ----------
+    quad : QuadrotorParams
+
+    Returns
+    -------
+    float
+        l in m.
+    """
+    return math.sqrt(2.0 * quad.inertia[0] / quad.mass)
+
+
+def vehicle_torque_limit(quad: QuadrotorParams, thrust_to_weight: float = 2.0) -> float:
+    """tau_max = l F_max / 4: the largest roll/pitch torque of four rotors of F_max / 4 each.
+
+    Opposite rotors push between 0 and F_max / 4 each, so the largest roll (pitch) torque is
+    l (F_max / 4 - 0). With F_max = 2 m g this is l m g / 2, which is also the torque that
+    can be had while keeping the hover thrust m g (one rotor at m g / 2, its opposite at 0).
+    Used as the one bound of :attr:`~qsec.model.params.QuadrotorParams.torque_limit` on all
+    three torques: generous for yaw (rotor drag torques are smaller, but the paper prints no
+    rotor constant), and a box, not the coupled four-rotor allocation.
+
+    Parameters
+    ----------
+    quad : QuadrotorParams
+    thrust_to_weight : float
+        F_max / (m g), as in :meth:`~qsec.model.params.QuadrotorParams.physical_thrust_limits`.
+
+    Returns
+    -------
+    float
+        tau_max in N m (10.96 for the paper's vehicle).
+    """
+    f_max = quad.physical_thrust_limits(thrust_to_weight)[1]
+    return vehicle_arm_length(quad) * f_max / 4.0
+
+
+def vehicle_limits(quad: QuadrotorParams, thrust_to_weight: float = 2.0) -> dict:
+    """The physical actuator limits of the vehicle: thrust (0, F_max) and tau_max.
+
+    Parameters
+    ----------
+    quad : QuadrotorParams
+    thrust_to_weight : float
+
+    Returns
+    -------
+    dict
+        ``thrust_limits`` (tuple, N), ``torque_limit`` (N m), ``arm_length`` (m).
+    """
+    return {"thrust_limits": quad.physical_thrust_limits(thrust_to_weight),
+            "torque_limit": vehicle_torque_limit(quad, thrust_to_weight),
+            "arm_length": vehicle_arm_length(quad)}
+
+
+def limited_setup(setup: Setup, thrust_to_weight: float = 2.0) -> Setup:
+    """``setup`` with the vehicle's actuator limits on (:func:`vehicle_limits`).
+
+    Parameters
+    ----------
+    setup : Setup
+    thrust_to_weight : float
+
+    Returns
+    -------
+    Setup
+    """
+    lim = vehicle_limits(setup.quadrotor, thrust_to_weight)
+    return setup.with_changes(quadrotor__thrust_limits=lim["thrust_limits"],
+                              quadrotor__torque_limit=lim["torque_limit"])
+
+
+def below_ground(result: SimulationResult, floor: float = 0.0) -> pd.DataFrame:
+    """Per run: whether, when and how deep the vehicle goes below z = ``floor``.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        With trajectories.
+    floor : float
+        The ground (m).
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``run``, ``diverged``, ``below`` (some sample with z < floor), ``first_below_s``
+        (first such time, NaN if none), ``min_z`` (m) and ``min_z_s`` (its time); NaN
+        after a divergence is ignored.
+    """
+    if result.x is None:
+        raise ValueError("result: below_ground needs trajectories (simulate(..., "
+                         "trajectories=True))")
+    z = result.x[:, :, _Z]
+    finite = np.isfinite(z)
+    under = finite & (z < floor)
+    below = under.any(axis=1)
+    first = np.where(below, result.t[np.argmax(under, axis=1)], np.nan)
+    zz = np.where(finite, z, np.inf)
+    k_min = np.argmin(zz, axis=1)
+    return pd.DataFrame({"run": np.arange(result.runs), "diverged": result.diverged,
+                         "below": below, "first_below_s": first,
+                         "min_z": zz[np.arange(result.runs), k_min],
+                         "min_z_s": result.t[k_min]})
+
+
+def ground_verdict(result: SimulationResult, label: str, floor: float = 0.0) -> str:
+    """One line per run: whether and when the vehicle goes below z = ``floor``.
+
+    Times to 0.1 s, depths to 0.1 m (what a reader can check on a figure).
+
+    Parameters
+    ----------
+    result : SimulationResult
+        With trajectories.
+    label : str
+        Name of the flight in the verdict.
+    floor : float
+
+    Returns
+    -------
+    str
+    """
+    lines = []
+    for row in below_ground(result, floor).itertuples():
+        name = label if result.runs == 1 else f"{label}, run {row.run}"
+        if row.below:
+            lines.append(f"{name}: goes below z = {floor:g} m at t = {row.first_below_s:.1f} s, "
+                         f"down to z = {row.min_z:.1f} m at t = {row.min_z_s:.1f} s "
+                         "(the model has no ground)")
+        else:
+            lines.append(f"{name}: stays above z = {floor:g} m (lowest z = {row.min_z:.1f} m)")
+    return "\n".join(lines)
+
+
+def _actuator_input(res: SimulationResult) -> np.ndarray:
+    """U_p + f_a: what reaches the actuators before any clipping (runs, steps, 4)."""
+    return res.up + res.fa
+
+
+def _row(parts: list, lim: dict) -> dict:
+    """Statistics of one (design, limits) Monte Carlo from its chunks."""
+    diverged = np.concatenate([p.diverged for p in parts])
+    ok_parts = [(p, ~p.diverged) for p in parts]
+    t = parts[0].t
+    late = t >= SETTLING_TIME_S
+    rms, ground, cmd, u_in = [], [], [], []
+    for p, ok in ok_parts:
+        err = p.x[ok][:, late][..., list(_AXES)] - p.xr[late][:, list(_AXES)]
+        rms.append(np.sqrt(np.mean(err ** 2, axis=1)))
+        ground.append(below_ground(p).loc[ok])
+        cmd.append(p.u[ok][..., 0])
+        u_in.append(_actuator_input(p)[ok])
+    rms = np.concatenate(rms)
+    ground = pd.concat(ground, ignore_index=True)
+    cmd = np.concatenate(cmd)
+    u_in = np.concatenate(u_in)
+    lo, hi = lim["thrust_limits"]
+    tau = lim["torque_limit"]
+    flying = rms.shape[0]
+    med = np.median(rms, axis=0) if flying else np.full(3, np.nan)
+    with np.errstate(invalid="ignore"):
+        thrust_out = (u_in[..., 0] < lo) | (u_in[..., 0] > hi)
+        torque_out = (np.abs(u_in[..., 1:]) > tau).any(axis=-1)
+    return {
+        "runs": int(diverged.size), "lost_runs": int(diverged.sum()),
+        "tracking_rms_after_10s_x": med[0], "tracking_rms_after_10s_y": med[1],
+        "tracking_rms_after_10s_z": med[2],
+        "min_z": float(ground["min_z"].min()) if flying else np.nan,
+        "share_runs_below_ground": float(ground["below"].mean()) if flying else np.nan,
+        "first_below_ground_s": (float(ground["first_below_s"].median())
+                                 if ground["below"].any() else np.nan),
+        "max_abs_thrust_command": float(np.abs(cmd).max()) if flying else np.nan,
+        "min_thrust_command": float(cmd.min()) if flying else np.nan,
+        "share_thrust_clipped": float(thrust_out.mean()) if flying else np.nan,
+        "share_torque_clipped": float(torque_out.mean()) if flying else np.nan,
+    }
+
+
+def actuator_comparison(setup: Setup, designs: dict, runs: int = 100, seed: int = 0,
+                        steps: int | None = None, thrust_to_weight: float = 2.0,
+                        progress=None) -> pd.DataFrame:
+    """Fly each design over the same ``runs`` realizations with the actuator limits off and on.
+
+    'off' is ``setup`` as given (the paper's unlimited actuators when it is
+    :func:`qsec.paper_setup`); 'on' is :func:`limited_setup` of it (thrust (0, thrust_to_weight
+    m g), |tau| <= :func:`vehicle_torque_limit`). Both fly the same draws (run 0 is the
+    figures' run of seed ``seed``; a shorter flight is the start of the paper-length one). The
+    designs keep the models they carry (:func:`qsec.simulate`): the controller does not know
+    its actuators are limited.
+
+    Parameters
+    ----------
+    setup : Setup
+        The flown scenario with its limits off (``thrust_limits`` and ``torque_limit`` None).
+    designs : dict
+        Name -> :class:`~qsec.gains.ObserverBasedDesign`.
+    runs : int
+        Monte Carlo runs per design and limit setting (>= 1).
+    seed : int
+    steps : int, optional
+        Default ``setup.horizon.steps``.
+    thrust_to_weight : float
+        F_max / (m g) of the 'on' setting.
+    progress : callable or None
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per (design, limits), the columns of :data:`ACTUATOR_COLUMNS`; the clipped
+        shares of both rows are against the 'on' limits. ``attrs`` holds the limits used.
+
+    Raises
+    ------
+    ValueError
+        If ``setup`` already has actuator limits, ``designs`` is empty or holds something
+        else than designs, or ``runs``/``seed``/``steps`` are not integers in range.
+    """
+    runs = _check_int(runs, "runs", 1)
+    seed = _check_int(seed, "seed", 0)
+    if steps is not None:
+        steps = _check_int(steps, "steps", 2)
+    if setup.quadrotor.thrust_limits is not None or setup.quadrotor.torque_limit is not None:
+        raise ValueError("setup.quadrotor: actuator_comparison needs the limits off "
+                         "(thrust_limits and torque_limit None); it switches them on itself")
+    if not isinstance(designs, dict) or not designs:
+        raise ValueError("designs: must be a non-empty dict name -> ObserverBasedDesign")
+    for name, d in designs.items():
+        if not isinstance(d, ObserverBasedDesign):
+            raise ValueError(f"designs[{name!r}]: must be an ObserverBasedDesign, "
+                             f"got {type(d).__name__}")
+    say = progress if progress is not None else (lambda _msg: None)
+    lim = vehicle_limits(setup.quadrotor, thrust_to_weight)
+    flown = {"off": setup, "on": limited_setup(setup, thrust_to_weight)}
+    rz = _realization(setup, runs, seed, steps)
+    rows = []
+    for name, design in designs.items():
+        for limits, s in flown.items():
+            say(f"[actuators] {runs} runs of {name}, limits {limits}")
+            parts = [simulate(s, design, trajectories=True,
+                              realization=rz.subset(slice(first, first + _CHUNK)))
+                     for first in range(0, runs, _CHUNK)]
+            rows.append({"design": name, "limits": limits, **_row(parts, lim)})
+            del parts
+    table = pd.DataFrame(rows, columns=list(ACTUATOR_COLUMNS))
+    table.attrs.update(thrust_limits=lim["thrust_limits"], torque_limit=lim["torque_limit"],
+                       arm_length=lim["arm_length"], seed=seed, runs=runs)
+    return table
+
+
+def shipped_designs(data_dir="data", setup: Setup | None = None) -> dict:
+    """The two stored designs of Section V, loaded with :func:`qsec.gains.load_design`.
+
+    Parameters
+    ----------
+    data_dir : str or Path
+        Holds ``gains/ours_security`` and ``gains/conventional``.
+    setup : Setup, optional
+        Default :func:`qsec.paper_setup` (the setup they were designed on).
+
+    Returns
+    -------
+    dict
+        Design name -> ObserverBasedDesign, security first.
+    """
+    setup = paper_setup() if setup is None else setup
+    gains = Path(data_dir) / "gains"
+    return {stem: load_design(gains / stem, setup) for stem in DESIGN_FILES.values()}
