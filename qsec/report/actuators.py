@@ -21,12 +21,13 @@ import pandas as pd
 
 from qsec.gains import ObserverBasedDesign, load_design
 from qsec.model.params import QuadrotorParams, Setup, paper_setup
+from qsec.report.ablation import ledger_number
 from qsec.report.flight import DESIGN_FILES, SETTLING_TIME_S, _check_int, _realization
 from qsec.simulation import SimulationResult, simulate
 
 __all__ = ["vehicle_arm_length", "vehicle_torque_limit", "vehicle_limits", "limited_setup",
            "below_ground", "ground_verdict", "actuator_comparison", "shipped_designs",
-           "ACTUATOR_COLUMNS"]
+           "comparison_markdown", "ACTUATOR_COLUMNS"]
 
 _Z = 4                      # index of z in the state (qsec.model.quadrotor.STATE_NAMES)
 _AXES = (0, 2, 4)           # x, y, z
@@ -37,13 +38,15 @@ ACTUATOR_COLUMNS = {
     "limits": "'off' (the paper's unlimited actuators) or 'on' (thrust (0, F_max), |tau| <= tau_max)",
     "runs": "Monte Carlo runs",
     "lost_runs": "runs that diverged (a state beyond the engine's bound, e.g. |phi| >= pi/2)",
-    "tracking_rms_after_10s_x": "median over runs of the RMS of x - x_r for t >= 10 s (m)",
+    "tracking_rms_after_10s_x": "median over runs of the RMS of x - x_r for t >= 10 s (m; NaN "
+                                "when the flight ends before 10 s)",
     "tracking_rms_after_10s_y": "median over runs of the RMS of y - y_r for t >= 10 s (m)",
     "tracking_rms_after_10s_z": "median over runs of the RMS of z - z_r for t >= 10 s (m)",
     "min_z": "smallest z over the flight and the runs (m)",
     "share_runs_below_ground": "share of the flying runs with z < 0 at some sample",
     "first_below_ground_s": "median over those runs of the first time with z < 0 (s)",
-    "max_abs_thrust_command": "largest |F(kh)| of the controller's command (N)",
+    "max_abs_thrust_command": "largest |F(kh)| of the controller's command over the runs (N)",
+    "median_max_abs_thrust_command": "median over runs of the run's largest |F(kh)| (N)",
     "min_thrust_command": "smallest F(kh) of the controller's command (N)",
     "share_thrust_clipped": "share of samples whose thrust input U_p + f_a lies outside "
                             "(0, F_max): clipped with limits on, would be clipped with them off",
@@ -208,8 +211,11 @@ def _row(parts: list, lim: dict) -> dict:
     late = t >= SETTLING_TIME_S
     rms, ground, cmd, u_in = [], [], [], []
     for p, ok in ok_parts:
-        err = p.x[ok][:, late][..., list(_AXES)] - p.xr[late][:, list(_AXES)]
-        rms.append(np.sqrt(np.mean(err ** 2, axis=1)))
+        if late.any():
+            err = p.x[ok][:, late][..., list(_AXES)] - p.xr[late][:, list(_AXES)]
+            rms.append(np.sqrt(np.mean(err ** 2, axis=1)))
+        else:               # the flight ends before the settling time: no tracking statistic
+            rms.append(np.full((int(ok.sum()), 3), np.nan))
         ground.append(below_ground(p).loc[ok])
         cmd.append(p.u[ok][..., 0])
         u_in.append(_actuator_input(p)[ok])
@@ -233,6 +239,8 @@ def _row(parts: list, lim: dict) -> dict:
         "first_below_ground_s": (float(ground["first_below_s"].median())
                                  if ground["below"].any() else np.nan),
         "max_abs_thrust_command": float(np.abs(cmd).max()) if flying else np.nan,
+        "median_max_abs_thrust_command": (float(np.median(np.abs(cmd).max(axis=1)))
+                                          if flying else np.nan),
         "min_thrust_command": float(cmd.min()) if flying else np.nan,
         "share_thrust_clipped": float(thrust_out.mean()) if flying else np.nan,
         "share_torque_clipped": float(torque_out.mean()) if flying else np.nan,
@@ -308,6 +316,47 @@ def actuator_comparison(setup: Setup, designs: dict, runs: int = 100, seed: int 
     table.attrs.update(thrust_limits=lim["thrust_limits"], torque_limit=lim["torque_limit"],
                        arm_length=lim["arm_length"], seed=seed, runs=runs)
     return table
+
+
+_MARKDOWN_ROWS = (
+    ("lost_runs", "runs lost (of {runs})"),
+    ("tracking_rms_after_10s_x", "tracking RMS after 10 s, x (m, median)"),
+    ("tracking_rms_after_10s_y", "tracking RMS after 10 s, y (m, median)"),
+    ("tracking_rms_after_10s_z", "tracking RMS after 10 s, z (m, median)"),
+    ("min_z", "lowest z over flights and runs (m)"),
+    ("share_runs_below_ground", "share of runs going below z = 0"),
+    ("first_below_ground_s", "first time below z = 0 (s, median over those runs)"),
+    ("min_thrust_command", "smallest thrust command F (N)"),
+    ("max_abs_thrust_command", "largest \\|F\\| commanded (N, over runs)"),
+    ("median_max_abs_thrust_command", "largest \\|F\\| commanded (N, median over runs)"),
+    ("share_thrust_clipped", "share of samples with U_p + f_a thrust outside (0, F_max)"),
+    ("share_torque_clipped", "share of samples with some \\|τ input\\| > τ_max"),
+)
+
+
+def comparison_markdown(table: pd.DataFrame) -> str:
+    """:func:`actuator_comparison` as the ledger prints it: one column per (design, limits).
+
+    Parameters
+    ----------
+    table : pandas.DataFrame
+        From :func:`actuator_comparison`.
+
+    Returns
+    -------
+    str
+        A markdown table (numbers by :func:`qsec.report.ablation.ledger_number`).
+    """
+    missing = [c for c in ACTUATOR_COLUMNS if c not in table.columns]
+    if missing:
+        raise ValueError(f"table: must have the columns of ACTUATOR_COLUMNS, missing {missing}")
+    heads = [f"{r.design}, limits {r.limits}" for r in table.itertuples()]
+    lines = ["| | " + " | ".join(heads) + " |", "|---" * (len(heads) + 1) + "|"]
+    runs = int(table["runs"].max())
+    for col, text in _MARKDOWN_ROWS:
+        cells = [ledger_number(v) for v in table[col]]
+        lines.append(f"| {text.format(runs=runs)} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 def shipped_designs(data_dir="data", setup: Setup | None = None) -> dict:
