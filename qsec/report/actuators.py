@@ -35,7 +35,8 @@ _CHUNK = 50                 # runs simulated together with trajectories (about 1
 
 ACTUATOR_COLUMNS = {
     "design": "name of the design",
-    "limits": "'off' (the paper's unlimited actuators) or 'on' (thrust (0, F_max), |tau| <= tau_max)",
+    "limits": "'off' (the paper's unlimited actuators) or 'on' (thrust (0, F_max), "
+              "|tau| <= tau_max)",
     "runs": "Monte Carlo runs",
     "lost_runs": "runs that diverged (a state beyond the engine's bound, e.g. |phi| >= pi/2)",
     "tracking_rms_after_10s_x": "median over runs of the RMS of x - x_r for t >= 10 s (m; NaN "
