@@ -130,11 +130,13 @@ def test_bad_input_raises():
     bad = ObserverBasedDesign(name="x", K1=K1, K2=d.K2, L=d.L, attack_states=True, lag=3)
     with pytest.raises(ValueError, match="K1"):
         certify.lifted_loop(setup, bad)
-    fuzzy_gains = ObserverBasedDesign(name="x", K1=np.repeat(d.K1, 32, 0),
-                                      K2=np.repeat(d.K2, 32, 0), L=np.repeat(d.L, 32, 0),
-                                      attack_states=True, lag=3)
-    with pytest.raises(ValueError, match="common gains"):
-        certify.lifted_loop(setup, fuzzy_gains)
+    # rule-dependent gains are certified (tests/test_pdc.py); a count that is neither 1 nor
+    # one per rule is refused
+    five_rules = ObserverBasedDesign(name="x", K1=np.repeat(d.K1, 5, 0),
+                                     K2=np.repeat(d.K2, 5, 0), L=np.repeat(d.L, 5, 0),
+                                     attack_states=True, lag=3)
+    with pytest.raises(ValueError, match="common .M = 1. or one per rule"):
+        certify.lifted_loop(setup, five_rules)
     with pytest.raises(ValueError, match="vertices"):
         certify.lifted_loop(setup, d, vertices=[40])
     loop = certify.lifted_loop(setup, d, vertices=[0])

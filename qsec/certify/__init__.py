@@ -43,10 +43,12 @@ from qsec.certify.bounds import mean_system_hinf, riccati_policy_iteration, vert
 from qsec.certify.check import (CertificateCheck, check_certificate, distinct_rules,
                                 perturbation_radius, relative_perturbation_radius)
 from qsec.certify.lifted import (INPUT_NAMES_CONVENTIONAL, INPUT_NAMES_SECURITY, LiftedLoop,
-                                 lifted_loop, vertex_matrix)
+                                 certificate_vertices, lifted_loop, vertex_matrix)
 from qsec.certify.lyapunov import SecondMomentOperator, stochastic_lyapunov
 from qsec.certify.proof import (VerifiedCheck, assembly_error_bound, equilibrator, inverse_sqrt,
                                 verified_positive_definite, verify_certificate)
+from qsec.certify.channels import (channel_groups, channel_level, channel_levels,
+                                   restricted_loop)
 from qsec.certify.search import active_set_common_P, first_order_common_P, select_vertices
 from qsec.certify.trajectories import simulate_direct, simulate_lifted
 from qsec.model.network import delay_modes
@@ -64,4 +66,5 @@ __all__ = ["delay_modes", "LiftedLoop", "lifted_loop", "simulate_lifted", "simul
            "distinct_rules", "equilibrator", "verified_positive_definite", "assembly_error_bound",
            "VerifiedCheck", "verify_certificate", "verify_blends", "inverse_sqrt",
            "relevant_premises", "mismatch_grade_vertices", "BlendedLoops", "select_vertices",
-           "active_set_common_P"]
+           "active_set_common_P", "certificate_vertices", "channel_levels", "channel_level",
+           "channel_groups", "restricted_loop"]

@@ -92,7 +92,7 @@ def channel_level(loop: LiftedLoop, P) -> float:
 
 
 def channel_levels(loop: LiftedLoop, P, n_freq: int = 120, relative_margin: float = 1e-10,
-                   design: str = "") -> list:
+                   design: str = "", precision: str = "extended") -> list:
     """One row per (input group, output group): level certified with P, lower bound, proof.
 
     Parameters
@@ -107,6 +107,8 @@ def channel_levels(loop: LiftedLoop, P, n_freq: int = 120, relative_margin: floa
         Margin of :func:`~qsec.certify.proof.verify_certificate`.
     design : str
         Name put in every row.
+    precision : {'extended', 'double'}
+        Of the proof (:func:`~qsec.certify.proof.verify_certificate`).
 
     Returns
     -------
@@ -123,7 +125,7 @@ def channel_levels(loop: LiftedLoop, P, n_freq: int = 120, relative_margin: floa
             level = channel_level(sub, P) * (1 + CHANNEL_SLACK)
             ok = bool(np.isfinite(level) and verify_certificate(
                 sub, P, max(level, 1e-300), relative_margin, congruence="P",
-                precision="extended").passed)
+                precision=precision).passed)
             rows.append({"design": design, "input": iname, "output": oname,
                          "level": float(level), "lower_bound": float(lb), "certified": ok})
     return rows

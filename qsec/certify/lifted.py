@@ -65,7 +65,7 @@ from qsec.model.params import Setup
 from qsec.model.quadrotor import sensor_attack_matrix
 
 __all__ = ["INPUT_NAMES_SECURITY", "INPUT_NAMES_CONVENTIONAL", "CHANNELS", "LiftedLoop",
-           "lifted_loop", "vertex_matrix"]
+           "lifted_loop", "vertex_matrix", "certificate_vertices"]
 
 INPUT_NAMES_SECURITY = (tuple(f"v{i}" for i in range(12)) + tuple(f"n{i}" for i in range(6))
                         + tuple(f"delta_a{i + 1}" for i in range(4)) + ("delta_s",)
@@ -516,6 +516,37 @@ def lifted_loop(setup: Setup, design: ObserverBasedDesign, models: AugmentedMode
     return LiftedLoop(A=Aout, B=Bout, W=Wm, Cz=Cz, probabilities=probs,
                       modes=[(a, b) for a, b, _ in modes], vertices=vertices, h=setup.h,
                       slices=lay.slices, input_names=names, attack_states=sec)
+
+
+def certificate_vertices(design: ObserverBasedDesign, n_rules: int, vertices=None) -> tuple:
+    """The vertices a certificate of ``design`` must hold at: (plant rules, controller rules).
+
+    Common gains: the rules (controller rules None: the observer's). PDC gains: every
+    (rule i, controller rule k) pair, k over the rules of distinct controller gains: with plant
+    and observer on the same grades h the loop is sum_i sum_k h_i h_k of these loops, and
+    (MS-BRL) is convex in the loop matrices (M -> M^T P M is matrix convex), so a P that holds
+    at every pair holds for every h.
+
+    Parameters
+    ----------
+    design : ObserverBasedDesign
+    n_rules : int
+    vertices : sequence of int, optional
+        Restrict the plant rules (default all).
+
+    Returns
+    -------
+    (ndarray, ndarray or None)
+    """
+    rules = np.arange(n_rules) if vertices is None else np.asarray(vertices, dtype=int)
+    if design.K1.shape[0] == 1:
+        return rules, None
+    Kbar = design.K1 + design.K2
+    ks = [k for k in range(Kbar.shape[0])
+          if not any(np.array_equal(Kbar[k], Kbar[j]) and np.array_equal(design.K2[k],
+                                                                         design.K2[j])
+                     for j in range(k))]
+    return np.repeat(rules, len(ks)), np.tile(np.array(ks, dtype=int), rules.size)
 
 
 # ----------------------------------------------------------------------------- the LMI

@@ -16,7 +16,8 @@ The steps of :func:`certify_design`:
 
 1. The rules whose lifted matrices coincide are certified once (16 distinct of 32:
    z2 enters only through linear drag; :func:`qsec.certify.distinct_rules`). With PDC
-   gains the vertices are the (rule, controller rule) pairs (``_vertex_set``).
+   gains the vertices are the (rule, controller rule) pairs
+   (:func:`qsec.certify.certificate_vertices`).
 2. Rigorous lower bound: the mean-system bound (:func:`qsec.certify.mean_system_hinf`,
    a frequency grid; any frequency gives a valid bound) at every distinct vertex.
 3. With ``vertex_bisection``, the per-vertex optimum rho_v at the vertex of the largest
@@ -148,26 +149,9 @@ def certify_design(setup: Setup, design: ObserverBasedDesign, vertices=None,
     return out
 
 
-def _vertex_set(design, am, vertices):
-    """The certificate's vertices: (plant and observer rules, controller rules or None).
-
-    Common gains: the rules. PDC gains: every (rule i, controller rule k) pair, k over the
-    rules of distinct controller gains (the loop is sum_i sum_k h_i h_k of these loops).
-    """
-    rules = np.arange(am.n_rules) if vertices is None else np.asarray(vertices, dtype=int)
-    if design.K1.shape[0] == 1:
-        return rules, None
-    Kbar = design.K1 + design.K2
-    ks = [k for k in range(Kbar.shape[0])
-          if not any(np.array_equal(Kbar[k], Kbar[j]) and np.array_equal(design.K2[k],
-                                                                         design.K2[j])
-                     for j in range(k))]
-    return np.repeat(rules, len(ks)), np.tile(np.array(ks, dtype=int), rules.size)
-
-
 def _lower_bounds(setup, design, am, vertices, n_freq, margin, relative_margin, progress, t0):
     """Steps 1-2: the lifted loops (all requested rules, distinct rules) and the mean bounds."""
-    plant_rules, ctl_rules = _vertex_set(design, am, vertices)
+    plant_rules, ctl_rules = certify.certificate_vertices(design, am.n_rules, vertices)
     full = certify.lifted_loop(setup, design, am, vertices=plant_rules,
                                controller_rules=ctl_rules)
     first, _ = certify.distinct_rules(full)

@@ -2,10 +2,12 @@
 
 * :func:`pdc_security_design` (stored as ``ours_pdc``): the paper's architecture (observer (32)
   on the augmented model (25) with the smoothed attack states, controller (33)-(34) cancelling
-  the estimated actuator attack) with PDC gains K_j, L_i from the LMIs of
-  :mod:`qsec.design.pdc` (controller: guaranteed-cost PDC state feedback with the LQR weights
-  :data:`~qsec.design.weights.TRACKING_WEIGHTS`; observer: H2 filter LMI with the noise
-  weights :data:`~qsec.design.weights.SECURITY_OBSERVER_WEIGHTS`), solved by Clarabel.
+  the estimated actuator attack) with gains from the LMIs of :mod:`qsec.design.pdc`, solved by
+  Clarabel: PDC controller gains K_j (guaranteed-cost PDC state feedback over the roll/pitch
+  corners with the LQR weights :data:`~qsec.design.weights.TRACKING_WEIGHTS`) and the
+  observer gain of the H2 filter LMI with the noise weights
+  :data:`~qsec.design.weights.SECURITY_OBSERVER_WEIGHTS`, common by default
+  (:data:`OBSERVER_SCHEDULE` says why).
 * :func:`pdc_conventional_design` (stored as ``conventional_pdc``): the baseline after [43] by
   the same synthesis, without attack states (attacks are disturbances), no cancellation.
 
@@ -35,7 +37,17 @@ from qsec.model.models import DesignModels, design_models
 from qsec.model.params import Setup, paper_setup
 
 __all__ = ["pdc_security_design", "pdc_conventional_design", "pdc_gains",
-           "CONVENTIONAL_DISTURBANCE_STD"]
+           "CONVENTIONAL_DISTURBANCE_STD", "OBSERVER_SCHEDULE"]
+
+OBSERVER_SCHEDULE = "hover"
+"""How the observer gain is scheduled (ours): ``'hover'``, one common gain from the H2 filter
+LMI of the hover model; ``'pdc'``, gains per roll/pitch corner from the common-P LMI of
+:func:`qsec.design.pdc.pdc_observer_gains`. Measured (paper setup, security architecture):
+the four-corner common-P LMI (4 cones of side 87) ends ``optimal_inaccurate`` in Clarabel after
+14 min, and the corner-wise Kalman gains (each the one-rule LMI optimum) differ by 42 % and
+lose 11 of 20 flights with the shipped tracking gain, while the hover gain loses none: the
+estimated roll and pitch that schedule the observer are noisy and mismatched with the plant's.
+The controller gains stay PDC."""
 
 CONVENTIONAL_DISTURBANCE_STD = 0.05
 """Process std of v assumed by the conventional observer (ours; the Kalman baseline's value)."""
@@ -52,7 +64,8 @@ def _security_noise(weights=None):
 
 
 def pdc_gains(setup: Setup, attack_states: bool, *, models: DesignModels | None = None,
-              lqr_weights=None, observer_weights=None, rules=None, progress=None):
+              lqr_weights=None, observer_weights=None, rules=None, observer_schedule=None,
+              progress=None):
     """PDC gains of one architecture from the LMIs of :mod:`qsec.design.pdc` (uncertified).
 
     Parameters
@@ -69,6 +82,8 @@ def pdc_gains(setup: Setup, attack_states: bool, *, models: DesignModels | None 
     rules : sequence of int, optional
         Design rules (default :func:`qsec.design.pdc.design_rules`); every rule i takes the
         gains of rule ``gain_rule(i)``, which must be among them.
+    observer_schedule : {'hover', 'pdc'}, optional
+        Default :data:`OBSERVER_SCHEDULE`.
     progress : callable(str), optional
 
     Returns
@@ -89,6 +104,9 @@ def pdc_gains(setup: Setup, attack_states: bool, *, models: DesignModels | None 
     if missing:
         raise ValueError(f"rules: every rule takes the gains of rule (i & mask); {missing} "
                          "missing")
+    schedule = OBSERVER_SCHEDULE if observer_schedule is None else observer_schedule
+    if schedule not in ("hover", "pdc"):
+        raise ValueError(f"observer_schedule: must be 'hover' or 'pdc', got {schedule!r}")
     t0 = time.perf_counter()
     state_w, input_w = tracking_weights(lqr_weights)
     K, rec_k = pdc_tracking_gains(models, state_w, input_w, rules)
@@ -100,7 +118,8 @@ def pdc_gains(setup: Setup, attack_states: bool, *, models: DesignModels | None 
         process = [CONVENTIONAL_DISTURBANCE_STD] * 12
         measurement = standin._measurement_std(setup, None).tolist()
         obs_w = {"disturbance_std": CONVENTIONAL_DISTURBANCE_STD, "measurement_std": measurement}
-    L, rec_l = pdc_observer_gains(models, attack_states, process, measurement, rules)
+    L, rec_l = pdc_observer_gains(models, attack_states, process, measurement,
+                                  "hover" if schedule == "hover" else rules)
     _progress(progress, f"synthesis: {rec_l.problem}: {rec_l.status}, {rec_l.iterations} "
                         f"iterations, {rec_l.seconds:.1f} s")
     n = models.augmented(attack_states).n_states
@@ -109,7 +128,7 @@ def pdc_gains(setup: Setup, attack_states: bool, *, models: DesignModels | None 
     Ls = np.zeros((fuzzy.N_RULES, n, 6))
     for i in range(fuzzy.N_RULES):
         K2[i, :, :12] = K[gain_rule(i)]
-        Ls[i] = L[gain_rule(i)]
+        Ls[i] = L["hover"] if schedule == "hover" else L[gain_rule(i)]
         if attack_states:
             K1[i, :, 12:16] = -np.eye(4)        # cancel f-hat_a(k), form (33)
     design = ObserverBasedDesign(name="tmp", K1=K1, K2=K2, L=Ls, attack_states=attack_states,
@@ -119,6 +138,7 @@ def pdc_gains(setup: Setup, attack_states: bool, *, models: DesignModels | None 
               "seconds": time.perf_counter() - t0,
               "solves": [rec_k.as_dict(), rec_l.as_dict()],
               "design_rules": rules, "gain_premises": list(GAIN_PREMISES),
+              "observer_schedule": schedule,
               "lqr_weights": {"state": list(state_w), "input": list(input_w)},
               "observer_weights": _jsonable(obs_w),
               "delays_in_synthesis": False}
@@ -145,7 +165,7 @@ def _design(setup, attack_states, name, label, target_factor, certify_options, m
     if "check" in cert:
         rep["check_max_eigenvalues"] = cert["check"].max_eigenvalues.tolist()
     rep["total_seconds"] = time.perf_counter() - t0
-    rep["mismatch_covered"] = False
+    rep["mismatch_covered"] = False     # the PDC certificate takes plant grades = observer's
     info = {"synthesis": syn, "certificate": _jsonable(rep)}
     kw = dict(name=name, K1=gains.K1, K2=gains.K2, L=gains.L, attack_states=attack_states,
               lag=setup.lag, info=info)

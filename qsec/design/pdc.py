@@ -281,8 +281,9 @@ def pdc_observer_gains(models: DesignModels, attack_states: bool, process_std, m
         delta_a (4) and delta_s (1).
     measurement_std : sequence of 6 float
         Std of the measurement noise assumed on x, y, z, phi, theta, psi.
-    rules : sequence of int, optional
-        Design rules (default :func:`design_rules`).
+    rules : sequence of int or 'hover', optional
+        Design rules (default :func:`design_rules`), or ``'hover'``: the one hover model
+        (premises zero), which gives a common gain (the key ``'hover'`` of the result).
 
     Returns
     -------
@@ -295,9 +296,13 @@ def pdc_observer_gains(models: DesignModels, attack_states: bool, process_std, m
         If Clarabel does not end 'optimal' or the re-check fails.
     """
     import cvxpy as cp
-    rules = _checked_rules(rules)
-    m = models.augmented(attack_states)
     hov = models.augmented(attack_states, rules="hover")
+    if isinstance(rules, str) and rules == "hover":
+        m, rules, keys = hov, [0], {0: "hover"}
+    else:
+        m = models.augmented(attack_states)
+        rules = _checked_rules(rules)
+        keys = {i: i for i in rules}
     n = m.n_states
     cols = np.r_[0:12, 18:23] if attack_states else np.r_[0:12]
     qstd = np.asarray(process_std, dtype=float)
@@ -331,9 +336,10 @@ def pdc_observer_gains(models: DesignModels, attack_states: bool, process_std, m
     def recheck():
         return _min_relative_eigenvalue([block(i, P.value, Z[i].value) for i in rules])
 
-    rec = _solve(prob, f"PDC observer LMI ({'security' if attack_states else 'conventional'}, "
-                       f"{len(rules)} rules)", [2 * n + nw + 6] * len(rules),
+    where = "hover model" if keys[rules[0]] == "hover" else f"{len(rules)} rules"
+    rec = _solve(prob, f"H2 observer LMI ({'security' if attack_states else 'conventional'}, "
+                       f"{where})", [2 * n + nw + 6] * len(rules),
                  n * (n + 1) // 2 + 6 * n * len(rules), recheck)
     Pv = P.value
     # L~ = P^-1 Z acts on scaled outputs: L = S L~ diag(1/r)
-    return {i: S @ np.linalg.solve(Pv, Z[i].value) / rstd[None, :] for i in rules}, rec
+    return {keys[i]: S @ np.linalg.solve(Pv, Z[i].value) / rstd[None, :] for i in rules}, rec
