@@ -41,6 +41,14 @@ def test_tracking_lmi_at_one_rule_is_dlqr(models):
     assert np.abs(K[0] + K0).max() <= 1e-4 * np.abs(K0).max()
 
 
+def test_common_tracking_gain_is_one_gain_for_the_corners(models):
+    K, rec = pdc.pdc_tracking_gains(models, *tracking_weights(None), common=True)
+    assert rec.ok and len(rec.cone_sides) == 4          # one LMI per corner, no pairs
+    assert all(np.array_equal(K[j], K[0]) for j in K)
+    Kp, _ = pdc.pdc_tracking_gains(models, *tracking_weights(None))
+    assert max(np.abs(Kp[j] - Kp[0]).max() for j in Kp) > 0.1 * np.abs(Kp[0]).max()
+
+
 def test_observer_lmi_at_one_rule_is_dlqe(models):
     meas = [0.01] * 6
     L, rec = pdc.pdc_observer_gains(models, False, [0.05] * 12, meas, rules=[2])

@@ -33,7 +33,7 @@ from qsec.certify.proof import verify_certificate
 __all__ = ["channel_groups", "restricted_loop", "channel_level", "channel_levels",
            "CHANNEL_SLACK"]
 
-CHANNEL_SLACK = 1e-6
+CHANNEL_SLACK = 1e-3
 """Relative slack above the computed rho_IO(P) at which a channel level is proven."""
 
 

@@ -11,7 +11,7 @@ import numpy as np
 from qsec.cli.args import OneLineParser, int_at_least, number_at_least
 from qsec.cli.paths import PathError, checked_output_dir
 from qsec.design import (CONVENTIONAL_TARGET_FACTOR, QUICK_GRID, SECURITY_TARGET_FACTOR,
-                         conventional_design, pdc_conventional_design, pdc_security_design,
+                         conventional_design, lmi_security_design, pdc_conventional_design,
                          save_result, security_design)
 from qsec.model.params import paper_setup
 from qsec.report.ablation import design_tables, save_design_tables
@@ -60,8 +60,8 @@ def _parser() -> argparse.ArgumentParser:
                     help="security observer: Kalman weights that fly the nonlinear plant "
                          "(default) or the H-infinity filter grid synthesis")
     ap.add_argument("--lmi", action="store_true",
-                    help="PDC gains from LMIs (Clarabel) for both architectures, stored as "
-                         "ours_pdc and conventional_pdc (qsec.design.lmi_designs)")
+                    help="gains from LMIs (Clarabel), stored as ours_lmi (common gains) and "
+                         "conventional_pdc (PDC gains) (qsec.design.lmi_designs)")
     return ap
 
 
@@ -122,7 +122,7 @@ def design_cli(argv: list[str] | None = None) -> int:
     todo = ("ours", "conventional") if args.which == "both" else (args.which,)
     for which in todo:
         if args.lmi:
-            design = pdc_security_design if which == "ours" else pdc_conventional_design
+            design = lmi_security_design if which == "ours" else pdc_conventional_design
             res = design(max_eval=max_eval, progress=progress, certify_options=opts)
         elif which == "ours":
             res = security_design(setup, vertices=rules, grid=grid, max_eval=max_eval,

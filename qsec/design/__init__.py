@@ -17,9 +17,10 @@ module                        contents
                               on the augmented model, actuator attack cancelled), certified
 :mod:`~.conventional`         :func:`conventional_design`: the baseline after [43] (no
                               attack states, designed without delays), certified with delays
-:mod:`~.lmi_designs`          :func:`pdc_security_design`, :func:`pdc_conventional_design`:
-                              PDC gains from LMIs (Clarabel), certified (``ours_pdc``,
-                              ``conventional_pdc``)
+:mod:`~.lmi_designs`          gains from LMIs (Clarabel), certified:
+                              :func:`lmi_security_design` (``ours_lmi``, common gains),
+                              :func:`pdc_security_design` (``ours_pdc``),
+                              :func:`pdc_conventional_design` (``conventional_pdc``)
 :mod:`~.pdc`                  the LMIs: :func:`pdc_tracking_gains`,
                               :func:`pdc_observer_gains`, :class:`LmiSolve` records
 :mod:`~.certificate`          :func:`certify_design` (lower bounds, common P, floating-point
@@ -48,7 +49,8 @@ from qsec.design.certificate import certify_design, standin_certificate
 from qsec.design.conventional import conventional_design
 from qsec.design.filters import (architecture_lower_bound, filter_level_bracket,
                                  hinf_filter_gain, observer_lmi, optimal_filter_level)
-from qsec.design.lmi_designs import pdc_conventional_design, pdc_gains, pdc_security_design
+from qsec.design.lmi_designs import (lmi_security_design, pdc_conventional_design, pdc_gains,
+                                     pdc_security_design)
 from qsec.design.pdc import (LmiSolve, LmiSolveError, design_rules, gain_rule,
                              pdc_observer_gains, pdc_tracking_gains)
 from qsec.design.results import DesignFailure, DesignResult, save_result
@@ -65,7 +67,8 @@ __all__ = [
     # the designs
     "security_design", "conventional_design",
     # PDC gains from LMIs
-    "pdc_security_design", "pdc_conventional_design", "pdc_gains", "pdc_tracking_gains",
+    "lmi_security_design", "pdc_security_design", "pdc_conventional_design", "pdc_gains",
+    "pdc_tracking_gains",
     "pdc_observer_gains", "LmiSolve", "LmiSolveError", "design_rules", "gain_rule",
     # the certificate
     "certify_design", "standin_certificate",

@@ -36,7 +36,7 @@ from qsec.model import fuzzy
 from qsec.model.models import DesignModels, design_models
 from qsec.model.params import Setup, paper_setup
 
-__all__ = ["pdc_security_design", "pdc_conventional_design", "pdc_gains",
+__all__ = ["pdc_security_design", "pdc_conventional_design", "lmi_security_design", "pdc_gains",
            "CONVENTIONAL_DISTURBANCE_STD", "OBSERVER_SCHEDULE"]
 
 OBSERVER_SCHEDULE = "hover"
@@ -65,7 +65,7 @@ def _security_noise(weights=None):
 
 def pdc_gains(setup: Setup, attack_states: bool, *, models: DesignModels | None = None,
               lqr_weights=None, observer_weights=None, rules=None, observer_schedule=None,
-              progress=None):
+              controller_schedule: str = "pdc", progress=None):
     """PDC gains of one architecture from the LMIs of :mod:`qsec.design.pdc` (uncertified).
 
     Parameters
@@ -84,6 +84,8 @@ def pdc_gains(setup: Setup, attack_states: bool, *, models: DesignModels | None 
         gains of rule ``gain_rule(i)``, which must be among them.
     observer_schedule : {'hover', 'pdc'}, optional
         Default :data:`OBSERVER_SCHEDULE`.
+    controller_schedule : {'pdc', 'common'}
+        PDC tracking gains per roll/pitch corner, or one robust gain for the corners.
     progress : callable(str), optional
 
     Returns
@@ -107,9 +109,13 @@ def pdc_gains(setup: Setup, attack_states: bool, *, models: DesignModels | None 
     schedule = OBSERVER_SCHEDULE if observer_schedule is None else observer_schedule
     if schedule not in ("hover", "pdc"):
         raise ValueError(f"observer_schedule: must be 'hover' or 'pdc', got {schedule!r}")
+    if controller_schedule not in ("pdc", "common"):
+        raise ValueError("controller_schedule: must be 'pdc' or 'common', got "
+                         f"{controller_schedule!r}")
     t0 = time.perf_counter()
     state_w, input_w = tracking_weights(lqr_weights)
-    K, rec_k = pdc_tracking_gains(models, state_w, input_w, rules)
+    K, rec_k = pdc_tracking_gains(models, state_w, input_w, rules,
+                                  common=controller_schedule == "common")
     _progress(progress, f"synthesis: {rec_k.problem}: {rec_k.status}, {rec_k.iterations} "
                         f"iterations, {rec_k.seconds:.1f} s")
     if attack_states:
@@ -123,6 +129,18 @@ def pdc_gains(setup: Setup, attack_states: bool, *, models: DesignModels | None 
     _progress(progress, f"synthesis: {rec_l.problem}: {rec_l.status}, {rec_l.iterations} "
                         f"iterations, {rec_l.seconds:.1f} s")
     n = models.augmented(attack_states).n_states
+    if controller_schedule == "common" and schedule == "hover":
+        # common gains stored as M = 1 (certified at the rules, like the Kalman designs)
+        K1 = np.zeros((1, 4, n))
+        K2 = np.zeros((1, 4, n))
+        K2[0, :, :12] = K[rules[0]]
+        if attack_states:
+            K1[0, :, 12:16] = -np.eye(4)
+        design = ObserverBasedDesign(name="tmp", K1=K1, K2=K2, L=L["hover"][None],
+                                     attack_states=attack_states, lag=setup.lag,
+                                     status="uncertified", label="")
+        return design, _record(rec_k, rec_l, t0, rules, schedule, controller_schedule,
+                               state_w, input_w, obs_w)
     K1 = np.zeros((fuzzy.N_RULES, 4, n))
     K2 = np.zeros((fuzzy.N_RULES, 4, n))
     Ls = np.zeros((fuzzy.N_RULES, n, 6))
@@ -133,27 +151,34 @@ def pdc_gains(setup: Setup, attack_states: bool, *, models: DesignModels | None 
             K1[i, :, 12:16] = -np.eye(4)        # cancel f-hat_a(k), form (33)
     design = ObserverBasedDesign(name="tmp", K1=K1, K2=K2, L=Ls, attack_states=attack_states,
                                  lag=setup.lag, status="uncertified", label="")
-    record = {"method": "lmi", "solver": "CLARABEL",
-              "status": {"controller": rec_k.status, "observer": rec_l.status},
-              "seconds": time.perf_counter() - t0,
-              "solves": [rec_k.as_dict(), rec_l.as_dict()],
-              "design_rules": rules, "gain_premises": list(GAIN_PREMISES),
-              "observer_schedule": schedule,
-              "lqr_weights": {"state": list(state_w), "input": list(input_w)},
-              "observer_weights": _jsonable(obs_w),
-              "delays_in_synthesis": False}
-    return design, record
+    return design, _record(rec_k, rec_l, t0, rules, schedule, controller_schedule, state_w,
+                           input_w, obs_w)
+
+
+def _record(rec_k, rec_l, t0, rules, schedule, controller_schedule, state_w, input_w, obs_w):
+    """The synthesis record of the manifest (issue 14: method, solver, status, seconds)."""
+    return {"method": "lmi", "solver": "CLARABEL",
+            "status": {"controller": rec_k.status, "observer": rec_l.status},
+            "seconds": time.perf_counter() - t0,
+            "solves": [rec_k.as_dict(), rec_l.as_dict()],
+            "design_rules": rules, "gain_premises": list(GAIN_PREMISES),
+            "observer_schedule": schedule, "controller_schedule": controller_schedule,
+            "lqr_weights": {"state": list(state_w), "input": list(input_w)},
+            "observer_weights": _jsonable(obs_w),
+            "delays_in_synthesis": False}
 
 
 def _design(setup, attack_states, name, label, target_factor, certify_options, models,
-            progress, lqr_weights=None, observer_weights=None, max_eval=3000):
+            progress, lqr_weights=None, observer_weights=None, max_eval=3000,
+            controller_schedule="pdc"):
     t0 = time.perf_counter()
     setup = paper_setup() if setup is None else setup
     models = design_models(setup) if models is None else models
     models.check_setup(setup)
     try:
         gains, syn = pdc_gains(setup, attack_states, models=models, lqr_weights=lqr_weights,
-                               observer_weights=observer_weights, progress=progress)
+                               observer_weights=observer_weights, progress=progress,
+                               controller_schedule=controller_schedule)
     except LmiSolveError as exc:
         return DesignFailure(name=name, stage="synthesis", reason=str(exc),
                              report={"synthesis": exc.record.as_dict()})
@@ -227,3 +252,27 @@ def pdc_conventional_design(setup: Setup | None = None, *, models: DesignModels 
              "observer without attack states, no cancellation, designed without delays")
     return _design(setup, False, "conventional_pdc", label, CONVENTIONAL_TARGET_FACTOR,
                    certify_options, models, progress, lqr_weights, None, max_eval)
+
+
+def lmi_security_design(setup: Setup | None = None, *, models: DesignModels | None = None,
+                        lqr_weights=None, observer_weights=None, certify_options=None,
+                        max_eval: int = 3000, progress=None):
+    """Our security design with common gains from LMIs (stored as ``ours_lmi``), certified.
+
+    The robust (common-gain) form of the tracking LMI over the four roll/pitch corners and the
+    hover H2 observer LMI of :mod:`qsec.design.pdc`; certified at the 32 rules like the Kalman
+    design. Its PDC sibling :func:`pdc_security_design` flies as well, but its certificate (one
+    P at 64 (rule, controller rule) pairs) was not found at 4 x the lower bound in 3001
+    evaluations (REPRODUCTION.md, 'LMI design'). Parameters as :func:`pdc_security_design`.
+
+    Returns
+    -------
+    DesignResult or DesignFailure
+    """
+    label = ("ours (not the paper's): common gains from LMIs (Clarabel): the robust tracking "
+             "LMI over the roll/pitch corners and the hover H2 observer LMI on the augmented "
+             "model (d attack lags), estimated actuator attack cancelled; certified by one "
+             "common P over all rules and delay modes")
+    return _design(setup, True, "ours_lmi", label, SECURITY_TARGET_FACTOR, certify_options,
+                   models, progress, lqr_weights, observer_weights, max_eval,
+                   controller_schedule="common")

@@ -79,9 +79,12 @@ RECHECK_TOLERANCE = 1e-7
 """Smallest eigenvalue, relative to the matrix norm, that the re-check of a returned LMI
 point accepts (the interior-point tolerance is 1e-8)."""
 
-CLARABEL_OPTIONS = {"direct_solve_method": "faer", "static_regularization_constant": 1e-7}
+CLARABEL_OPTIONS = {"direct_solve_method": "faer", "static_regularization_constant": 1e-6}
 """Clarabel settings (ours): the supernodal 'faer' factorization was 1.6 x faster than
-'qdldl' on the observer LMI (one cone of side 87: 65 s against 102 s, loaded machine)."""
+'qdldl' on the observer LMI (one cone of side 87: 65 s against 102 s, loaded machine); with
+the default static regularization (1e-8) the common-gain tracking LMI of the four corners and
+the conventional observer LMI of two or more rules end 'optimal_inaccurate' after 13-14
+iterations, with 1e-6 both end 'optimal' (measured)."""
 
 
 class LmiSolveError(RuntimeError):
@@ -201,7 +204,8 @@ def _tracking_pair_matrix(H, X, Y, Qh, Rh, h):
                                   [n, n, n, m])
 
 
-def pdc_tracking_gains(models: DesignModels, state_weights, input_weights, rules=None):
+def pdc_tracking_gains(models: DesignModels, state_weights, input_weights, rules=None,
+                       common: bool = False):
     """Rule-dependent tracking gains K_j of (34) from the guaranteed-cost PDC LMI (module doc).
 
     Parameters
@@ -214,11 +218,15 @@ def pdc_tracking_gains(models: DesignModels, state_weights, input_weights, rules
         :func:`qsec.design.weights.tracking_weights`).
     rules : sequence of int, optional
         Design rules (default :func:`design_rules`).
+    common : bool
+        One gain for all rules (Y_j = Y: the robust state feedback of the polytope, one LMI
+        per rule since the blended loop is then affine in h) instead of one per rule.
 
     Returns
     -------
     (dict, LmiSolve)
-        ``{rule: K}`` with u - U0 = K (x-hat - X_r), K of shape (4, 12), and the solve record.
+        ``{rule: K}`` with u - U0 = K (x-hat - X_r), K of shape (4, 12), and the solve record
+        (with ``common`` every rule maps to the same K).
 
     Raises
     ------
@@ -245,8 +253,13 @@ def pdc_tracking_gains(models: DesignModels, state_weights, input_weights, rules
     Qh = _sym_sqrt(T.T @ Q @ T)[0]
     Rh = np.sqrt(R)
     X = cp.Variable((12, 12), symmetric=True)
-    Y = {j: cp.Variable((4, 12)) for j in rules}
-    pairs = [(i, j) for a, i in enumerate(rules) for j in rules[a:]]
+    if common:
+        Yc = cp.Variable((4, 12))
+        Y = {j: Yc for j in rules}
+        pairs = [(i, i) for i in rules]
+    else:
+        Y = {j: cp.Variable((4, 12)) for j in rules}
+        pairs = [(i, j) for a, i in enumerate(rules) for j in rules[a:]]
 
     def pair(i, j, Xv, Yv):
         H = 0.5 * (F[i] @ Xv + G[i] @ Yv[j] + F[j] @ Xv + G[j] @ Yv[i])
@@ -259,8 +272,9 @@ def pdc_tracking_gains(models: DesignModels, state_weights, input_weights, rules
         Xv, Yv = X.value, {j: Y[j].value for j in rules}
         return _min_relative_eigenvalue([pair(i, j, Xv, Yv) for i, j in pairs])
 
-    rec = _solve(prob, f"PDC tracking LMI ({len(rules)} rules, {len(pairs)} pairs)",
-                 [40] * len(pairs), 78 + 48 * len(rules), recheck)
+    kind = "common-gain" if common else "PDC"
+    rec = _solve(prob, f"{kind} tracking LMI ({len(rules)} rules, {len(pairs)} pairs)",
+                 [40] * len(pairs), 78 + 48 * (1 if common else len(rules)), recheck)
     Xi = np.linalg.inv(X.value)
     # K~ = Y X^-1 acts on x~ = T^-1 x: K = K~ T^-1; u - U0 = K (x - X_r)
     return {j: Y[j].value @ Xi @ Ti for j in rules}, rec

@@ -28,12 +28,12 @@ __all__ = ["CHANNEL_TABLE", "CHANNEL_DESIGNS", "design_channel_levels", "channel
            "regenerate_channel_levels", "load_channel_levels", "main"]
 
 CHANNEL_TABLE = Path("data/design/channel_levels.csv")
-CHANNEL_DESIGNS = ("ours_security", "conventional", "ours_pdc", "conventional_pdc")
+CHANNEL_DESIGNS = ("ours_security", "conventional", "ours_lmi", "conventional_pdc")
 """The stored designs tabulated (those present in the gains folder)."""
 
 
 def design_channel_levels(setup: Setup, name: str, gains_dir="data/gains", n_freq: int = 60,
-                          precision: str = "double") -> list:
+                          precision: str = "extended") -> list:
     """The channel rows of one stored design (:func:`qsec.certify.channels.channel_levels`).
 
     Parameters
@@ -44,8 +44,9 @@ def design_channel_levels(setup: Setup, name: str, gains_dir="data/gains", n_fre
     gains_dir : str or Path
     n_freq : int
         Frequency grid of the lower bounds (any grid gives a valid bound).
-    precision : {'double', 'extended'}
-        Of the proof.
+    precision : {'extended', 'double'}
+        Of the proof (extended by default: the shipped Kalman design's P has cond 1.5e10 and
+        its channels are proven in extended precision only, measured).
 
     Returns
     -------
