@@ -141,9 +141,12 @@ def test_congruence_makes_the_proof_about_the_same_inequality(conventional):
     assert not certify.verify_certificate(loop, P, 0.5 * rho, congruence=T).passed
 
 
+@pytest.mark.slow
 def test_design_tables_run_and_round_trip(tmp_path):
     # a short run of the generator of data/design (100 runs x 6000 steps in `qsec design`):
-    # it must produce every table the manifest lists and load back through its digests
+    # it must produce every table the manifest lists and load back through its digests.
+    # Slow (about 2 min even at 2 runs x 300 steps: the every-gain bound and the frozen
+    # stability table are computed in full), so deselected by default: `pytest -m slow`
     from qsec.report import ablation
     setup = paper_setup()
     tables = ablation.design_tables(setup, runs=2, steps=300)
