@@ -28,7 +28,8 @@ from qsec.design import standin
 from qsec.design.certificate import certify_design
 from qsec.design.pdc import (GAIN_PREMISES, LmiSolveError, design_rules, gain_rule,
                              pdc_observer_gains, pdc_tracking_gains)
-from qsec.design.results import DesignFailure, DesignResult, _jsonable, _progress
+from qsec.design.results import (DesignFailure, DesignResult, _certificate_report, _jsonable,
+                                 _progress)
 from qsec.design.weights import (CONVENTIONAL_TARGET_FACTOR, SECURITY_OBSERVER_WEIGHTS,
                                  SECURITY_TARGET_FACTOR, tracking_weights)
 from qsec.gains import ObserverBasedDesign
@@ -186,12 +187,7 @@ def _design(setup, attack_states, name, label, target_factor, certify_options, m
     opts.update(certify_options or {})
     cert = certify_design(setup, gains, max_eval=max_eval, progress=progress, models=models,
                           **opts)
-    rep = {k: v for k, v in cert.items() if k not in ("P", "check", "P_vertices")}
-    if "check" in cert:
-        rep["check_max_eigenvalues"] = cert["check"].max_eigenvalues.tolist()
-    rep["total_seconds"] = time.perf_counter() - t0
-    rep["mismatch_covered"] = False     # the PDC certificate takes plant grades = observer's
-    info = {"synthesis": syn, "certificate": _jsonable(rep)}
+    info = {"synthesis": syn, "certificate": _certificate_report(cert, t0)}
     kw = dict(name=name, K1=gains.K1, K2=gains.K2, L=gains.L, attack_states=attack_states,
               lag=setup.lag, info=info)
     if not cert.get("ok", False):

@@ -82,15 +82,23 @@ def _assemble(setup: Setup, attack_states: bool, K, L, name, label, status="unce
                                lag=setup.lag, status=status, label=label, info=info or {})
 
 
-def _result(setup, name, label, attack_states, K, L, cert, extra_info, t0):
-    """The certificate ``cert`` judged: a :class:`DesignResult` or a :class:`DesignFailure`."""
-    info = dict(extra_info)
+def _certificate_report(cert: dict, t0: float) -> dict:
+    """The JSON-able record of a :func:`~qsec.design.certificate.certify_design` result: its
+    entries without the matrices, the eigenvalue re-check, the total time since ``t0`` and
+    whether the plant/observer membership mismatch was covered (proven, not assumed)."""
     rep = {k: v for k, v in cert.items() if k not in ("P", "check", "P_vertices")}
     if "check" in cert:
         rep["check_max_eigenvalues"] = cert["check"].max_eigenvalues.tolist()
         rep["check_cholesky_ok"] = bool(np.all(cert["check"].cholesky_ok))
     rep["total_seconds"] = time.perf_counter() - t0
-    info.update(certificate=_jsonable(rep))
+    rep["mismatch_covered"] = bool((cert.get("mismatch") or {}).get("passed", False))
+    return _jsonable(rep)
+
+
+def _result(setup, name, label, attack_states, K, L, cert, extra_info, t0):
+    """The certificate ``cert`` judged: a :class:`DesignResult` or a :class:`DesignFailure`."""
+    info = dict(extra_info)
+    info.update(certificate=_certificate_report(cert, t0))
     if not cert.get("ok", False):
         unc = _assemble(setup, attack_states, K, L, name, label + " [common-P certificate FAILED: "
                         "uncertified]", status="uncertified", info=info)

@@ -22,7 +22,7 @@ from qsec import certify
 from qsec.certify.channels import channel_levels
 from qsec.gains import load_certificate, load_design, read_manifest
 from qsec.model.params import Setup, paper_setup
-from qsec.report.sweeps import load_sweep_table, save_sweep_table
+from qsec.report.sweeps import load_sweep_table, refuse_existing, save_sweep_table
 
 __all__ = ["CHANNEL_TABLE", "CHANNEL_DESIGNS", "design_channel_levels", "channel_level_table",
            "regenerate_channel_levels", "load_channel_levels", "main"]
@@ -102,10 +102,7 @@ def regenerate_channel_levels(path=CHANNEL_TABLE, gains_dir="data/gains", force:
     ValueError
         ``force``: when ``path`` exists and ``force`` is False (nothing is computed).
     """
-    path = Path(path)
-    if path.exists() and not force:
-        raise ValueError(f"force: {path} exists (stored reference data); pass force=True "
-                         "(--force) to overwrite it")
+    path = refuse_existing(path, force)
     setup = paper_setup()
     table = channel_level_table(setup, gains_dir, progress=progress)
     return save_sweep_table(table, path, _manifest(setup, gains_dir,

@@ -286,11 +286,8 @@ def regenerate_robustness(path=ROBUSTNESS_TABLE, gains_dir="data/gains", force: 
     ValueError
         ``force``: when ``path`` exists and ``force`` is False (nothing is computed).
     """
-    from qsec.report.sweeps import save_sweep_table
-    path = Path(path)
-    if path.exists() and not force:
-        raise ValueError(f"force: {path} exists (stored reference data); pass force=True "
-                         "(--force) to overwrite it")
+    from qsec.report.sweeps import refuse_existing, save_sweep_table
+    path = refuse_existing(path, force)
     table = robustness_runs(gains_dir=gains_dir, client=client, progress=progress)
     return save_sweep_table(table, path, _manifest(gains_dir))
 

@@ -380,6 +380,16 @@ def noise_delay_sweep(runs: int = NOISE_DELAY_RUNS, seed: int = NOISE_DELAY_SEED
                             progress=progress) for d in loaded], ignore_index=True)
 
 
+def refuse_existing(path, force: bool) -> Path:
+    """``path`` as a Path; ``ValueError`` naming ``force`` if it exists and ``force`` is False
+    (stored reference data is only replaced when asked)."""
+    path = Path(path)
+    if path.exists() and not force:
+        raise ValueError(f"force: {path} exists (stored reference data); pass force=True "
+                         "(--force) to overwrite it")
+    return path
+
+
 def save_sweep_table(table, path, manifest: dict) -> Path:
     """Write ``path`` (.csv) and ``path.json``: the manifest plus the csv's sha256.
 
