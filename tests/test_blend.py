@@ -110,3 +110,52 @@ def test_common_stack_has_the_models_entries_only(observer_stacks):
     assert op.varying and op.entries == 9
     assert set(op.varying_rows.tolist()) <= {1, 3, 5, 7, 9, 11}
     assert not BlendedOperator(observer_stacks["common"][:1]).varying
+
+
+def test_premise_form_for_gains_scheduled_on_phi_theta():
+    # PDC gains as shipped (qsec.design.pdc: rule i uses the gains of rule i & 0b01010, i.e.
+    # they depend on the phi and theta grades only): the premise form blends them with the
+    # 4 marginal weights of (phi, theta) instead of the 32 bases, to 1e-12 of the plain sum
+    rng = np.random.default_rng(8)
+    K = rng.normal(size=(32, 4, 44))
+    stack = K[np.arange(32) & 0b01010]
+    op = BlendedOperator(stack, compress=True)
+    assert op.form == "premise" and op.groups[:, 0].tolist() == [0b01010]
+    assert op.rank == 3                                   # 3 terms per entry (rule 0 is the base)
+    exact = BlendedOperator(stack)
+    assert exact.form == "exact"
+    # hand-counted, 176 entries, all varying: base product + blend + blended entries
+    assert exact.multiply_adds == 176 * (1 + 31 + 1)
+    assert op.multiply_adds == 176 * (1 + 3 + 1)
+    g2 = rng.random((40, 5))
+    g2[rng.random((40, 5)) < 0.3] = 0.0
+    w = fuzzy.FuzzyBases(qsec.paper_setup()).from_grades(g2)
+    z = rng.normal(size=(40, 44))
+    expected = plain_sum(w, stack, z)
+    tol = 1e-12 * max(1.0, np.abs(expected).max())
+    assert np.max(np.abs(op.apply(w, z, grades=g2) - expected)) <= tol
+    assert np.max(np.abs(op.apply(w, z) - expected)) <= tol   # grades from the marginals of w
+
+
+def test_premise_masks_name_the_premises_an_entry_depends_on():
+    # entry (0, 0) varies with z2 only (premise 0, bit 16), entry (1, 2) with phi' and theta'
+    # (bits 4 and 1), entry (2, 1) with all five: three groups, the last blended over all rules
+    rules = np.arange(32)
+    stack = np.zeros((32, 3, 3))
+    stack[:, 0, 0] = (rules >> 4 & 1) * 2.0
+    stack[:, 1, 2] = (rules >> 2 & 1) * 1.0 + (rules & 1) * 0.5 + (rules & 5 == 5) * 0.25
+    stack[:, 2, 1] = rules * 1e-3 + 1.0
+    op = BlendedOperator(stack, compress=True)
+    groups = {int(g[0]): (int(g[2] - g[1]), int(g[3])) for g in op.groups}
+    # hand-counted costs: premise 41 (1 + 2, 3 + 4, 31), low rank 105 (rank 3), exact 93
+    assert op.form == "premise" and groups == {16: (1, 2), 5: (1, 4), 31: (1, 32)}
+    rng = np.random.default_rng(9)
+    g2 = rng.random((10, 5))
+    w = fuzzy.FuzzyBases(qsec.paper_setup()).from_grades(g2)
+    z = rng.normal(size=(10, 3))
+    assert np.max(np.abs(op.apply(w, z, grades=g2) - plain_sum(w, stack, z))) <= 1e-13
+
+
+def test_stack_of_another_rule_count_is_refused():
+    with pytest.raises(ValueError, match="stack"):
+        BlendedOperator(np.zeros((16, 3, 3)))

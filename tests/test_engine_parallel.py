@@ -103,3 +103,20 @@ def test_limits_on_clip_the_applied_input(setup, designs):
               / (h / quad.mass * np.cos(x[..., 6]) * np.cos(x[..., 8])))
     assert thrust.max() <= hi + 1e-6 and thrust.min() >= lo - 1e-6
     assert thrust.max() >= hi - 1e-6                       # it did hit the limit
+
+
+@pytest.mark.parametrize("kind", ["common", "per_rule"])
+def test_lanes_change_no_number(setup, designs, kind):
+    # the kernel advances up to kernel.LANES (64) runs side by side: 70 runs are two groups of
+    # lanes (64 + 6); each run equals the same run simulated alone (one lane), bit for bit
+    from qsec.simulation.kernel import LANES
+    d = designs[kind]
+    rz = qsec.draw_realization(setup, runs=70, seed=6, steps=120)
+    assert rz.runs > LANES
+    together = qsec.simulate(setup, d, realization=rz, trajectories=True)
+    for r in (0, 63, 64, 69):
+        alone = qsec.simulate(setup, d, realization=rz.subset(slice(r, r + 1)), trajectories=True)
+        for key in ARRAYS:
+            x = getattr(together, key)
+            if x is not None and key != "fa":
+                assert np.array_equal(x[r:r + 1], getattr(alone, key), equal_nan=True), (key, r)

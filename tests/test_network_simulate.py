@@ -135,3 +135,15 @@ def test_summary_of_diverged_runs_is_nan(setup, designs):
     bad = ObserverBasedDesign("unstable", designs[1].K1, -designs[1].K2, designs[1].L, False, 3)
     table = qsec.simulate(setup, bad, runs=1, seed=0, steps=3000).summary()
     assert table.diverged.iloc[0] and np.isnan(table.MISE_T.iloc[0])
+
+
+def test_chunk_children_equal_spawn():
+    # draw_realization builds run r's SeedSequence directly (chunk c costs its own runs only):
+    # the same children as SeedSequence(seed).spawn(first + count)[first:]
+    from qsec.simulation.realization import _children, _seed_sequence
+    for seed in (0, 7, np.random.SeedSequence(3, spawn_key=(2,))):
+        spawned = _seed_sequence(seed).spawn(40)[25:40]
+        built = _children(_seed_sequence(seed), 25, 15)
+        assert [c.spawn_key for c in spawned] == [c.spawn_key for c in built]
+        assert all(np.array_equal(a.generate_state(4), b.generate_state(4))
+                   for a, b in zip(spawned, built))

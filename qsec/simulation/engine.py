@@ -28,7 +28,7 @@ from qsec.model import fuzzy
 from qsec.model import quadrotor
 from qsec.model.augmented import augmented_models
 from qsec.model.params import Setup
-from qsec.simulation.kernel import BlendedOperator, closed_loop, plant_constants
+from qsec.simulation.kernel import LANES, BlendedOperator, closed_loop, plant_constants
 from qsec.simulation.realization import (Realization, concat_realizations, disturbance,
                                          draw_realization, initial_states, scenario_signals)
 from qsec.simulation.results import SimulationResult
@@ -352,7 +352,7 @@ class _Engine:
             f64(self.deterministic_energy[:T]), bool(trajectories),
             *(out[k] for k in ("x", "xhat", "u", "up", "y", "yp", "tracking_sq", "estimation_sq",
                                "attack_sq", "weighted_error", "disturbance_energy",
-                               "divergence_step")))
+                               "divergence_step")), int(min(LANES, R)))
         out["diverged"] = out["divergence_step"] >= 0
         out["reference_energy"] = np.broadcast_to(self.reference_energy[:T + 1], (R, T + 1)).copy()
         if trajectories:

@@ -1,11 +1,11 @@
 """The compiled (numba) kernels of the closed loop: plant step, blended operators, step loop.
 
-Per step k, for every Monte Carlo run (:func:`closed_loop`, runs after runs; compilation is
-cached on disk next to this module):
+Per step k, for every Monte Carlo run (:func:`closed_loop`; compilation is cached on disk next
+to this module):
 
 1. fuzzy bases h(z-hat(k)) of (24) from the observer state (premises z2, phi, phi', theta,
-   theta'), by :func:`qsec.model.fuzzy.bases_at`, the kernel that
-   :class:`~qsec.model.fuzzy.FuzzyBases` runs too;
+   theta'), the arithmetic of :func:`qsec.model.fuzzy.bases_at` (the kernel that
+   :class:`~qsec.model.fuzzy.FuzzyBases` runs too);
 2. controller (34): U(k) = U0 + sum_j h_j (K1_j X-hat + K2_j (X-hat - X-bar_r));
 3. downlink (5): U_p(k) = (1 - delta) U(k) + delta U(k - tau_1);
 4. sensor (6): Y(k) = C X + n + D f_s, uplink (4): Y_p(k) = (1 - beta) Y(k) + beta Y(k - tau_2);
@@ -15,20 +15,26 @@ cached on disk next to this module):
    X-hat));
 7. reference model (13): X_r(k+1) = A_r X_r + (I - A_r) r(k) (precomputed, an input).
 
-Sums over rules are :class:`BlendedOperator` s: the rule-0 matrix once, plus the blended
-differences of the entries that vary. Nothing is compiled with ``fastmath`` (no
-floating-point contraction or reassociation), so the numbers do not depend on what LLVM
-inlines. Set ``NUMBA_DISABLE_JIT=1`` to run the same code as plain Python (slow; for
-debugging).
+**Runs in lanes.** The step loop advances up to :data:`LANES` runs side by side: the observer,
+controller and output states are stored lane-minor (state, lane), so every multiply-add of a
+blended operator is one vector operation over the lanes. Each lane does exactly the
+arithmetic of one run alone, in the same order (elementwise vector operations round like
+scalar ones, and nothing is compiled with ``fastmath``: no contraction, no reassociation), so a
+run's numbers do not depend on its lane or on the runs beside it. Sums over rules are
+:class:`BlendedOperator` s: the rule-0 matrix once (its non-zero entries only, column by
+column, so each row adds its terms in ascending column order), plus the blended differences of
+the entries that vary. Set ``NUMBA_DISABLE_JIT=1`` to run the same code as plain Python (slow;
+for debugging).
 
 Notes
 -----
-Numba's disk cache of a function is keyed on its own source file only. :func:`closed_loop`
-compiles :func:`qsec.model.fuzzy.bases_at` into itself, so after editing the grade kernels in
-``qsec/model/fuzzy.py`` delete this module's cache (``qsec/simulation/__pycache__/kernel.*.nb?``)
-or touch this file. ``tests/test_fuzzy_grades.py`` compares :func:`fuzzy_bases` (compiled
-here, cached with this file) with :class:`~qsec.model.fuzzy.FuzzyBases` (compiled there): a
-partial guard, it sees a stale cache when that wrapper was cached before the edit too.
+Numba's disk cache of a function is keyed on its own source file only. The step loop
+compiles :func:`qsec.model.fuzzy.premise_grade` and :func:`~qsec.model.fuzzy.kron_pair` into
+itself, so after editing the grade kernels in ``qsec/model/fuzzy.py`` delete this module's
+cache (``qsec/simulation/__pycache__/kernel.*.nb?``) or touch this file.
+``tests/test_fuzzy_grades.py`` compares :func:`fuzzy_bases` (compiled here, cached with this
+file) with :class:`~qsec.model.fuzzy.FuzzyBases` (compiled there): a partial guard, it sees a
+stale cache when that wrapper was cached before the edit too.
 """
 
 from __future__ import annotations
@@ -36,40 +42,52 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from qsec.model.fuzzy import bases_at
+from qsec.model.fuzzy import bases_at, premise_grade
 
-__all__ = ["BlendedOperator", "plant_constants", "plant_step", "blend_apply", "fuzzy_bases",
-           "closed_loop"]
+__all__ = ["LANES", "BlendedOperator", "plant_constants", "plant_step", "blend_lanes",
+           "fuzzy_bases", "closed_loop"]
+
+LANES = 64
+"""Runs the engine advances side by side in one step loop (at most; fewer in a smaller chunk).
+Long lane loops amortize the vectorized loops' set-up; measured on this 2-core machine, the
+observer product costs per run 3.4 x less at 64 lanes than at 8."""
+
+FULL_MASK = 31
+"""Premise mask of a blend group over all five premises: its weights are the bases h_i."""
 
 
 class BlendedOperator:
-    """y = sum_i w_i M_i z for a stack M (rules, p, q), packed for the compiled engine.
+    """y = sum_i h_i M_i z for a stack M (rules, p, q), packed for the compiled engine.
 
-    M_i = M_0 + Delta_i: M_0 is applied once (dense or as sparse rows), and only the entries
+    M_i = M_0 + Delta_i: M_0 is applied once (its non-zero entries), and only the entries
     where some Delta_i is non-zero are blended (Delta is taken against M_0, not a rounded
-    mean, so entries equal across rules are exact; sum_i w_i = 1 is used). Identical stacks
-    cost one product.
+    mean, so entries equal across rules are exact). Identical stacks cost one product.
 
-    The varying entries (rules x entries, ``Delta``) are blended in one of two forms:
+    The varying entries are blended in one of three forms:
 
-    * exact (default): sum_i w_i Delta_i[e] over the rules in ascending order, skipping
-      w_i = 0 (a skipped term adds an exact zero). These are the numbers of the engine
-      before the low-rank form, bit for bit.
-    * low rank (``compress=True``, taken only where it saves at least a fifth of the
-      multiply-adds): Delta = U W from the singular value decomposition, truncated where
-      the singular values drop below ``1e-13 max |M|``; the kernel blends the r
-      coefficients c = U^T w, then sum_k c_k W_k. Since |w|_2 <= sum_i w_i = 1, every
+    * exact (default): sum_{i >= 1} h_i Delta_i[e] over the rules in ascending order from 0.0.
+      These are the numbers of the engine before issue 16, bit for bit.
+    * by premise (``compress=True``): the membership h_i is a product of the five premise
+      grades (24), so an entry that depends on the premises S only (flipping any other
+      premise's operating point leaves it equal) is blended with the 2^|S| marginal weights
+      prod_{q in S} G_q, which sum to the same value as the 32 bases (the grades of the other
+      premises sum to 1). Gains scheduled on (phi, theta) (PDC) cost 3 terms instead of 31.
+    * low rank (``compress=True``): Delta = U W from the singular value decomposition,
+      truncated where the singular values drop below ``1e-13 max |M|``; the kernel blends the
+      r coefficients c = U^T h, then sum_k c_k W_k. Since |h|_2 <= sum_i h_i = 1, every
       blended entry differs from the exact sum by at most the first dropped singular value,
-      plus rounding. Per-rule gains whose variation spans few directions in rule space
-      (scaled copies, gains shared by the rules that differ only in z2) cost r instead of
-      M - 1 terms; gains that vary independently in all 32 rules keep the exact form.
+      plus rounding.
+
+    With ``compress=True`` the cheaper of the last two is taken when it saves at least a fifth
+    of the exact form's multiply-adds (both change rounding only; the engine asks for them only
+    with rule-dependent gains, so that common gains keep their numbers bit for bit).
 
     Parameters
     ----------
     stack : array_like, shape (M, p, q) or (p, q)
+        M = 1 or 32 (rules numbered as :func:`qsec.model.fuzzy.rule_table`).
     compress : bool
-        Allow the low-rank form (changes rounding; the engine asks for it only with
-        rule-dependent gains, so that common gains keep their numbers bit for bit).
+        Allow the premise and low-rank forms.
     """
 
     RANK_TOLERANCE = 1e-13
@@ -79,53 +97,89 @@ class BlendedOperator:
         S = np.asarray(stack, dtype=float)
         if S.ndim == 2:
             S = S[None]
+        if S.ndim != 3 or S.shape[0] not in (1, 2 ** 5):
+            raise ValueError(f"stack: must be (p, q), (1, p, q) or (32, p, q), got {S.shape}")
         self.rules, self.p, self.q = S.shape
         base = S[0]
-        # Tall operators (the observer) run fastest dense, column by column (out += z_c M[:, c]
-        # vectorizes over the rows); short ones (the controller, 4 rows) as sparse rows. Either
-        # way each row sums its terms in ascending column order (the same numbers for finite z).
-        dense = self.p >= 8
-        rows, cols = np.nonzero(base) if not dense else (np.zeros(0, int), np.zeros(0, int))
-        self.indptr = np.searchsorted(rows, np.arange(self.p + 1)).astype(np.int64)
-        self.indices = cols.astype(np.int64)
-        self.values = np.ascontiguousarray(base[rows, cols])
-        self.dense_T = np.ascontiguousarray(base.T if dense else np.zeros((0, self.p)))
+        # column by column; within a column ascending rows: each row adds its terms in
+        # ascending column order (the order of the dense product it replaced)
+        cols, rows = np.nonzero(base.T)
+        self.column_pointer = np.searchsorted(cols, np.arange(self.q + 1)).astype(np.int64)
+        self.base_rows = rows.astype(np.int64)
+        self.base_values = np.ascontiguousarray(base[rows, cols])
         delta = S - base
-        # column-major, so that consecutive entries update different rows (no store-to-load
-        # chain); each row still adds its entries in ascending column order
-        v_cols, v_rows = np.nonzero((delta != 0).any(axis=0).T)
+        v_cols, v_rows = np.nonzero((delta != 0).any(axis=0).T)     # column-major
         self.varying = self.rules > 1 and v_rows.size > 0
-        self.varying_rows = v_rows.astype(np.int64)
-        self.varying_cols = v_cols.astype(np.int64)
-        # (M, entries), padded with zero entries to a multiple of 4 (the kernel blends four
-        # entries at a time in registers)
-        self.varying_values = _pad4(delta[:, v_rows, v_cols])
-        # runs of consecutive rows in one column (first entry, row, column, length): the
-        # blended entries are added to the output as contiguous, vectorizable slices
+        self.basis = np.zeros((self.rules, 0))     # empty: not the low-rank form
+        self.form = "exact" if self.varying else "constant"
+        self.rank = self.rules - 1 if self.varying else 0
+        masks = np.full(v_rows.size, FULL_MASK, dtype=np.int64)
+        if compress and self.varying:
+            premise_masks = _premise_masks(delta[:, v_rows, v_cols])
+            self.form = self._cheapest_form(delta, S, v_rows, v_cols, premise_masks)
+            if self.form == "premise":
+                masks = premise_masks
+        order = np.lexsort((v_rows, v_cols, masks))     # by group, then column-major
+        self.varying_rows = v_rows[order].astype(np.int64)
+        self.varying_cols = v_cols[order].astype(np.int64)
+        self._groups(delta, masks[order])
+        if self.form == "premise":
+            self.rank = int(max(g[3] - 1 for g in self.groups))
+        elif self.form == "low rank":
+            self._low_rank(delta, S)
+        self._segments()
+
+    def _groups(self, delta, masks):
+        """(group rows: mask, first entry, end entry, terms) and the values (terms, entries)."""
+        values = np.zeros((self.rules, self.varying_rows.size))
+        groups = []
+        for mask in np.unique(masks):
+            idx = np.flatnonzero(masks == mask)
+            reps = _representative_rules(int(mask)) if self.rules > 1 else np.zeros(1, int)
+            values[:reps.size, idx] = delta[reps][:, self.varying_rows[idx],
+                                                  self.varying_cols[idx]]
+            groups.append((int(mask), int(idx[0]), int(idx[-1]) + 1, reps.size))
+        self.groups = np.array(groups, dtype=np.int64).reshape(-1, 4)
+        self.varying_values = np.ascontiguousarray(values)
+
+    def _cheapest_form(self, delta, S, v_rows, v_cols, premise_masks) -> str:
+        """'premise', 'low rank' or 'exact': the cheapest, if it saves a fifth of the exact."""
+        entries = v_rows.size
+        exact_cost = (self.rules - 1) * entries
+        premise_cost = 0
+        for mask in np.unique(premise_masks):
+            terms = 2 ** len(_rule_bits(int(mask)))
+            premise_cost += (terms - 1) * int(np.sum(premise_masks == mask))
+            premise_cost += terms if mask != FULL_MASK else 0     # the marginal weights
+        s = np.linalg.svd(delta[:, v_rows, v_cols], compute_uv=False)
+        r = int(np.count_nonzero(s > self.RANK_TOLERANCE * float(np.max(np.abs(S)))))
+        rank_cost = self.rules * r + r * entries
+        if min(premise_cost, rank_cost) > 0.8 * exact_cost:
+            return "exact"
+        return "premise" if premise_cost <= rank_cost else "low rank"
+
+    def _low_rank(self, delta, S):
+        """Replace the varying values by W (r, entries) and ``basis`` U (M, r)."""
+        V = delta[:, self.varying_rows, self.varying_cols]
+        U, s, Wt = np.linalg.svd(V, full_matrices=False)
+        r = int(np.count_nonzero(s > self.RANK_TOLERANCE * float(np.max(np.abs(S)))))
+        self.basis = np.ascontiguousarray(U[:, :r])
+        self.varying_values = np.ascontiguousarray(s[:r, None] * Wt[:r])
+        self.groups = np.zeros((0, 4), dtype=np.int64)
+        self.rank = r
+        # the bound of the class docstring: |sum_i h_i (Delta_i - (U W)_i)| <= s_(r+1)
+        self.truncation = float(s[r]) if r < s.size else 0.0
+
+    def _segments(self):
+        """Runs of consecutive rows in one column (first entry, row, column, length): the
+        blended entries are added to the output as contiguous slices."""
+        v_rows, v_cols = self.varying_rows, self.varying_cols
         start = np.ones(v_rows.size, dtype=bool)
         start[1:] = (v_cols[1:] != v_cols[:-1]) | (v_rows[1:] != v_rows[:-1] + 1)
         first = np.flatnonzero(start)
         self.segments = np.ascontiguousarray(np.stack(
             [first, v_rows[first], v_cols[first], np.diff(np.append(first, v_rows.size))],
             axis=1).astype(np.int64).reshape(-1, 4))
-        self.basis = np.zeros((self.rules, 0))     # empty: the exact form
-        self.rank = self.rules - 1 if self.varying else 0
-        if compress and self.varying:
-            self._compress(self.RANK_TOLERANCE * float(np.max(np.abs(S))))
-
-    def _compress(self, tolerance):
-        """Replace the varying values by W (r, entries) and ``basis`` U (M, r) if cheaper."""
-        V = self.varying_values
-        U, s, Wt = np.linalg.svd(V, full_matrices=False)
-        r = int(np.count_nonzero(s > tolerance))
-        exact_cost = (self.rules - 1) * V.shape[1]
-        if r == 0 or self.rules * r + r * V.shape[1] > 0.8 * exact_cost:
-            return
-        self.basis = np.ascontiguousarray(U[:, :r])
-        self.varying_values = _pad4(s[:r, None] * Wt[:r])
-        self.rank = r
-        # the bound of the class docstring: |sum_i w_i (Delta_i - (U W)_i)| <= s_(r+1)
-        self.truncation = float(s[r]) if r < s.size else 0.0
 
     @property
     def entries(self) -> int:
@@ -133,30 +187,89 @@ class BlendedOperator:
         return self.varying_rows.size
 
     @property
+    def multiply_adds(self) -> int:
+        """Multiply-adds of one application (base entries, blend, blended entries)."""
+        if not self.varying:
+            return int(self.base_values.size)
+        if self.form == "low rank":
+            blend = self.rules * self.rank + self.rank * self.entries
+        else:
+            blend = int(sum((g[3] - 1) * (g[2] - g[1]) for g in self.groups))
+        return int(self.base_values.size + blend + self.entries)
+
+    @property
+    def scratch_rows(self) -> int:
+        """Rows of lane scratch the kernel needs (blended entries, weights or coefficients)."""
+        return self.varying_values.shape[1] + max(self.rules, self.basis.shape[1], 1)
+
+    @property
     def packed(self) -> tuple:
         """The arrays the compiled kernels take, in their argument order."""
-        return (self.indptr, self.indices, self.values, self.dense_T, self.segments,
-                self.varying_values, self.basis)
+        return (self.column_pointer, self.base_rows, self.base_values, self.segments,
+                self.varying_values, self.basis, self.groups)
 
-    def apply(self, w, z):
-        """w: (R, M) fuzzy bases (ignored for a constant stack); z: (R, q). Returns (R, p)."""
+    def apply(self, w, z, grades=None):
+        """y_r = sum_i w_ri M_i z_r for every row r.
+
+        Parameters
+        ----------
+        w : array_like (R, M)
+            Fuzzy bases (ignored for a constant stack).
+        z : array_like (R, q)
+        grades : array_like (R, 5), optional
+            The premise grades G_q behind ``w`` (the premise form blends with them); default
+            their marginals sum_{i: rule i picks G_q} w_i.
+
+        Returns
+        -------
+        ndarray (R, p)
+        """
         z = np.ascontiguousarray(z, dtype=float)
-        w = None if w is None else np.ascontiguousarray(w, dtype=float)
-        out = np.empty((z.shape[0], self.p))
-        if w is None or self.rules == 1:
-            w = np.zeros((z.shape[0], max(self.rules, 1)))
-        scratch = np.empty(self.varying_values.shape[1] + self.basis.shape[1])
-        for r in range(z.shape[0]):
-            blend_apply(*self.packed, w[r], z[r], out[r], scratch)
-        return out
+        R = z.shape[0]
+        w = np.zeros((R, self.rules)) if w is None else np.asarray(w, dtype=float)
+        if grades is None:
+            grades = _marginal_grades(w) if self.rules > 1 else np.zeros((R, 5))
+        grades = np.asarray(grades, dtype=float)
+        out = np.empty((self.p, R))
+        scratch = np.empty((self.scratch_rows, R))
+        wl = np.ascontiguousarray(w.T) if self.rules > 1 else np.zeros((1, R))
+        blend_lanes(*self.packed, wl, np.ascontiguousarray(grades.T), np.ascontiguousarray(z.T),
+                    out, scratch, R)
+        return out.T.copy()
 
 
-def _pad4(values):
-    """values (rows, entries) with zero columns appended up to a multiple of 4 entries."""
-    rows, entries = values.shape
-    out = np.zeros((rows, -(-entries // 4) * 4))
-    out[:, :entries] = values
+def _rule_bits(mask: int) -> list:
+    """Premises (ascending) of a 5-bit mask whose bit 4 - q is premise q."""
+    return [q for q in range(5) if mask >> (4 - q) & 1]
+
+
+def _representative_rules(mask: int) -> np.ndarray:
+    """Rule of each grade pattern s of the premises in ``mask`` (the others at their first
+    operating point), s numbered like the kron of those premises' grade pairs."""
+    qs = _rule_bits(mask)
+    out = np.zeros(2 ** len(qs), dtype=int)
+    for s in range(out.size):
+        for t, q in enumerate(qs):
+            if s >> (len(qs) - 1 - t) & 1:
+                out[s] |= 1 << (4 - q)
     return out
+
+
+def _premise_masks(values) -> np.ndarray:
+    """Mask of the premises each column of values (32, entries) depends on (exact equality)."""
+    masks = np.zeros(values.shape[1], dtype=np.int64)
+    rules = np.arange(values.shape[0])
+    for q in range(5):
+        bit = 1 << (4 - q)
+        depends = (values != values[rules ^ bit]).any(axis=0)
+        masks[depends] |= bit
+    return masks
+
+
+def _marginal_grades(w) -> np.ndarray:
+    """G_q = sum of the bases of the rules at premise q's second operating point."""
+    rules = np.arange(w.shape[1])
+    return np.stack([w[:, (rules >> (4 - q) & 1) == 1].sum(axis=1) for q in range(5)], axis=1)
 
 
 def plant_constants(quad, h: float) -> np.ndarray:
@@ -218,71 +331,89 @@ def fuzzy_bases(xhat, premises, lower, inverse_span, w):
 
 
 @njit(cache=True, nogil=True)
-def blend_apply(indptr, indices, values, dense_T, segments, v_values, basis, w, z, out,
-                scratch):
-    """out = M_0 z + sum_e (blended Delta[e]) z[col e] of a :class:`BlendedOperator`.
+def blend_lanes(column_pointer, base_rows, base_values, segments, v_values, basis, groups,
+                w, grades, z, out, scratch, nl):
+    """out[:, b] = M_0 z[:, b] + sum_e (blended Delta[e]) z[col e, b] for every lane b.
 
-    ``scratch`` holds the blended entries, then (low-rank form) the r coefficients U^T w.
+    The packed arrays of a :class:`BlendedOperator`; ``w`` (M, lanes) the fuzzy bases,
+    ``grades`` (5, lanes) the premise grades behind them (the premise form's marginal
+    weights), ``scratch`` (:attr:`BlendedOperator.scratch_rows`, lanes): the blended entries,
+    then the weights or coefficients; lanes 0 .. nl - 1 are computed. Every (row, lane) sums
+    its terms in the order of the one-run kernel it replaced; each innermost loop runs over
+    the lanes, contiguous, so that LLVM's loop vectorizer takes it (numba leaves the SLP
+    vectorizer off, so unrolled code is not vectorized).
     """
-    if dense_T.shape[0] > 0:
-        out[:] = 0.0
-        for c in range(dense_T.shape[0]):
-            zc = z[c]
-            for r in range(out.size):           # contiguous: vectorized by LLVM
-                out[r] += dense_T[c, r] * zc
-    else:
-        for r in range(out.size):
-            acc = 0.0
-            for j in range(indptr[r], indptr[r + 1]):
-                acc += values[j] * z[indices[j]]
-            out[r] = acc
+    for r in range(out.shape[0]):
+        for b in range(nl):
+            out[r, b] = 0.0
+    for c in range(column_pointer.size - 1):
+        for j in range(column_pointer[c], column_pointer[c + 1]):
+            r, v = base_rows[j], base_values[j]
+            for b in range(nl):
+                out[r, b] += v * z[c, b]
     n_var = v_values.shape[1]
     if n_var == 0:
         return
     rank = basis.shape[1]
-    if rank == 0:                               # exact form: the rules themselves
-        # four entries at a time in registers, each summed over the rules in ascending
-        # order (Delta_0 = 0 is left out; a rule with w_i = 0 adds exact zeros)
-        for e in range(0, n_var, 4):
-            a0 = a1 = a2 = a3 = 0.0
-            for i in range(1, v_values.shape[0]):
-                wi = w[i]
-                a0 += wi * v_values[i, e]
-                a1 += wi * v_values[i, e + 1]
-                a2 += wi * v_values[i, e + 2]
-                a3 += wi * v_values[i, e + 3]
-            scratch[e] = a0
-            scratch[e + 1] = a1
-            scratch[e + 2] = a2
-            scratch[e + 3] = a3
-    else:                                       # low-rank form: c = U^T w, then sum_k c_k W_k
+    if rank == 0:                     # exact or premise form, group by group
+        for g in range(groups.shape[0]):
+            mask, e0, e1, terms = groups[g, 0], groups[g, 1], groups[g, 2], groups[g, 3]
+            if mask == FULL_MASK:
+                _blend_group(w, v_values, e0, e1, terms, scratch, nl)
+            else:                     # marginal weights: kron of the group's grade pairs
+                weights = scratch[n_var:n_var + terms]
+                for b in range(nl):
+                    size = 1
+                    for q in range(5):
+                        if mask >> (4 - q) & 1:
+                            size = _kron_lane(weights, size, grades[q, b], b)
+                _blend_group(weights, v_values, e0, e1, terms, scratch, nl)
+    else:                             # low-rank form: c = U^T h, then sum_k c_k W_k
         for k in range(rank):
-            ck = 0.0
+            for b in range(nl):
+                scratch[n_var + k, b] = 0.0
             for i in range(basis.shape[0]):
-                ck += w[i] * basis[i, k]
-            scratch[n_var + k] = ck
-        scratch[:n_var] = 0.0
+                u = basis[i, k]
+                for b in range(nl):
+                    scratch[n_var + k, b] += w[i, b] * u
+        for e in range(n_var):
+            for b in range(nl):
+                scratch[e, b] = 0.0
         for k in range(rank):
-            ck = scratch[n_var + k]
-            for e in range(n_var):              # contiguous: vectorized by LLVM
-                scratch[e] += ck * v_values[k, e]
+            for e in range(n_var):
+                v = v_values[k, e]
+                for b in range(nl):
+                    scratch[e, b] += scratch[n_var + k, b] * v
     for s in range(segments.shape[0]):       # entry by entry in column-major order
-        e0, r0, zc = segments[s, 0], segments[s, 1], z[segments[s, 2]]
+        e0, r0, c = segments[s, 0], segments[s, 1], segments[s, 2]
         for t in range(segments[s, 3]):
-            out[r0 + t] += scratch[e0 + t] * zc
+            for b in range(nl):
+                out[r0 + t, b] += scratch[e0 + t, b] * z[c, b]
 
 
 @njit(cache=True)
-def _receive(history, k, delayed, delay, received):
-    """Eqs. (4)/(5): the packet sent at k - tau if delayed, else the one sent at k.
+def _blend_group(weights, v_values, e0, e1, terms, scratch, nl):
+    """scratch[e, b] = sum_{i = 1}^{terms - 1} weights[i, b] Delta_i[e], ascending from 0.0."""
+    for e in range(e0, e1):
+        for b in range(nl):
+            scratch[e, b] = 0.0
+        for i in range(1, terms):     # Delta_0 = 0 is left out
+            v = v_values[i, e]
+            for b in range(nl):
+                scratch[e, b] += weights[i, b] * v
 
-    ``history`` is a ring of the last d_M + 1 packets (slot k mod (d_M + 1)); slots not
-    yet written are zero, the signal before k = 0 (Assumption 2).
-    """
-    slot = (k - delay) % history.shape[0] if delayed else k % history.shape[0]
-    received[:] = history[slot]
 
-
+@njit(cache=True)
+def _kron_lane(w, size, g2, b):
+    """:func:`qsec.model.fuzzy.kron_pair` on lane b of w (rules, lanes)."""
+    g1 = 1.0 - g2
+    if size == 1:
+        w[0, b], w[1, b] = g1, g2
+        return 2
+    for i in range(size - 1, -1, -1):
+        wi = w[i, b]
+        w[2 * i, b], w[2 * i + 1, b] = wi * g1, wi * g2
+    return 2 * size
 
 @njit(cache=True)
 def _disturbance_energy(noise, fa, actuator_coefficients, lag, deterministic_energy, energy):
@@ -330,20 +461,21 @@ def _mark_diverged(r, k, keep, tracking, estimation, attack, werr, X, XH, U_s, U
 @njit(cache=True, nogil=True)
 def closed_loop(x0, xhat0, u0, hv, sensor_offset, xr, feedforward, true_attack_fs,
                 noise, wiener, fa, dl_on, dl_delay, L1, ul_on, ul_delay, L2,
-                o_ptr, o_idx, o_val, o_den, o_seg, o_vval, o_bas,
-                c_ptr, c_idx, c_val, c_den, c_seg, c_vval, c_bas,
-                y_ptr, y_idx, y_val, y_den, y_seg, y_vval, y_bas,
+                o_ptr, o_row, o_val, o_seg, o_vval, o_bas, o_grp,
+                c_ptr, c_row, c_val, c_seg, c_vval, c_bas, c_grp,
+                y_ptr, y_row, y_val, y_seg, y_vval, y_bas, y_grp,
                 controller_reads_reference, need_bases, limited, u_low, u_high,
                 premises, lower, inverse_span, out_idx, plant, bound, q1, q2, lag,
                 actuator_coefficients, deterministic_energy,
                 keep, X, XH, U_s, UP_s, Y_s, YP_s,
-                tracking, estimation, attack, werr, energy, div_step):
-    """The step loop of the closed loop (6), (32), (34), one run after the other.
+                tracking, estimation, attack, werr, energy, div_step, lanes):
+    """The step loop of the closed loop (6), (32), (34), ``lanes`` runs side by side.
 
-    Each run is computed from its own draws only, so its numbers do not depend on which
-    runs share the call (chunking invariance). Writes trajectories when ``keep``, and always
-    the per-sample squared errors; a diverged run gets its step in ``div_step`` and NaN from
-    there on. The arguments are flat arrays (the ``packed`` forms of the
+    Each run is computed from its own draws only and with the arithmetic of a run alone (see
+    the module docstring), so its numbers do not depend on which runs share the call or the
+    lanes (chunking invariance). Writes trajectories when ``keep``, and always the
+    per-sample squared errors; a diverged run gets its step in ``div_step`` and NaN from there
+    on (its lane is then idle). The arguments are flat arrays (the ``packed`` forms of the
     :class:`BlendedOperator` s, observer ``o_*``, controller ``c_*``, output map ``y_*``) so
     that one compiled signature serves every design. When ``limited``, the actuator input
     U_p + f_a is clipped to [u_low, u_high] before it enters the plant (actuator limits, a
@@ -351,119 +483,170 @@ def closed_loop(x0, xhat0, u0, hv, sensor_offset, xr, feedforward, true_attack_f
     runs on threads (each call touches only its own runs' arrays).
 
     Longer than 80 lines on purpose: the per-step body (errors, controller, channels, plant,
-    observer) stays one loop. Split into @njit helpers (called, or inlined by numba) it gave
-    the same numbers bit for bit but ran 15-30 % slower (100 runs of 6000 steps), so only the
-    per-run parts are helpers (:func:`_disturbance_energy`, :func:`_mark_diverged`).
+    observer) stays one loop; only the per-run parts are helpers (:func:`_disturbance_energy`,
+    :func:`_mark_diverged`).
     """
     R, T = noise.shape[0], noise.shape[1]
     n = xhat0.size
     n_att = n - 12
     na = 4 * (lag + 1)
-    w = np.zeros(2 ** premises.size)
-    x = np.empty(12)
-    xhat = np.empty(n)
-    x_new = np.empty(12)
-    xhat_new = np.empty(n)
-    z_c = np.empty(n + 12 if controller_reads_reference else n)
-    z_o = np.empty(n + 10)
-    u_dev = np.empty(4)
-    up = np.empty(4)
-    u_in = np.empty(4)
-    yp = np.empty(6)
-    yhat = np.empty(6)
-    scratch_o = np.empty(max(o_vval.shape[1] + o_bas.shape[1], y_vval.shape[1] + y_bas.shape[1]))
-    scratch_c = np.empty(c_vval.shape[1] + c_bas.shape[1])
-    buf_u = np.empty((L1, 4))
-    buf_y = np.empty((L2, 6))
+    n_prem = premises.size
+    M = 2 ** n_prem
+    w = np.zeros((M, lanes))
+    grades = np.zeros((n_prem, lanes))
+    x = np.empty((lanes, 12))
+    x_new = np.empty((lanes, 12))
+    xhat = np.empty((n, lanes))
+    xhat_new = np.empty((n, lanes))
+    z_c = np.empty((n + 12 if controller_reads_reference else n, lanes))
+    z_o = np.empty((n + 10, lanes))
+    u_dev = np.empty((4, lanes))
+    yhat = np.empty((6, lanes))
+    up = np.empty((lanes, 4))
+    u_in = np.empty((lanes, 4))
+    yp = np.empty((lanes, 6))
+    scratch_o = np.empty((max(o_vval.shape[1] + max(M, o_bas.shape[1]),
+                              y_vval.shape[1] + max(M, y_bas.shape[1])), lanes))
+    scratch_c = np.empty((c_vval.shape[1] + max(M, c_bas.shape[1]), lanes))
+    buf_u = np.empty((L1, lanes, 4))
+    buf_y = np.empty((L2, lanes, 6))
     att = np.empty(max(n_att, 1))
-    for r in range(R):
-        x[:] = x0
-        xhat[:] = xhat0
+    run = np.empty(lanes, dtype=np.int64)
+    live = np.empty(lanes, dtype=np.bool_)
+    for first in range(0, R, lanes):
+        nl = min(lanes, R - first)
+        for b in range(nl):
+            run[b] = first + b
+            live[b] = True
+            x[b] = x0
+            for i in range(n):
+                xhat[i, b] = xhat0[i]
         buf_u[:] = 0.0                 # signals before k = 0 are zero (Assumption 2)
         buf_y[:] = 0.0
-        div_step[r] = -1
-        _disturbance_energy(noise[r], fa[r], actuator_coefficients, lag, deterministic_energy,
-                            energy[r])
+        for b in range(nl):
+            if live[b]:      # (all are, at the start)
+                r = run[b]
+                div_step[r] = -1
+                _disturbance_energy(noise[r], fa[r], actuator_coefficients, lag,
+                                    deterministic_energy, energy[r])
         for k in range(T + 1):
-            # squared errors of sample k: tracking X - X_r, estimation X - X-hat, attacks
-            et, eo, ea, wsum = 0.0, 0.0, 0.0, 0.0
-            for i in range(12):
-                d_t = x[i] - xr[k, i]
-                d_o = x[i] - xhat[i]
-                et += d_t * d_t
-                eo += d_o * d_o
-                wsum += q1[i] * d_o * d_o + q2[i] * d_t * d_t
-            if n_att > 0:
-                for lg in range(lag + 1):     # F(k) = [f(k); ..; f(k - d)], f(T) := f(T - 1)
-                    src = min(k - lg, T - 1)
-                    for j in range(4):
-                        att[4 * lg + j] = fa[r, src, j] if src >= 0 else 0.0
-                    att[na + lg] = true_attack_fs[src] if src >= 0 else 0.0
-                for i in range(n_att):
-                    d_a = att[i] - xhat[12 + i]
-                    ea += d_a * d_a
-                    wsum += q1[12 + i] * d_a * d_a
-            tracking[r, k] = et
-            estimation[r, k] = eo
-            attack[r, k] = ea
-            werr[r, k] = wsum
-            if keep:
-                X[r, k] = x
-                XH[r, k] = xhat
-            if k == T:
+            n_live = 0
+            for b in range(nl):
+                if not live[b]:
+                    continue
+                n_live += 1
+                r = run[b]
+                # squared errors of sample k: tracking X - X_r, estimation X - X-hat, attacks
+                et, eo, ea, wsum = 0.0, 0.0, 0.0, 0.0
+                for i in range(12):
+                    d_t = x[b, i] - xr[k, i]
+                    d_o = x[b, i] - xhat[i, b]
+                    et += d_t * d_t
+                    eo += d_o * d_o
+                    wsum += q1[i] * d_o * d_o + q2[i] * d_t * d_t
+                if n_att > 0:
+                    for lg in range(lag + 1):     # F(k) = [f(k); ..; f(k - d)], f(T) := f(T - 1)
+                        src = min(k - lg, T - 1)
+                        for j in range(4):
+                            att[4 * lg + j] = fa[r, src, j] if src >= 0 else 0.0
+                        att[na + lg] = true_attack_fs[src] if src >= 0 else 0.0
+                    for i in range(n_att):
+                        d_a = att[i] - xhat[12 + i, b]
+                        ea += d_a * d_a
+                        wsum += q1[12 + i] * d_a * d_a
+                tracking[r, k] = et
+                estimation[r, k] = eo
+                attack[r, k] = ea
+                werr[r, k] = wsum
+                if keep:
+                    X[r, k] = x[b]
+                    for i in range(n):
+                        XH[r, k, i] = xhat[i, b]
+            if k == T or n_live == 0:
                 break
             # controller (34) on the fuzzy bases (24) of the observer state
-            if need_bases:
-                bases_at(xhat, premises, lower, inverse_span, w)
-            z_c[:n] = xhat
+            if need_bases:           # the arithmetic of qsec.model.fuzzy.bases_at, per lane
+                for b in range(nl):
+                    size = 1
+                    for q in range(n_prem):
+                        g2 = premise_grade(xhat[premises[q], b], lower[q], inverse_span[q])
+                        grades[q, b] = g2
+                        size = _kron_lane(w, size, g2, b)
+            for i in range(n):
+                for b in range(nl):
+                    z_c[i, b] = xhat[i, b]
             if controller_reads_reference:
-                z_c[n:] = xr[k]
-            blend_apply(c_ptr, c_idx, c_val, c_den, c_seg, c_vval, c_bas, w, z_c,
-                        u_dev, scratch_c)
+                for i in range(12):
+                    for b in range(nl):
+                        z_c[n + i, b] = xr[k, i]
+            blend_lanes(c_ptr, c_row, c_val, c_seg, c_vval, c_bas, c_grp, w, grades, z_c,
+                        u_dev, scratch_c, nl)
             for j in range(4):
-                u_dev[j] += feedforward[k, j]
-            # downlink (5), then sensor (6) and uplink (4)
-            for j in range(4):
-                buf_u[k % L1, j] = u0[j] + u_dev[j]
-            _receive(buf_u, k, dl_on[r, k], dl_delay[r, k], up)
-            for j in range(6):
-                buf_y[k % L2, j] = x[out_idx[j]] + (noise[r, k, j] + sensor_offset[k, j])
-            _receive(buf_y, k, ul_on[r, k], ul_delay[r, k], yp)
-            if keep:
+                for b in range(nl):
+                    u_dev[j, b] += feedforward[k, j]
+            # downlink (5), then sensor (6) and uplink (4), eqs. (4)/(5): the packet sent at
+            # k - tau if delayed, else the one sent at k (a ring of the last d_M + 1 packets;
+            # slots not yet written are zero, the signal before k = 0, Assumption 2)
+            for b in range(nl):
+                r = run[b]
                 for j in range(4):
-                    U_s[r, k, j] = buf_u[k % L1, j]
-                    UP_s[r, k, j] = up[j]
+                    buf_u[k % L1, b, j] = u0[j] + u_dev[j, b]
+                slot = (k - dl_delay[r, k]) % L1 if dl_on[r, k] else k % L1
+                for j in range(4):
+                    up[b, j] = buf_u[slot, b, j]
                 for j in range(6):
-                    Y_s[r, k, j] = buf_y[k % L2, j]
-                    YP_s[r, k, j] = yp[j]
-            # plant (6), Euler-Maruyama, with the actuator attack on the received input
-            for j in range(4):
-                u_in[j] = up[j] + fa[r, k, j]
-            if limited:                  # actuator limits (NaN passes: caught as divergence)
+                    buf_y[k % L2, b, j] = x[b, out_idx[j]] + (noise[r, k, j] + sensor_offset[k, j])
+                slot = (k - ul_delay[r, k]) % L2 if ul_on[r, k] else k % L2
+                for j in range(6):
+                    yp[b, j] = buf_y[slot, b, j]
+                if keep and live[b]:
+                    for j in range(4):
+                        U_s[r, k, j] = buf_u[k % L1, b, j]
+                        UP_s[r, k, j] = up[b, j]
+                    for j in range(6):
+                        Y_s[r, k, j] = buf_y[k % L2, b, j]
+                        YP_s[r, k, j] = yp[b, j]
+                # plant (6), Euler-Maruyama, with the actuator attack on the received input
                 for j in range(4):
-                    if u_in[j] < u_low[j]:
-                        u_in[j] = u_low[j]
-                    elif u_in[j] > u_high[j]:
-                        u_in[j] = u_high[j]
-            plant_step(x, u_in, hv[k], plant[13] * wiener[r, k], plant, x_new)
+                    u_in[b, j] = up[b, j] + fa[r, k, j]
+                if limited:              # actuator limits (NaN passes: caught as divergence)
+                    for j in range(4):
+                        if u_in[b, j] < u_low[j]:
+                            u_in[b, j] = u_low[j]
+                        elif u_in[b, j] > u_high[j]:
+                            u_in[b, j] = u_high[j]
+                plant_step(x[b], u_in[b], hv[k], plant[13] * wiener[r, k], plant, x_new[b])
             # observer (32): sum_i h_i (A_i X-hat + B_i (U - U0) + L_i (Y_p - C X-hat))
-            blend_apply(y_ptr, y_idx, y_val, y_den, y_seg, y_vval, y_bas, w, xhat,
-                        yhat, scratch_o)
-            z_o[:n] = xhat
-            z_o[n:n + 4] = u_dev
+            blend_lanes(y_ptr, y_row, y_val, y_seg, y_vval, y_bas, y_grp, w, grades, xhat,
+                        yhat, scratch_o, nl)
+            for i in range(n):
+                for b in range(nl):
+                    z_o[i, b] = xhat[i, b]
+            for j in range(4):
+                for b in range(nl):
+                    z_o[n + j, b] = u_dev[j, b]
             for j in range(6):
-                z_o[n + 4 + j] = yp[j] - yhat[j]
-            blend_apply(o_ptr, o_idx, o_val, o_den, o_seg, o_vval, o_bas, w, z_o,
-                        xhat_new, scratch_o)
+                for b in range(nl):
+                    z_o[n + 4 + j, b] = yp[b, j] - yhat[j, b]
+            blend_lanes(o_ptr, o_row, o_val, o_seg, o_vval, o_bas, o_grp, w, grades, z_o,
+                        xhat_new, scratch_o, nl)
             # a non-finite X-hat reaches X through U one step later, so checking X suffices
-            ok = True
-            for i in range(12):
-                if not abs(x_new[i]) <= bound[i]:
-                    ok = False
-            if not ok:
-                div_step[r] = k + 1
-                _mark_diverged(r, k + 1, keep, tracking, estimation, attack, werr, X, XH, U_s,
-                               UP_s, Y_s, YP_s)
-                break
-            x[:] = x_new
-            xhat[:] = xhat_new
+            for b in range(nl):
+                if not live[b]:
+                    continue
+                ok = True
+                for i in range(12):
+                    if not abs(x_new[b, i]) <= bound[i]:
+                        ok = False
+                if not ok:
+                    r = run[b]
+                    div_step[r] = k + 1
+                    _mark_diverged(r, k + 1, keep, tracking, estimation, attack, werr, X, XH,
+                                   U_s, UP_s, Y_s, YP_s)
+                    live[b] = False
+            for b in range(nl):
+                for i in range(12):
+                    x[b, i] = x_new[b, i]
+            for i in range(n):
+                for b in range(nl):
+                    xhat[i, b] = xhat_new[i, b]

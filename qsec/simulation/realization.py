@@ -94,7 +94,7 @@ def draw_realization(setup: Setup, runs: int = 1, seed: int | np.random.SeedSequ
     steps = setup.horizon.steps if steps is None else int(steps)
     if steps < 1:
         raise ValueError(f"steps: must be >= 1, got {steps}")
-    children = root.spawn(first_run + runs)[first_run:]
+    children = _children(root, first_run, runs)
     h = setup.h
     std = setup.noise.measurement_noise_std
     net = setup.network
@@ -123,6 +123,18 @@ def draw_realization(setup: Setup, runs: int = 1, seed: int | np.random.SeedSequ
                        wiener=wiener, torque_attack_noise=torque,
                        downlink=ChannelRealization(dl_on, dl_tau),
                        uplink=ChannelRealization(ul_on, ul_tau))
+
+
+def _children(root: np.random.SeedSequence, first: int, count: int) -> list:
+    """``root.spawn(first + count)[first:]`` of a fresh ``root``, without the first children.
+
+    The children ``spawn`` makes, built directly (entropy, spawn key + (i,), pool size), so
+    drawing chunk c of a large Monte Carlo costs its own runs only, not c chunks of spawning
+    (tested equal to ``spawn``).
+    """
+    return [np.random.SeedSequence(root.entropy, spawn_key=root.spawn_key + (i,),
+                                   pool_size=root.pool_size)
+            for i in range(first, first + count)]
 
 
 def _seed_sequence(seed) -> np.random.SeedSequence:
