@@ -3,11 +3,15 @@
 Cases (the paper's 60 s scenario, 6000 steps, stored ``ours_security`` design):
   1. one run, common gains: the engine against the python-control nlsys reference
      (``qsec.simulation.nlsys_loop``);
-  2. ``--mc-runs`` runs (default 1000, no trajectories) with common gains and with two
-     32-rule designs made from the shipped gains: ``scaled`` (K1, K2, L times 1 + 1e-3 i, as
-     bench_simulate.py: every entry differs, but along one direction in rule space, so the
-     low-rank blend applies) and ``random`` (every entry times 1 + 0.01 N(0, 1), independent
-     per rule: full rank, the exact blend of all 32 rules, the worst case); 1 and 2 threads;
+  2. ``--mc-runs`` runs (default 1000, no trajectories) with common gains and with 32-rule
+     designs: ``pdc`` (the stored LMI design ``conventional_pdc``: tracking gains scheduled
+     on the phi, theta grades, the premise blend; no attack states, so 12 observer states
+     against 32: its ratio to ``common`` is not like for like), ``scheduled`` (the shipped gains times
+     1 + 1e-3 (i & 0b01010): scheduled on phi, theta like PDC gains, with attack states),
+     ``scaled`` (K1, K2, L times 1 + 1e-3 i, as bench_simulate.py: every entry differs, but
+     along one direction in rule space, so the low-rank blend applies) and ``random`` (every
+     entry times 1 + 0.01 N(0, 1), independent per rule: full rank, the exact blend of all
+     32 rules, the worst case); 1 and 2 threads;
   3. ``--big-runs`` runs (default 10000) with common gains on 1 and 2 threads, every output
      checked bit for bit;
   4. a loss-rate study through ``qsec.sweep`` (downlink = uplink delay probability in
@@ -45,7 +49,12 @@ def designs(setup):
         (32,) + a.shape[1:]))
     random = ObserverBasedDesign("random", perturb(base.K1), perturb(base.K2), perturb(base.L),
                                  True, base.lag)
-    return {"common": base, "scaled": scaled, "random": random}
+    pdc_rule = 1.0 + 1e-3 * (np.arange(32) & 0b01010)[:, None, None]
+    scheduled = ObserverBasedDesign("scheduled", base.K1 * pdc_rule, base.K2 * pdc_rule,
+                                    np.repeat(base.L, 32, axis=0) * pdc_rule, True, base.lag)
+    pdc = load_design(ROOT / "data" / "gains" / "conventional_pdc", setup)
+    return {"common": base, "pdc": pdc, "scheduled": scheduled, "scaled": scaled,
+            "random": random}
 
 
 def timed(fn, repeats=1):

@@ -298,7 +298,12 @@ class _Engine:
         T = rz.steps
         sensor_offset = np.ascontiguousarray(
             sig["fs"][:T] @ quadrotor.sensor_attack_matrix(setup.attacks).T)
-        fa = attack_signals.actuator_attack(T, h, setup.attacks, rz.torque_attack_noise)  # (R,T,4)
+        # f_a of (7) is formed in the kernel from these (attack_signals.actuator_attack's product)
+        attacks = setup.attacks
+        thrust = np.ascontiguousarray(sig["thrust_attack"][:T])
+        torque_std = np.asarray(attacks.torque_attack_std, dtype=float) * np.ones(3)
+        if not attacks.actuator_attack_enabled:
+            torque_std = np.zeros(3)
         h_gravity = np.zeros(12)
         h_gravity[5] = -h * setup.quadrotor.gravity
         hv = np.ascontiguousarray(h * sig["v"][:T] + h_gravity)        # h v(k) plus gravity h g
@@ -307,7 +312,8 @@ class _Engine:
             feedforward = np.zeros((T, 4))
         else:                    # common K2: the reference feed-forward is precomputed
             feedforward = np.ascontiguousarray(xr[:T] @ self.reference_feedback.T)
-        return {"sensor_offset": sensor_offset, "fa": fa, "hv": hv, "xr": xr,
+        return {"sensor_offset": sensor_offset, "thrust": thrust, "torque_std": torque_std,
+                "hv": hv, "xr": xr,
                 "feedforward": feedforward}
 
     def _outputs(self, R: int, T: int, trajectories: bool) -> dict:
@@ -341,7 +347,8 @@ class _Engine:
         closed_loop(
             f64(x0), f64(xhat0), f64(self.u0), inp["hv"], inp["sensor_offset"], inp["xr"],
             inp["feedforward"], f64(sig["fs"][:T, 0]), f64(rz.measurement_noise),
-            f64(rz.wiener), f64(inp["fa"]),
+            f64(rz.wiener), f64(inp["thrust"]), f64(rz.torque_attack_noise),
+            f64(inp["torque_std"]),
             np.require(rz.downlink.delayed, bool, ["C", "W"]), i64(rz.downlink.delay), int(L1),
             np.require(rz.uplink.delayed, bool, ["C", "W"]), i64(rz.uplink.delay), int(L2),
             *self.observer.packed, *self.controller.packed, *self.output_map.packed,
@@ -356,7 +363,8 @@ class _Engine:
         out["diverged"] = out["divergence_step"] >= 0
         out["reference_energy"] = np.broadcast_to(self.reference_energy[:T + 1], (R, T + 1)).copy()
         if trajectories:
-            out["fa"] = inp["fa"]
+            out["fa"] = attack_signals.actuator_attack(T, setup.h, setup.attacks,
+                                                       rz.torque_attack_noise)
         else:
             out.update(x=None, xhat=None, u=None, up=None, y=None, yp=None, fa=None)
         return out

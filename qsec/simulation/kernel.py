@@ -460,8 +460,8 @@ def _mark_diverged(r, k, keep, tracking, estimation, attack, werr, X, XH, U_s, U
 
 @njit(cache=True, nogil=True)
 def closed_loop(x0, xhat0, u0, hv, sensor_offset, xr, feedforward, true_attack_fs,
-                noise, wiener, fa, dl_on, dl_delay, L1, ul_on, ul_delay, L2,
-                o_ptr, o_row, o_val, o_seg, o_vval, o_bas, o_grp,
+                noise, wiener, thrust_attack, torque_noise, torque_std, dl_on, dl_delay, L1,
+                ul_on, ul_delay, L2, o_ptr, o_row, o_val, o_seg, o_vval, o_bas, o_grp,
                 c_ptr, c_row, c_val, c_seg, c_vval, c_bas, c_grp,
                 y_ptr, y_row, y_val, y_seg, y_vval, y_bas, y_grp,
                 controller_reads_reference, need_bases, limited, u_low, u_high,
@@ -479,7 +479,9 @@ def closed_loop(x0, xhat0, u0, hv, sensor_offset, xr, feedforward, true_attack_f
     :class:`BlendedOperator` s, observer ``o_*``, controller ``c_*``, output map ``y_*``) so
     that one compiled signature serves every design. When ``limited``, the actuator input
     U_p + f_a is clipped to [u_low, u_high] before it enters the plant (actuator limits, a
-    deviation that is off by default). Compiled with ``nogil``: the engine runs chunks of
+    deviation that is off by default). The actuator attack f_a(k) = [f_a,1(k), torque_std *
+    torque_noise(k)] is formed per lane here (the product numpy formed before, the same
+    numbers), so no (runs, steps, 4) array is allocated per call. Compiled with ``nogil``: the engine runs chunks of
     runs on threads (each call touches only its own runs' arrays).
 
     Longer than 80 lines on purpose: the per-step body (errors, controller, channels, plant,
@@ -513,11 +515,16 @@ def closed_loop(x0, xhat0, u0, hv, sensor_offset, xr, feedforward, true_attack_f
     att = np.empty(max(n_att, 1))
     run = np.empty(lanes, dtype=np.int64)
     live = np.empty(lanes, dtype=np.bool_)
+    fa_lane = np.empty((lanes, T, 4))
     for first in range(0, R, lanes):
         nl = min(lanes, R - first)
         for b in range(nl):
             run[b] = first + b
             live[b] = True
+            for k in range(T):         # f_a of (7): the thrust pulses and the torque attacks
+                fa_lane[b, k, 0] = thrust_attack[k]
+                for j in range(3):
+                    fa_lane[b, k, 1 + j] = torque_noise[first + b, k, j] * torque_std[j]
             x[b] = x0
             for i in range(n):
                 xhat[i, b] = xhat0[i]
@@ -527,7 +534,7 @@ def closed_loop(x0, xhat0, u0, hv, sensor_offset, xr, feedforward, true_attack_f
             if live[b]:      # (all are, at the start)
                 r = run[b]
                 div_step[r] = -1
-                _disturbance_energy(noise[r], fa[r], actuator_coefficients, lag,
+                _disturbance_energy(noise[r], fa_lane[b], actuator_coefficients, lag,
                                     deterministic_energy, energy[r])
         for k in range(T + 1):
             n_live = 0
@@ -548,7 +555,7 @@ def closed_loop(x0, xhat0, u0, hv, sensor_offset, xr, feedforward, true_attack_f
                     for lg in range(lag + 1):     # F(k) = [f(k); ..; f(k - d)], f(T) := f(T - 1)
                         src = min(k - lg, T - 1)
                         for j in range(4):
-                            att[4 * lg + j] = fa[r, src, j] if src >= 0 else 0.0
+                            att[4 * lg + j] = fa_lane[b, src, j] if src >= 0 else 0.0
                         att[na + lg] = true_attack_fs[src] if src >= 0 else 0.0
                     for i in range(n_att):
                         d_a = att[i] - xhat[12 + i, b]
@@ -608,7 +615,7 @@ def closed_loop(x0, xhat0, u0, hv, sensor_offset, xr, feedforward, true_attack_f
                         YP_s[r, k, j] = yp[b, j]
                 # plant (6), Euler-Maruyama, with the actuator attack on the received input
                 for j in range(4):
-                    u_in[b, j] = up[b, j] + fa[r, k, j]
+                    u_in[b, j] = up[b, j] + fa_lane[b, k, j]
                 if limited:              # actuator limits (NaN passes: caught as divergence)
                     for j in range(4):
                         if u_in[b, j] < u_low[j]:
