@@ -14,7 +14,7 @@ tau(1) = 2, probability 2 delta-bar^2 / 9 = 5.6e-4 at delta-bar = 0.05).
 
 Runs are drawn and flown in chunks of ``--chunk`` (``draw_realization(..., first_run=...)``),
 so run r is the same as in ``qsec.simulate(setup, design, runs=N, seed=seed)`` for any N > r.
-Not a unit test: about 3 minutes per setting for 20,000 runs on one core. Writes nothing.
+Not a unit test: about a minute per setting for 20,000 runs on one core (lanes engine). Writes nothing.
 The exit status is 0 when the last setting's measured loss rate is <= --target (default 1e-4);
 the last line also says whether the 95 % upper bound is below it (0 lost needs about 37,000
 runs for that).
@@ -60,14 +60,14 @@ def startup_cause(rz, run: int) -> bool:
     return bool(on[0] and tau[0] >= 1 and on[1] and tau[1] >= 2)
 
 
-def lost_runs(setup, design, runs: int, seed: int, chunk: int):
+def lost_runs(setup, design, runs: int, seed: int, chunk: int, threads: int = 1):
     """(lost run indices, divergence times in s, start-up cause per lost run) of ``runs`` runs."""
     zero = setup.with_changes(network__pre_flight_history="zero")
     lost, when, cause = [], [], []
     for first in range(0, runs, chunk):
         count = min(chunk, runs - first)
         rz = draw_realization(setup, count, seed, first_run=first)
-        res = qsec.simulate(setup, design, realization=rz, trajectories=False)
+        res = qsec.simulate(setup, design, realization=rz, trajectories=False, threads=threads)
         raw = (rz if setup.network.pre_flight_history == "zero"
                else draw_realization(zero, count, seed, first_run=first))
         for r in np.flatnonzero(res.diverged):
@@ -86,6 +86,8 @@ def main(argv=None):
     ap.add_argument("--history", nargs="+", default=list(PRE_FLIGHT_HISTORIES),
                     choices=PRE_FLIGHT_HISTORIES)
     ap.add_argument("--target", type=float, default=1e-4)
+    ap.add_argument("--threads", type=int, default=1,
+                    help="simulate(threads=...): changes no number")
     args = ap.parse_args(argv)
     if args.runs < 1 or args.chunk < 1:
         ap.error("--runs and --chunk must be >= 1")
@@ -98,7 +100,8 @@ def main(argv=None):
     rate = None
     for history in args.history:
         setup = paper.with_changes(network__pre_flight_history=history)
-        lost, when, cause = lost_runs(setup, design, args.runs, args.seed, args.chunk)
+        lost, when, cause = lost_runs(setup, design, args.runs, args.seed, args.chunk,
+                                      args.threads)
         rate = len(lost) / args.runs
         lo, hi = clopper_pearson(len(lost), args.runs)
         print(f"pre_flight_history={history!r}: {len(lost)} / {args.runs} runs lost, rate "

@@ -227,8 +227,10 @@ class _Engine:
     """Precomputed operators of one (setup, design) pair; ``run`` simulates a chunk of runs.
 
     The step loop is one compiled kernel (:func:`qsec.simulation.kernel.closed_loop`, numba,
-    cached on disk): per step and run about 1e3 multiply-adds with common gains, where the
-    numpy engine it replaced spent its time in about 40 small numpy calls. Set
+    cached on disk), up to :data:`~qsec.simulation.kernel.LANES` runs side by side: per step
+    and run about 620 multiply-adds with the shipped common gains (observer 553, controller
+    52, output map 12; :attr:`BlendedOperator.multiply_adds`), where the numpy engine it
+    replaced spent its time in about 40 small numpy calls. Set
     ``NUMBA_DISABLE_JIT=1`` to run the same code as plain Python (slow; for debugging).
     """
 
