@@ -404,6 +404,22 @@ def _blend_group(weights, v_values, e0, e1, terms, scratch, nl):
 
 
 @njit(cache=True)
+def _kron_lanes(w, size, g2, nl):
+    """:func:`qsec.model.fuzzy.kron_pair` on lanes 0 .. nl - 1 of w (rules, lanes) at once."""
+    if size == 1:
+        for b in range(nl):
+            w[0, b] = 1.0 - g2[b]
+            w[1, b] = g2[b]
+        return 2
+    for i in range(size - 1, -1, -1):
+        for b in range(nl):
+            wi = w[i, b]
+            w[2 * i + 1, b] = wi * g2[b]
+            w[2 * i, b] = wi * (1.0 - g2[b])
+    return 2 * size
+
+
+@njit(cache=True)
 def _kron_lane(w, size, g2, b):
     """:func:`qsec.model.fuzzy.kron_pair` on lane b of w (rules, lanes)."""
     g1 = 1.0 - g2
@@ -497,7 +513,11 @@ def closed_loop(x0, xhat0, u0, hv, sensor_offset, xr, feedforward, true_attack_f
     w = np.zeros((M, lanes))
     grades = np.zeros((n_prem, lanes))
     x = np.empty((lanes, 12))
+    x_t = np.empty((12, lanes))        # x transposed, for the lane-inner error sums
     x_new = np.empty((lanes, 12))
+    e_t = np.empty(lanes)
+    e_o = np.empty(lanes)
+    e_w = np.empty(lanes)
     xhat = np.empty((n, lanes))
     xhat_new = np.empty((n, lanes))
     z_c = np.empty((n + 12 if controller_reads_reference else n, lanes))
@@ -526,6 +546,8 @@ def closed_loop(x0, xhat0, u0, hv, sensor_offset, xr, feedforward, true_attack_f
                 for j in range(3):
                     fa_lane[b, k, 1 + j] = torque_noise[first + b, k, j] * torque_std[j]
             x[b] = x0
+            for i in range(12):
+                x_t[i, b] = x0[i]
             for i in range(n):
                 xhat[i, b] = xhat0[i]
         buf_u[:] = 0.0                 # signals before k = 0 are zero (Assumption 2)
@@ -537,20 +559,26 @@ def closed_loop(x0, xhat0, u0, hv, sensor_offset, xr, feedforward, true_attack_f
                 _disturbance_energy(noise[r], fa_lane[b], actuator_coefficients, lag,
                                     deterministic_energy, energy[r])
         for k in range(T + 1):
+            # squared errors of sample k: tracking X - X_r, estimation X - X-hat (lane-inner,
+            # each lane summing over the states in ascending order), then the attacks
+            for b in range(nl):
+                e_t[b] = 0.0
+                e_o[b] = 0.0
+                e_w[b] = 0.0
+            for i in range(12):
+                for b in range(nl):
+                    d_t = x_t[i, b] - xr[k, i]
+                    d_o = x_t[i, b] - xhat[i, b]
+                    e_t[b] += d_t * d_t
+                    e_o[b] += d_o * d_o
+                    e_w[b] += q1[i] * d_o * d_o + q2[i] * d_t * d_t
             n_live = 0
             for b in range(nl):
                 if not live[b]:
                     continue
                 n_live += 1
                 r = run[b]
-                # squared errors of sample k: tracking X - X_r, estimation X - X-hat, attacks
-                et, eo, ea, wsum = 0.0, 0.0, 0.0, 0.0
-                for i in range(12):
-                    d_t = x[b, i] - xr[k, i]
-                    d_o = x[b, i] - xhat[i, b]
-                    et += d_t * d_t
-                    eo += d_o * d_o
-                    wsum += q1[i] * d_o * d_o + q2[i] * d_t * d_t
+                ea, wsum = 0.0, e_w[b]
                 if n_att > 0:
                     for lg in range(lag + 1):     # F(k) = [f(k); ..; f(k - d)], f(T) := f(T - 1)
                         src = min(k - lg, T - 1)
@@ -561,8 +589,8 @@ def closed_loop(x0, xhat0, u0, hv, sensor_offset, xr, feedforward, true_attack_f
                         d_a = att[i] - xhat[12 + i, b]
                         ea += d_a * d_a
                         wsum += q1[12 + i] * d_a * d_a
-                tracking[r, k] = et
-                estimation[r, k] = eo
+                tracking[r, k] = e_t[b]
+                estimation[r, k] = e_o[b]
                 attack[r, k] = ea
                 werr[r, k] = wsum
                 if keep:
@@ -572,13 +600,13 @@ def closed_loop(x0, xhat0, u0, hv, sensor_offset, xr, feedforward, true_attack_f
             if k == T or n_live == 0:
                 break
             # controller (34) on the fuzzy bases (24) of the observer state
-            if need_bases:           # the arithmetic of qsec.model.fuzzy.bases_at, per lane
-                for b in range(nl):
-                    size = 1
-                    for q in range(n_prem):
-                        g2 = premise_grade(xhat[premises[q], b], lower[q], inverse_span[q])
-                        grades[q, b] = g2
-                        size = _kron_lane(w, size, g2, b)
+            if need_bases:           # the arithmetic of qsec.model.fuzzy.bases_at, lane-inner
+                size = 1
+                for q in range(n_prem):
+                    for b in range(nl):
+                        grades[q, b] = premise_grade(xhat[premises[q], b], lower[q],
+                                                     inverse_span[q])
+                    size = _kron_lanes(w, size, grades[q], nl)
             for i in range(n):
                 for b in range(nl):
                     z_c[i, b] = xhat[i, b]
@@ -654,6 +682,7 @@ def closed_loop(x0, xhat0, u0, hv, sensor_offset, xr, feedforward, true_attack_f
             for b in range(nl):
                 for i in range(12):
                     x[b, i] = x_new[b, i]
+                    x_t[i, b] = x_new[b, i]
             for i in range(n):
                 for b in range(nl):
                     xhat[i, b] = xhat_new[i, b]
