@@ -52,6 +52,9 @@ LANES = 64
 Long lane loops amortize the vectorized loops' set-up; measured on this 2-core machine, the
 observer product costs per run 3.4 x less at 64 lanes than at 8."""
 
+SCALAR_LANES = 4
+"""Fewer lanes than this run the blend lane by lane, scalar (see :func:`blend_lanes`)."""
+
 FULL_MASK = 31
 """Premise mask of a blend group over all five premises: its weights are the bases h_i."""
 
@@ -341,8 +344,15 @@ def blend_lanes(column_pointer, base_rows, base_values, segments, v_values, basi
     then the weights or coefficients; lanes 0 .. nl - 1 are computed. Every (row, lane) sums
     its terms in the order of the one-run kernel it replaced; each innermost loop runs over
     the lanes, contiguous, so that LLVM's loop vectorizer takes it (numba leaves the SLP
-    vectorizer off, so unrolled code is not vectorized).
+    vectorizer off, so unrolled code is not vectorized). Below :data:`SCALAR_LANES` lanes
+    each lane runs the scalar form :func:`_blend_lane` (the same operations in the same
+    order: a loop of one or two iterations costs more to set up than its work).
     """
+    if nl < SCALAR_LANES:
+        for b in range(nl):
+            _blend_lane(column_pointer, base_rows, base_values, segments, v_values, basis,
+                        groups, w, grades, z, out, scratch, b)
+        return
     for r in range(out.shape[0]):
         for b in range(nl):
             out[r, b] = 0.0
@@ -389,6 +399,60 @@ def blend_lanes(column_pointer, base_rows, base_values, segments, v_values, basi
         for t in range(segments[s, 3]):
             for b in range(nl):
                 out[r0 + t, b] += scratch[e0 + t, b] * z[c, b]
+
+
+@njit(cache=True, nogil=True)
+def _blend_lane(column_pointer, base_rows, base_values, segments, v_values, basis, groups,
+                w, grades, z, out, scratch, b):
+    """:func:`blend_lanes` on lane b alone, scalar: the same operations in the same order."""
+    for r in range(out.shape[0]):
+        out[r, b] = 0.0
+    for c in range(column_pointer.size - 1):
+        zc = z[c, b]
+        for j in range(column_pointer[c], column_pointer[c + 1]):
+            out[base_rows[j], b] += base_values[j] * zc
+    n_var = v_values.shape[1]
+    if n_var == 0:
+        return
+    rank = basis.shape[1]
+    if rank == 0:
+        for g in range(groups.shape[0]):
+            mask, e0, e1, terms = groups[g, 0], groups[g, 1], groups[g, 2], groups[g, 3]
+            if mask == FULL_MASK:
+                _blend_group_lane(w, v_values, e0, e1, terms, scratch, b)
+            else:
+                weights = scratch[n_var:n_var + terms]
+                size = 1
+                for q in range(5):
+                    if mask >> (4 - q) & 1:
+                        size = _kron_lane(weights, size, grades[q, b], b)
+                _blend_group_lane(weights, v_values, e0, e1, terms, scratch, b)
+    else:
+        for k in range(rank):
+            ck = 0.0
+            for i in range(basis.shape[0]):
+                ck += w[i, b] * basis[i, k]
+            scratch[n_var + k, b] = ck
+        for e in range(n_var):
+            scratch[e, b] = 0.0
+        for k in range(rank):
+            ck = scratch[n_var + k, b]
+            for e in range(n_var):
+                scratch[e, b] += ck * v_values[k, e]
+    for s in range(segments.shape[0]):
+        e0, r0, zc = segments[s, 0], segments[s, 1], z[segments[s, 2], b]
+        for t in range(segments[s, 3]):
+            out[r0 + t, b] += scratch[e0 + t, b] * zc
+
+
+@njit(cache=True)
+def _blend_group_lane(weights, v_values, e0, e1, terms, scratch, b):
+    """:func:`_blend_group` on lane b alone."""
+    for e in range(e0, e1):
+        acc = 0.0
+        for i in range(1, terms):
+            acc += weights[i, b] * v_values[i, e]
+        scratch[e, b] = acc
 
 
 @njit(cache=True)

@@ -183,6 +183,23 @@ def scenario_signals(setup: Setup, steps: int | None = None) -> dict:
     'xr' (steps + 1, 12).
     """
     steps = setup.horizon.steps if steps is None else steps
+    key = (setup.hash(), int(steps))
+    if key not in _SIGNALS:
+        # the reference model (13) is a python loop of 6000 matrix products (about 40 ms, half
+        # of a single run's time): computed once per setup, each caller gets its own copies
+        if len(_SIGNALS) >= _SIGNALS_KEPT:
+            _SIGNALS.pop(next(iter(_SIGNALS)))
+        _SIGNALS[key] = _scenario_signals(setup, steps)
+    return {name: value.copy() for name, value in _SIGNALS[key].items()}
+
+
+_SIGNALS: dict = {}
+_SIGNALS_KEPT = 8
+"""Setups whose scenario signals :func:`scenario_signals` keeps (by ``Setup.hash()``)."""
+
+
+def _scenario_signals(setup: Setup, steps: int) -> dict:
+    """The signals of :func:`scenario_signals`, computed."""
     r = reference.reference_input(steps, setup)
     return {"r": r, "v": disturbance(steps, setup),
             "thrust_attack": attack_signals.thrust_attack(steps, setup.h, setup.attacks),
