@@ -28,9 +28,11 @@ Module                                 Holds
                                        :func:`mismatch_grade_vertices`, :func:`verify_blends`
 :mod:`qsec.certify.search`             one P for all vertices: :func:`first_order_common_P`,
                                        :func:`active_set_common_P`, :func:`select_vertices`
+:mod:`qsec.certify.continuation`       :func:`continuation_common_P` (a proven P lowered toward
+                                       the lower bound, each level proven)
 =====================================  ==========================================================
 
-The layers (pyproject.toml, contract "certify layers"): search > blends > check | proof |
+The layers (pyproject.toml, contract "certify layers"): continuation > search > blends > check | proof |
 bounds | trajectories > lifted | lyapunov | rounding. The subpackage imports only from
 :mod:`qsec.model`, :mod:`qsec.gains`, :mod:`qsec.simulation` and :mod:`qsec.lmi`, and never
 imports cvxpy or an SDP solver. :func:`delay_modes` (of :mod:`qsec.model.network`) is
@@ -50,6 +52,7 @@ from qsec.certify.proof import (VerifiedCheck, assembly_error_bound, equilibrato
 from qsec.certify.channels import (channel_groups, channel_level, channel_levels,
                                    restricted_loop)
 from qsec.certify.search import active_set_common_P, first_order_common_P, select_vertices
+from qsec.certify.continuation import continuation_common_P
 from qsec.certify.trajectories import simulate_direct, simulate_lifted
 from qsec.model.network import delay_modes
 
@@ -67,4 +70,4 @@ __all__ = ["delay_modes", "LiftedLoop", "lifted_loop", "simulate_lifted", "simul
            "VerifiedCheck", "verify_certificate", "verify_blends", "inverse_sqrt",
            "relevant_premises", "mismatch_grade_vertices", "BlendedLoops", "select_vertices",
            "active_set_common_P", "certificate_vertices", "channel_levels", "channel_level",
-           "channel_groups", "restricted_loop"]
+           "channel_groups", "restricted_loop", "continuation_common_P"]

@@ -1,0 +1,66 @@
+"""The bracket of each certificate (issue 14, item 6): continuation toward the lower bound.
+
+References: the rigorous lower bound of a loop (the H-infinity norm of its delay-mean system,
+:func:`qsec.certify.mean_system_hinf`) cannot be beaten by any P, so a level below it must never
+be reported as proven; every proven level is re-proven here by
+:func:`qsec.certify.verify_certificate`, independently of the continuation's own record.
+"""
+
+import numpy as np
+import pytest
+
+from qsec import certify
+from qsec.gains import load_certificate, load_design
+from qsec.model.params import paper_setup
+
+
+def _prove(loop, P, rho):
+    return certify.verify_certificate(loop, P, rho, congruence="P", precision="extended")
+
+
+@pytest.fixture(scope="module")
+def conventional():
+    """The shipped conventional design at rules 8 (bound 0.735) and 1 (0.8025, the largest)."""
+    s = paper_setup()
+    d = load_design("data/gains/conventional", s)
+    P, rho = load_certificate("data/gains/conventional")
+    loop = certify.lifted_loop(s, d, vertices=[8, 1])
+    lb = max(certify.mean_system_hinf(loop, v, 60)[0] for v in range(loop.n_vertices))
+    return s, d, loop, P, rho, lb
+
+
+def test_continuation_lowers_the_level_and_never_proves_below_the_bound(conventional):
+    _, _, loop, P0, rho0, lb = conventional
+    # the level approached is half the rigorous bound: the levels below lb are impossible
+    res = certify.continuation_common_P(loop, P0, rho0, 0.5 * lb, max_eval=80,
+                                        budget_evaluations=160, budget_seconds=1e6)
+    assert lb <= res["rho"] < rho0
+    assert _prove(loop, res["P"], res["rho"]).passed
+    assert res["lowest_unproven_rho"] < lb                   # tried, and not proven
+    assert res["first_unproven_rho"] < res["rho"]
+    for h in res["history"]:
+        assert h["proven_rho"] is None or h["proven_rho"] >= lb
+        assert not (h["proven"] and h["rho"] < lb)
+    # L-BFGS may take one evaluation beyond its cap per level
+    assert res["evaluations"] <= 160 + len(res["history"])
+
+
+def test_continuation_is_judged_by_the_proof_not_the_search(conventional):
+    _, _, loop, P0, rho0, lb = conventional
+    # searched at rule 8 only (bound 0.735), judged at rules 8 and 1: the search's own
+    # success below rule 1's bound must not count
+    res = certify.continuation_common_P(certify.select_vertices(loop, [0]), P0, rho0, 0.5 * lb,
+                                        judge=loop, max_eval=80, budget_evaluations=80,
+                                        budget_seconds=1e6)
+    assert res["rho"] >= lb
+    assert _prove(loop, res["P"], res["rho"]).passed
+
+
+def test_bad_inputs_are_named(conventional):
+    _, _, loop, P0, rho0, lb = conventional
+    with pytest.raises(ValueError, match="rho0"):
+        certify.continuation_common_P(loop, P0, 0.9 * lb, lb)
+    with pytest.raises(ValueError, match="P0"):
+        certify.continuation_common_P(loop, np.eye(loop.n_states), rho0, lb)
+    with pytest.raises(ValueError, match="shrink"):
+        certify.continuation_common_P(loop, P0, rho0, lb, shrink=1.0)
