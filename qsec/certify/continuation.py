@@ -4,10 +4,11 @@
 by step toward a lower bound: geometric steps on the factor rho / lower_bound (a fraction
 ``shrink`` of log(rho_best / lower_bound)), the fraction halved after a level that is not
 proven. At each level the first-order search (:func:`qsec.certify.search.first_order_common_P`)
-is warm-started from the last proven P (its scaled coordinates are centred there) and the
-level is judged by the floating-point proof :func:`qsec.certify.proof.verify_certificate`
-(extended precision, congruence P^{-1/2}) at every vertex of ``judge``: the search's own
-status never decides. The result is a bracket: the lowest proven rho (with its P) and the
+is warm-started from the previous P (its scaled coordinates are centred there) and its
+candidate is judged by the floating-point proof :func:`qsec.certify.proof.verify_certificate`
+(extended precision, congruence P^{-1/2}) at every vertex of ``judge``, at the candidate's own
+level (:func:`qsec.certify.channels.channel_level`, the least rho its eigenvalues allow) times
+1 + slack, or at the level tried: the search's own status never decides. The result is a bracket: the lowest proven rho (with its P) and the
 levels tried and not proven below it.
 """
 

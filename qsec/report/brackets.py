@@ -1,0 +1,195 @@
+"""The certified level of each stored design beside the best certifiable (issue 14, item 6).
+
+For every stored design: the level rho of its shipped certificate (data/gains, unchanged) and
+the bracket of a continuation from that certificate toward the rigorous lower bound
+(:func:`qsec.certify.continuation_common_P`): the lowest level proven by
+:func:`qsec.certify.verify_certificate` (extended precision, every vertex of the design) and
+the levels tried and not proven below it. The search runs on the distinct vertices (bitwise
+equal vertex matrices give the identical proof); the best P is proven once more at every
+vertex of the design (``proven_all_vertices``).
+
+``python -m qsec.report.brackets --force`` writes ``data/design/certificate_brackets.csv``,
+its manifest ``.json`` (with each design's history of levels) and the tighter P's in
+``certificate_brackets.npz`` (plain arrays, loaded without pickle); about 15 minutes of one
+core per design.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from qsec import certify
+from qsec.gains import load_certificate, load_design, read_manifest
+from qsec.model.params import Setup, paper_setup
+from qsec.report.sweeps import load_sweep_table, refuse_existing, save_sweep_table
+
+__all__ = ["BRACKET_TABLE", "BRACKET_DESIGNS", "BRACKET_COLUMNS", "design_bracket",
+           "regenerate_brackets", "load_brackets", "main"]
+
+BRACKET_TABLE = Path("data/design/certificate_brackets.csv")
+BRACKET_DESIGNS = ("ours_security", "conventional", "ours_lmi", "conventional_pdc")
+BRACKET_COLUMNS = ["design", "lower_bound", "shipped_rho", "shipped_factor", "best_proven_rho",
+                   "best_factor", "first_unproven_rho", "first_unproven_factor",
+                   "lowest_unproven_rho", "within_1_25", "vertices", "all_vertices",
+                   "proven_all_vertices", "levels", "evaluations", "stopped", "seconds"]
+TARGET_FACTOR = 1.25
+"""The factor over the rigorous lower bound asked for (issue 14)."""
+
+
+def design_loops(setup: Setup, design):
+    """(all vertices, distinct vertices) of a design's certificate (plant or (rule, controller
+    rule) pairs, :func:`qsec.certify.certificate_vertices`)."""
+    plant_rules, ctl_rules = certify.certificate_vertices(design, 32)
+    full = certify.lifted_loop(setup, design, vertices=plant_rules, controller_rules=ctl_rules)
+    first, _ = certify.distinct_rules(full)
+    return full, certify.select_vertices(full, first)
+
+
+def design_bracket(setup: Setup, name: str, gains_dir="data/gains",
+                   budget_seconds: float = 900.0, max_eval: int = 600,
+                   progress=None) -> tuple:
+    """The bracket of one stored design: (table row, best P, history).
+
+    Parameters
+    ----------
+    setup : Setup
+    name : str
+        Stored design in ``gains_dir`` (its certificate and its manifest's ``lower_bound``).
+    gains_dir : str or Path
+    budget_seconds : float
+        Of the continuation (:func:`qsec.certify.continuation_common_P`).
+    max_eval : int
+        Evaluations of the search per level.
+    progress : callable, optional
+
+    Returns
+    -------
+    (dict, ndarray, list of dict)
+    """
+    t0 = time.perf_counter()
+    stem = Path(gains_dir) / name
+    design = load_design(stem, setup)
+    P0, rho0 = load_certificate(stem)
+    lb = float(read_manifest(stem.with_suffix(".json"))["lower_bound"])
+    full, loop = design_loops(setup, design)
+    res = certify.continuation_common_P(loop, P0, rho0, lb, budget_seconds=budget_seconds,
+                                        max_eval=max_eval, progress=progress)
+    again = certify.verify_certificate(full, res["P"], res["rho"], congruence="P",
+                                       precision="extended")
+    fu = res["first_unproven_rho"]
+    row = {"design": name, "lower_bound": lb, "shipped_rho": float(rho0),
+           "shipped_factor": float(rho0) / lb, "best_proven_rho": res["rho"],
+           "best_factor": res["factor"], "first_unproven_rho": np.nan if fu is None else fu,
+           "first_unproven_factor": np.nan if fu is None else fu / lb,
+           "lowest_unproven_rho": (np.nan if res["lowest_unproven_rho"] is None
+                                   else res["lowest_unproven_rho"]),
+           "within_1_25": bool(again.passed and res["factor"] <= TARGET_FACTOR),
+           "vertices": int(loop.n_vertices), "all_vertices": int(full.n_vertices),
+           "proven_all_vertices": bool(again.passed), "levels": len(res["history"]) - 1,
+           "evaluations": int(res["evaluations"]), "stopped": res["stopped"],
+           "seconds": time.perf_counter() - t0}
+    history = [{k: (None if isinstance(v, float) and not np.isfinite(v) else v)
+                for k, v in h.items()} for h in res["history"]]
+    return row, res["P"], history
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def regenerate_brackets(path=BRACKET_TABLE, gains_dir="data/gains", force: bool = False,
+                        designs=None, budget_seconds: float = 900.0, max_eval: int = 600,
+                        progress=None) -> Path:
+    """Recompute the stored bracket table, its P's (.npz) and its manifest (about an hour).
+
+    Raises
+    ------
+    ValueError
+        ``force``: when ``path`` exists and ``force`` is False (nothing is computed).
+    """
+    import pandas as pd
+    path = refuse_existing(path, force)
+    refuse_existing(path.with_suffix(".npz"), force)
+    setup = paper_setup()
+    designs = [d for d in (designs or BRACKET_DESIGNS)
+               if (Path(gains_dir) / f"{d}.json").exists()]
+    rows, Ps, histories = [], {}, {}
+    for name in designs:
+        if progress is not None:
+            progress(f"brackets: {name}")
+        row, P, hist = design_bracket(setup, name, gains_dir, budget_seconds, max_eval,
+                                      progress)
+        rows.append(row)
+        Ps[f"P_{name}"], Ps[f"rho_{name}"] = P, np.array(row["best_proven_rho"])
+        histories[name] = hist
+    npz = path.with_suffix(".npz")
+    npz.parent.mkdir(parents=True, exist_ok=True)
+    np.savez(npz, **Ps)
+    manifest = {"setup_hash": setup.hash(), "designs": designs,
+                "design_npz_sha256": {d: read_manifest(Path(gains_dir) / f"{d}.json")
+                                      ["npz_sha256"] for d in designs},
+                "npz_file": npz.name, "npz_sha256": _sha256(npz),
+                "budget_seconds": float(budget_seconds), "max_eval_per_level": int(max_eval),
+                "target_factor": TARGET_FACTOR, "histories": histories,
+                "method": "continuation from the shipped certificate: geometric steps on "
+                          "rho / lower_bound (half the log gap, halved on failure), L-BFGS "
+                          "warm-started at the last proven P, each level proven by "
+                          "verify_certificate (extended precision) at the distinct vertices; "
+                          "the best P proven again at every vertex"}
+    return save_sweep_table(pd.DataFrame(rows, columns=BRACKET_COLUMNS), path, manifest)
+
+
+def load_brackets(path=BRACKET_TABLE):
+    """The stored table, its manifest and its P's, checked against the manifest.
+
+    Returns
+    -------
+    (pandas.DataFrame, dict, dict)
+        The table, the manifest, and {design: (P, rho)} read without pickle.
+
+    Raises
+    ------
+    ValueError
+        As :func:`qsec.report.sweeps.load_sweep_table`; ``npz_sha256`` if the P's differ.
+    """
+    table, manifest = load_sweep_table(path)
+    npz = Path(path).with_name(manifest["npz_file"])
+    if _sha256(npz) != manifest["npz_sha256"]:
+        raise ValueError(f"npz_sha256: {npz} differs from the manifest")
+    with np.load(npz, allow_pickle=False) as f:
+        Ps = {d: (f[f"P_{d}"], float(f[f"rho_{d}"])) for d in manifest["designs"]}
+    return table, manifest, Ps
+
+
+def main(argv=None) -> int:
+    """``python -m qsec.report.brackets --force``: regenerate the stored table."""
+    ap = argparse.ArgumentParser(prog="python -m qsec.report.brackets",
+                                 description="Regenerate data/design/certificate_brackets.csv.")
+    ap.add_argument("--out", default=str(BRACKET_TABLE), help="the csv to write")
+    ap.add_argument("--gains-dir", default="data/gains")
+    ap.add_argument("--designs", nargs="*", default=None)
+    ap.add_argument("--budget-seconds", type=float, default=900.0)
+    ap.add_argument("--max-eval", type=int, default=600)
+    ap.add_argument("--force", action="store_true", help="overwrite an existing table")
+    args = ap.parse_args(argv)
+    try:
+        manifest = regenerate_brackets(args.out, args.gains_dir, force=args.force,
+                                       designs=args.designs,
+                                       budget_seconds=args.budget_seconds,
+                                       max_eval=args.max_eval,
+                                       progress=lambda m: print(m, flush=True))
+    except ValueError as exc:
+        print(f"qsec brackets: error: {exc}", file=sys.stderr)
+        return 2
+    print(f"written: {args.out} and {manifest}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
