@@ -12,6 +12,7 @@ import pytest
 from qsec import certify
 from qsec.gains import load_certificate, load_design
 from qsec.model.params import paper_setup
+from qsec.report.brackets import BRACKET_TABLE, load_brackets, regenerate_brackets
 
 
 def _prove(loop, P, rho):
@@ -27,6 +28,18 @@ def conventional():
     loop = certify.lifted_loop(s, d, vertices=[8, 1])
     lb = max(certify.mean_system_hinf(loop, v, 60)[0] for v in range(loop.n_vertices))
     return s, d, loop, P, rho, lb
+
+
+def test_stored_best_P_is_proven_again(conventional):
+    s, d, loop, _, shipped, _ = conventional
+    table, manifest, Ps = load_brackets(BRACKET_TABLE)
+    row = table.set_index("design").loc["conventional"]
+    P, rho = Ps["conventional"]
+    assert rho == row.best_proven_rho <= shipped == row.shipped_rho
+    assert row.lower_bound <= rho and row.proven_all_vertices
+    assert _prove(loop, P, rho).passed                       # 2 of the 16 distinct rules
+    assert not _prove(loop, P, 0.99 * row.lower_bound).passed
+    assert set(manifest["designs"]) == set(table.design) == set(Ps)
 
 
 def test_continuation_lowers_the_level_and_never_proves_below_the_bound(conventional):
@@ -56,7 +69,7 @@ def test_continuation_is_judged_by_the_proof_not_the_search(conventional):
     assert _prove(loop, res["P"], res["rho"]).passed
 
 
-def test_bad_inputs_are_named(conventional):
+def test_bad_inputs_are_named(conventional, tmp_path):
     _, _, loop, P0, rho0, lb = conventional
     with pytest.raises(ValueError, match="rho0"):
         certify.continuation_common_P(loop, P0, 0.9 * lb, lb)
@@ -64,3 +77,8 @@ def test_bad_inputs_are_named(conventional):
         certify.continuation_common_P(loop, np.eye(loop.n_states), rho0, lb)
     with pytest.raises(ValueError, match="shrink"):
         certify.continuation_common_P(loop, P0, rho0, lb, shrink=1.0)
+    out = tmp_path / "b.csv"
+    out.write_text("stored\n")
+    with pytest.raises(ValueError, match="force"):
+        regenerate_brackets(out)
+    assert out.read_text() == "stored\n"
