@@ -32,7 +32,7 @@ from qsec.simulation import simulate
 
 __all__ = ["ablation_designs", "corner_lower_bound", "ablation_table", "design_tables",
            "save_design_tables", "load_design_tables", "DESIGN_TABLES", "design_markdown",
-           "frozen_stability", "ledger_number"]
+           "frozen_stability", "ledger_number", "flown_grade_mismatch"]
 
 SHIPPED_DESIGNS = ("ours_security", "conventional")
 """Stems of the shipped designs in ``<data_dir>/gains/`` that the design tables measure."""
@@ -202,6 +202,31 @@ def _scorecard_row(setup: Setup, name: str, gains, runs: int, seed: int, steps: 
             **{f"grade_mismatch_within_{k}": v["within"] for k, v in gm.items()},
             **{f"grade_mismatch_max_{k}_{q}": m for k, v in gm.items()
                for q, m in v["max"].items() if k == "after_10s"}}
+
+
+def flown_grade_mismatch(setup: Setup, gains, runs: int = 100, seed: int = 0,
+                         steps: int | None = None, delta=None,
+                         after=(1.0, 5.0, 10.0)) -> dict:
+    """The plant/observer premise-grade mismatch along a Monte Carlo of the scenario.
+
+    The measurement behind a certificate's ``mismatch`` bound: :func:`qsec.simulate` of
+    ``gains`` (``runs`` runs, ``seed``, the scorecard's draws), then
+    :func:`qsec.report.scorecard.grade_mismatch` over the flying runs, after each time of
+    ``after`` and over the whole flight.
+
+    Returns
+    -------
+    dict
+        'runs', 'diverged' and the entries of ``grade_mismatch`` ('after_<t>s',
+        'whole_flight': 'max' per premise, with ``delta`` also 'within').
+    """
+    if int(runs) < 1:
+        raise ValueError(f"runs: must be >= 1, got {runs}")
+    res = simulate(setup, gains, runs=int(runs), seed=seed, steps=steps, trajectories=True)
+    ok = ~res.diverged
+    gm = grade_mismatch(setup, res.x[ok], res.xhat[ok], res.t, delta=delta, after=after,
+                        whole_flight=True)
+    return {"runs": int(runs), "diverged": int(res.diverged.sum()), **gm}
 
 
 def save_design_tables(tables: dict, setup: Setup, out_dir="data/design") -> dict:

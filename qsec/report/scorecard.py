@@ -67,7 +67,7 @@ def premise_coverage(setup: Setup, x, t, after: float = 1.0) -> dict:
 
 
 def grade_mismatch(setup: Setup, x, xhat, t, delta=None, after=(1.0, 5.0, 10.0), *,
-                   bases: fuzzy.FuzzyBases | None = None) -> dict:
+                   bases: fuzzy.FuzzyBases | None = None, whole_flight: bool = False) -> dict:
     """How far the observer's memberships are from the plant's along flights.
 
     The simulator flies the plant on h(X) and the observer (32) on h(X-hat); a certificate
@@ -89,26 +89,32 @@ def grade_mismatch(setup: Setup, x, xhat, t, delta=None, after=(1.0, 5.0, 10.0),
     bases : FuzzyBases, optional
         The fuzzy bases of ``setup`` (:class:`qsec.model.fuzzy.FuzzyBases`); default built
         here.
+    whole_flight : bool
+        Also an entry ``'whole_flight'`` over every sample, the initial one included.
 
     Returns
     -------
     dict
-        Per start time ``'after_<t>s'`` with samples: 'max' per premise and, with ``delta``,
-        'within' (the share of samples whose every premise's mismatch is <= its delta).
+        Per start time ``'after_<t>s'`` with samples (and ``'whole_flight'``): 'max' per
+        premise and, with ``delta``, 'within' (the share of samples whose every premise's
+        mismatch is <= its delta).
     """
     grade = (fuzzy.FuzzyBases(setup) if bases is None else bases).grades
     idx = list(fuzzy.PREMISE_INDICES)
     dg = np.abs(grade(np.asarray(x)[..., idx]) - grade(np.asarray(xhat)[..., idx]))
     out = {}
-    for a in after:
-        d = dg[:, np.asarray(t) > a].reshape(-1, len(idx))
+    starts = [(f"after_{a:g}s", np.asarray(t) > a) for a in after]
+    if whole_flight:
+        starts.append(("whole_flight", np.ones(np.shape(t), dtype=bool)))
+    for key, sel in starts:
+        d = dg[:, sel].reshape(-1, len(idx))
         d = d[np.all(np.isfinite(d), axis=1)]
         if d.shape[0] == 0:
             continue
         entry = {"max": {n: float(d[:, q].max()) for q, n in enumerate(fuzzy.PREMISE_NAMES)}}
         if delta is not None:
             entry["within"] = float(np.all(d <= np.asarray(delta, dtype=float), axis=1).mean())
-        out[f"after_{a:g}s"] = entry
+        out[key] = entry
     return out
 
 
