@@ -30,8 +30,9 @@ from qsec.design.pdc import (GAIN_PREMISES, LmiSolveError, design_rules, gain_ru
                              pdc_observer_gains, pdc_tracking_gains)
 from qsec.design.results import (DesignFailure, DesignResult, _certificate_report, _jsonable,
                                  _progress)
-from qsec.design.weights import (CONVENTIONAL_TARGET_FACTOR, SECURITY_OBSERVER_WEIGHTS,
-                                 SECURITY_TARGET_FACTOR, tracking_weights)
+from qsec.design.weights import (CONVENTIONAL_TARGET_FACTOR, LMI_GRADE_MISMATCH,
+                                 SECURITY_OBSERVER_WEIGHTS, SECURITY_TARGET_FACTOR,
+                                 tracking_weights)
 from qsec.gains import ObserverBasedDesign
 from qsec.model import fuzzy
 from qsec.model.models import DesignModels, design_models
@@ -250,25 +251,59 @@ def pdc_conventional_design(setup: Setup | None = None, *, models: DesignModels 
                    certify_options, models, progress, lqr_weights, None, max_eval)
 
 
+def _checked_mismatch(mismatch):
+    """``mismatch`` as a tuple of 5 grade bounds in [0, 1] (or None); ValueError otherwise."""
+    if mismatch is None:
+        return None
+    n = len(fuzzy.PREMISE_NAMES)
+    try:
+        delta = np.asarray(mismatch, dtype=float)
+    except (TypeError, ValueError):
+        delta = None
+    if delta is None or delta.shape != (n,) or not np.all((delta >= 0) & (delta <= 1)):
+        raise ValueError(f"mismatch: must be {n} grade bounds in [0, 1] (order of "
+                         f"PREMISE_NAMES) or None, got {mismatch!r}")
+    return tuple(float(x) for x in delta)
+
+
 def lmi_security_design(setup: Setup | None = None, *, models: DesignModels | None = None,
                         lqr_weights=None, observer_weights=None, certify_options=None,
-                        max_eval: int = 3000, progress=None):
+                        max_eval: int = 3000, mismatch=LMI_GRADE_MISMATCH,
+                        mismatch_rounds: int = 1, progress=None):
     """Our security design with common gains from LMIs (stored as ``ours_lmi``), certified.
 
     The robust (common-gain) form of the tracking LMI over the four roll/pitch corners and the
     hover H2 observer LMI of :mod:`qsec.design.pdc`; certified at the 32 rules like the Kalman
-    design. Its PDC sibling :func:`pdc_security_design` flies as well, but its certificate (one
+    design, and checked at the plant/observer membership-mismatch vertices of ``mismatch``.
+    Its PDC sibling :func:`pdc_security_design` flies as well, but its certificate (one
     P at 64 (rule, controller rule) pairs) was not found at 4 x the lower bound in 3001
-    evaluations (REPRODUCTION.md, 'LMI design'). Parameters as :func:`pdc_security_design`.
+    evaluations (REPRODUCTION.md, 'LMI design'). Other parameters as
+    :func:`pdc_security_design`.
+
+    Parameters
+    ----------
+    mismatch : sequence of 5 float or None
+        Bound on the premise-grade mismatch |G_q(X) - G_q(X-hat)| (default
+        :data:`~qsec.design.weights.LMI_GRADE_MISMATCH`, measured along the flights); the
+        certificate's ``mismatch`` record says how many of its vertices the P proves
+        (``mismatch_covered`` in the manifest). None: the rules only.
+    mismatch_rounds : int
+        Rounds of the active-set search (:func:`qsec.certify.active_set_common_P`); 1 only
+        checks the rules' P at the vertices (seconds), more cost minutes each.
 
     Returns
     -------
     DesignResult or DesignFailure
     """
+    mismatch = _checked_mismatch(mismatch)
+    if int(mismatch_rounds) < 1:
+        raise ValueError(f"mismatch_rounds: must be >= 1, got {mismatch_rounds}")
+    opts = {"mismatch": mismatch, "mismatch_rounds": int(mismatch_rounds)}
+    opts.update(certify_options or {})
     label = ("ours (not the paper's): common gains from LMIs (Clarabel): the robust tracking "
              "LMI over the roll/pitch corners and the hover H2 observer LMI on the augmented "
              "model (d attack lags), estimated actuator attack cancelled; certified by one "
              "common P over all rules and delay modes")
-    return _design(setup, True, "ours_lmi", label, SECURITY_TARGET_FACTOR, certify_options,
+    return _design(setup, True, "ours_lmi", label, SECURITY_TARGET_FACTOR, opts,
                    models, progress, lqr_weights, observer_weights, max_eval,
                    controller_schedule="common")

@@ -7,7 +7,8 @@
 * :data:`SECURITY_TARGET_FACTOR`, :data:`CONVENTIONAL_TARGET_FACTOR`: the level of the
   common-P search as a multiple of the rigorous lower bound;
 * :data:`CHECKED_GRADE_MISMATCH`: the plant/observer premise-grade mismatch at which the
-  certificate of ``ours_security`` is checked;
+  certificate of ``ours_security`` is checked; :data:`LMI_GRADE_MISMATCH`, the one measured
+  along the flights of ``ours_lmi``, at which its certificate is checked;
 * :func:`tracking_weights`: the LQR diagonals from named weights with checked overrides.
 
 The weight sets were chosen by a screen on the *nonlinear* plant
@@ -22,7 +23,7 @@ from qsec.design import standin
 
 __all__ = ["TRACKING_WEIGHTS", "PREVIOUS_TRACKING_WEIGHTS", "SECURITY_OBSERVER_WEIGHTS",
            "PREVIOUS_OBSERVER_WEIGHTS", "CONVENTIONAL_TARGET_FACTOR", "SECURITY_TARGET_FACTOR",
-           "CHECKED_GRADE_MISMATCH", "tracking_weights"]
+           "CHECKED_GRADE_MISMATCH", "LMI_GRADE_MISMATCH", "tracking_weights"]
 
 TRACKING_WEIGHTS = {"position": 10.2, "velocity": 326.0, "angle": 56.8, "rate": 0.807,
                     "yaw": 15.4, "thrust_input": 0.0811, "torque_input": 0.884}
@@ -67,6 +68,14 @@ the certificate of ``ours_security`` is checked (ours; order of
 takes them equal. 0.1 contains every flown sample after 10 s (100 runs; the share is stored in
 ``data/design/scorecard.csv``). The unrestricted double sum (delta = 1) cannot be certified for
 these gains: some frozen plant/observer pairs are not mean-square stable."""
+
+LMI_GRADE_MISMATCH = (1.0, 0.09, 0.04, 0.08, 0.05)
+"""Bound delta_q on the plant/observer premise-grade mismatch at which the certificate of
+``ours_lmi`` is checked (ours; order and z2 as :data:`CHECKED_GRADE_MISMATCH`): the largest
+|G_q(X) - G_q(X-hat)| after 10 s along its 100 flights of the paper scenario (seed 0,
+:func:`qsec.report.ablation.flown_grade_mismatch`: 0.0876, 0.0361, 0.0775, 0.0408 on phi,
+phi-dot, theta, theta-dot) rounded up to 0.01. Earlier samples exceed it (up to 0.45 within
+the first 5 s; REPRODUCTION.md, 'LMI design')."""
 
 PREVIOUS_OBSERVER_WEIGHTS = {"disturbance_std": 0.05, "thrust_increment_std": 2.0,
                              "torque_increment_std": 0.1, "yaw_torque_increment_std": 0.1,
