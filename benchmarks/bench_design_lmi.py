@@ -1,0 +1,70 @@
+"""Benchmark: LMI synthesis and certificate of both shipped LMI designs (issue 14).
+
+Run:  OMP_NUM_THREADS=1 python benchmarks/bench_design_lmi.py [--out DIR]
+
+Runs ``qsec.design.lmi_designs.lmi_security_design`` (``ours_lmi``) and
+``pdc_conventional_design`` (``conventional_pdc``) one after the other in this process, as
+``qsec design --lmi`` does, and prints per design: the wall time of the synthesis (every LMI:
+problem, Clarabel status, iterations, seconds, PSD cone sides, scalar variables) and of the
+certificate (vertices, certified rho, rigorous lower bound); at the end the total wall time and
+the peak resident memory of the process (issue 14 target: both designs <= 10 min and <= 4 GiB).
+Stores nothing unless ``--out`` is given (then through ``qsec.design.save_result``, which
+refuses to overwrite). The exit status is 0 when both designs are certified.
+"""
+
+import argparse
+import resource
+import sys
+import time
+
+from qsec import design
+from qsec.design import lmi_designs
+from qsec.model.params import paper_setup
+
+
+def describe(name, res, seconds):
+    """Print the synthesis and certificate records of one design result."""
+    syn = res.report.get("synthesis", {})
+    cert = res.report.get("certificate", {})
+    print(f"{name}: {seconds:.1f} s in all")
+    for s in syn.get("solves", []):
+        print(f"  LMI {s['problem']}: {s['status']}, {s['iterations']} iterations, "
+              f"{s['seconds']:.1f} s, cones of side {list(s['cone_sides'])}, "
+              f"{s['variables']} variables")
+    size = cert.get("size", {})
+    if res.ok:
+        print(f"  certificate: {size.get('vertices')} vertices, certified rho = {res.rho:.5g}, "
+              f"lower bound {cert.get('lower_bound', float('nan')):.5g}, "
+              f"{cert.get('seconds', float('nan')):.1f} s")
+    else:
+        print(f"  FAILED ({res.stage}): {res.reason}")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default=None, help="store the designs there (default: do not)")
+    args = ap.parse_args(argv)
+    setup = paper_setup()
+    t0 = time.perf_counter()
+
+    def progress(msg):
+        print(f"  [{time.perf_counter() - t0:7.1f} s] {msg}", flush=True)
+
+    oks = []
+    for name, run in (("ours_lmi", lmi_designs.lmi_security_design),
+                      ("conventional_pdc", lmi_designs.pdc_conventional_design)):
+        t1 = time.perf_counter()
+        res = run(setup, progress=progress)
+        describe(name, res, time.perf_counter() - t1)
+        if args.out and res.ok:
+            print(f"  stored {design.save_result(res, setup, args.out)}")
+        oks.append(res.ok)
+    total = time.perf_counter() - t0
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024 ** 2   # KiB -> GiB
+    print(f"total wall time {total:.1f} s (target <= 600 s), peak memory {peak:.2f} GiB "
+          f"(target <= 4 GiB)")
+    return 0 if all(oks) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
