@@ -59,3 +59,13 @@ def test_with_changes_and_hash():
         s.with_changes(network__no_such=1)
     with pytest.raises(ValueError, match="mass"):
         s.with_changes(quadrotor__mass=0.0)
+
+
+def test_hash_of_numpy_scalars_equals_the_python_values():
+    # a sweep grid from np.linspace gives np.float64 fields: the setup hashes (and so is
+    # simulated, its signals cached by hash) like the one with the equal Python float
+    base = paper_setup()
+    a = base.with_changes(network__downlink_delay_probability=0.05)
+    b = base.with_changes(network__downlink_delay_probability=np.float64(0.05))
+    c = base.with_changes(network__downlink_delay_probability=np.float64(0.2))
+    assert a.hash() == b.hash() == base.hash() != c.hash()

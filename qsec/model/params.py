@@ -535,8 +535,14 @@ def _jsonable(obj, hashing: bool = False):
         return [_jsonable(v, hashing) for v in obj.tolist()]
     if isinstance(obj, (list, tuple)):
         return [_jsonable(v, hashing) for v in obj]
-    if isinstance(obj, float):
-        return float(repr(obj)) if math.isfinite(obj) else str(obj)
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        # numpy scalars (a sweep's np.linspace values) as the Python float they equal
+        value = float(obj)
+        return float(repr(value)) if math.isfinite(value) else str(value)
     return obj
 
 
