@@ -14,7 +14,7 @@ tau(1) = 2, probability 2 delta-bar^2 / 9 = 5.6e-4 at delta-bar = 0.05).
 
 Runs are drawn and flown in chunks of ``--chunk`` (``draw_realization(..., first_run=...)``),
 so run r is the same as in ``qsec.simulate(setup, design, runs=N, seed=seed)`` for any N > r.
-Not a unit test: about a minute per setting for 20,000 runs on one core (lanes engine). Writes nothing.
+Not a unit test: about 1.5 minutes per setting for 20,000 runs on one quiet core (4.2 ms a run). Writes nothing.
 The exit status is 0 when the last setting's measured loss rate is <= --target (default 1e-4);
 the last line also says whether the 95 % upper bound is below it (0 lost needs about 37,000
 runs for that).
