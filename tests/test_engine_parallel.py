@@ -28,7 +28,12 @@ def designs(setup):
     noise = lambda a: a * (1.0 + 1e-2 * rng.standard_normal((32,) + a.shape[1:]))  # noqa: E731
     per_rule = ObserverBasedDesign("per_rule", noise(sec.K1), noise(sec.K2), noise(sec.L),
                                    True, sec.lag)
-    return {"common": sec, "per_rule": per_rule}
+    # scheduled on the phi, theta grades like PDC gains: the premise blend (fused with 64 lanes,
+    # blended into the scratch first in the scalar form of a single lane)
+    pdc = 1.0 + 1e-2 * (np.arange(32) & 0b01010)[:, None, None]
+    scheduled = ObserverBasedDesign("scheduled", sec.K1 * pdc, sec.K2 * pdc,
+                                    np.repeat(sec.L, 32, axis=0) * pdc, True, sec.lag)
+    return {"common": sec, "per_rule": per_rule, "scheduled": scheduled}
 
 
 def assert_identical(a, b):
@@ -105,7 +110,7 @@ def test_limits_on_clip_the_applied_input(setup, designs):
     assert thrust.max() >= hi - 1e-6                       # it did hit the limit
 
 
-@pytest.mark.parametrize("kind", ["common", "per_rule"])
+@pytest.mark.parametrize("kind", ["common", "per_rule", "scheduled"])
 def test_lanes_change_no_number(setup, designs, kind):
     # the kernel advances up to kernel.LANES (64) runs side by side: 70 runs are two groups of
     # lanes (64 + 6); each run equals the same run simulated alone (one lane), bit for bit

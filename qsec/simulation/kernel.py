@@ -44,7 +44,7 @@ from numba import njit
 
 from qsec.model.fuzzy import bases_at, premise_grade
 
-__all__ = ["LANES", "BlendedOperator", "plant_constants", "plant_step", "blend_lanes",
+__all__ = ["LANES", "BlendedOperator", "plant_constants", "plant_step", "blend_lanes", "scratch_rows",
            "fuzzy_bases", "closed_loop"]
 
 LANES = 64
@@ -141,8 +141,13 @@ class BlendedOperator:
             reps = _representative_rules(int(mask)) if self.rules > 1 else np.zeros(1, int)
             values[:reps.size, idx] = delta[reps][:, self.varying_rows[idx],
                                                   self.varying_cols[idx]]
-            groups.append((int(mask), int(idx[0]), int(idx[-1]) + 1, reps.size))
-        self.groups = np.array(groups, dtype=np.int64).reshape(-1, 4)
+            groups.append([int(mask), int(idx[0]), int(idx[-1]) + 1, reps.size, 0])
+        # where each premise group's marginal weights sit in the scratch (after the entries)
+        offset = self.varying_rows.size
+        for g in groups:
+            if g[0] != FULL_MASK:
+                g[4], offset = offset, offset + g[3]
+        self.groups = np.array(groups, dtype=np.int64).reshape(-1, 5)
         self.varying_values = np.ascontiguousarray(values)
 
     def _cheapest_form(self, delta, S, v_rows, v_cols, premise_masks) -> str:
@@ -168,21 +173,26 @@ class BlendedOperator:
         r = int(np.count_nonzero(s > self.RANK_TOLERANCE * float(np.max(np.abs(S)))))
         self.basis = np.ascontiguousarray(U[:, :r])
         self.varying_values = np.ascontiguousarray(s[:r, None] * Wt[:r])
-        self.groups = np.zeros((0, 4), dtype=np.int64)
+        self.groups = np.zeros((0, 5), dtype=np.int64)
         self.rank = r
         # the bound of the class docstring: |sum_i h_i (Delta_i - (U W)_i)| <= s_(r+1)
         self.truncation = float(s[r]) if r < s.size else 0.0
 
     def _segments(self):
-        """Runs of consecutive rows in one column (first entry, row, column, length): the
-        blended entries are added to the output as contiguous slices."""
+        """Runs of consecutive rows in one column and one group (first entry, row, column,
+        length, group; group -1 in the low-rank form): the blended entries are added to the
+        output as contiguous slices, in entry order."""
         v_rows, v_cols = self.varying_rows, self.varying_cols
+        group = np.full(v_rows.size, -1, dtype=np.int64)
+        for g, row in enumerate(self.groups):
+            group[row[1]:row[2]] = g
         start = np.ones(v_rows.size, dtype=bool)
-        start[1:] = (v_cols[1:] != v_cols[:-1]) | (v_rows[1:] != v_rows[:-1] + 1)
+        start[1:] = ((v_cols[1:] != v_cols[:-1]) | (v_rows[1:] != v_rows[:-1] + 1)
+                     | (group[1:] != group[:-1]))
         first = np.flatnonzero(start)
         self.segments = np.ascontiguousarray(np.stack(
-            [first, v_rows[first], v_cols[first], np.diff(np.append(first, v_rows.size))],
-            axis=1).astype(np.int64).reshape(-1, 4))
+            [first, v_rows[first], v_cols[first], np.diff(np.append(first, v_rows.size)),
+             group[first]], axis=1).astype(np.int64).reshape(-1, 5))
 
     @property
     def entries(self) -> int:
@@ -202,8 +212,8 @@ class BlendedOperator:
 
     @property
     def scratch_rows(self) -> int:
-        """Rows of lane scratch the kernel needs (blended entries, weights or coefficients)."""
-        return self.varying_values.shape[1] + max(self.rules, self.basis.shape[1], 1)
+        """Rows of lane scratch the kernels need (:func:`scratch_rows`)."""
+        return int(scratch_rows(self.varying_values, self.basis, self.groups))
 
     @property
     def packed(self) -> tuple:
@@ -365,20 +375,7 @@ def blend_lanes(column_pointer, base_rows, base_values, segments, v_values, basi
     if n_var == 0:
         return
     rank = basis.shape[1]
-    if rank == 0:                     # exact or premise form, group by group
-        for g in range(groups.shape[0]):
-            mask, e0, e1, terms = groups[g, 0], groups[g, 1], groups[g, 2], groups[g, 3]
-            if mask == FULL_MASK:
-                _blend_group(w, v_values, e0, e1, terms, scratch, nl)
-            else:                     # marginal weights: kron of the group's grade pairs
-                weights = scratch[n_var:n_var + terms]
-                for b in range(nl):
-                    size = 1
-                    for q in range(5):
-                        if mask >> (4 - q) & 1:
-                            size = _kron_lane(weights, size, grades[q, b], b)
-                _blend_group(weights, v_values, e0, e1, terms, scratch, nl)
-    else:                             # low-rank form: c = U^T h, then sum_k c_k W_k
+    if rank > 0:                      # low-rank form: c = U^T h, then sum_k c_k W_k
         for k in range(rank):
             for b in range(nl):
                 scratch[n_var + k, b] = 0.0
@@ -394,11 +391,54 @@ def blend_lanes(column_pointer, base_rows, base_values, segments, v_values, basi
                 v = v_values[k, e]
                 for b in range(nl):
                     scratch[e, b] += scratch[n_var + k, b] * v
-    for s in range(segments.shape[0]):       # entry by entry in column-major order
-        e0, r0, c = segments[s, 0], segments[s, 1], segments[s, 2]
-        for t in range(segments[s, 3]):
+    else:                             # exact or premise form, group by group
+        for g in range(groups.shape[0]):
+            mask, e0, e1, terms, wo = groups[g, 0], groups[g, 1], groups[g, 2], groups[g, 3], \
+                groups[g, 4]
+            if mask == FULL_MASK:
+                _blend_group(w, v_values, e0, e1, terms, scratch, nl)
+                continue
+            weights = scratch[wo:wo + terms]   # marginal weights: kron of the grade pairs
             for b in range(nl):
-                out[r0 + t, b] += scratch[e0 + t, b] * z[c, b]
+                size = 1
+                for q in range(5):
+                    if mask >> (4 - q) & 1:
+                        size = _kron_lane(weights, size, grades[q, b], b)
+            if terms > 4:
+                _blend_group(weights, v_values, e0, e1, terms, scratch, nl)
+    for s in range(segments.shape[0]):       # entry by entry in column-major order
+        e0, r0, c, g = segments[s, 0], segments[s, 1], segments[s, 2], segments[s, 4]
+        terms = groups[g, 3] if g >= 0 else 0
+        if g < 0 or groups[g, 0] == FULL_MASK or terms > 4:
+            for t in range(segments[s, 3]):
+                for b in range(nl):
+                    out[r0 + t, b] += scratch[e0 + t, b] * z[c, b]
+            continue
+        # one or two premises: the entry blended and added in one pass (0.0 + x = x: the
+        # numbers of blending into the scratch first)
+        wo = groups[g, 4]
+        for t in range(segments[s, 3]):
+            e, r = e0 + t, r0 + t
+            v1 = v_values[1, e]
+            if terms == 2:
+                for b in range(nl):
+                    out[r, b] += (scratch[wo + 1, b] * v1) * z[c, b]
+            else:
+                v2, v3 = v_values[2, e], v_values[3, e]
+                for b in range(nl):
+                    out[r, b] += ((scratch[wo + 1, b] * v1 + scratch[wo + 2, b] * v2)
+                                  + scratch[wo + 3, b] * v3) * z[c, b]
+
+
+@njit(cache=True)
+def scratch_rows(v_values, basis, groups):
+    """Rows of lane scratch :func:`blend_lanes` needs: the blended entries, then the low-rank
+    coefficients, the bases' slot or every premise group's marginal weights."""
+    weights = 0
+    for g in range(groups.shape[0]):
+        if groups[g, 0] != FULL_MASK:
+            weights += groups[g, 3]
+    return v_values.shape[1] + max(max(basis.shape[0], basis.shape[1]), max(weights, 1))
 
 
 @njit(cache=True, nogil=True)
@@ -421,7 +461,7 @@ def _blend_lane(column_pointer, base_rows, base_values, segments, v_values, basi
             if mask == FULL_MASK:
                 _blend_group_lane(w, v_values, e0, e1, terms, scratch, b)
             else:
-                weights = scratch[n_var:n_var + terms]
+                weights = scratch[groups[g, 4]:groups[g, 4] + terms]
                 size = 1
                 for q in range(5):
                     if mask >> (4 - q) & 1:
@@ -591,9 +631,9 @@ def closed_loop(x0, xhat0, u0, hv, sensor_offset, xr, feedforward, true_attack_f
     up = np.empty((lanes, 4))
     u_in = np.empty((lanes, 4))
     yp = np.empty((lanes, 6))
-    scratch_o = np.empty((max(o_vval.shape[1] + max(M, o_bas.shape[1]),
-                              y_vval.shape[1] + max(M, y_bas.shape[1])), lanes))
-    scratch_c = np.empty((c_vval.shape[1] + max(M, c_bas.shape[1]), lanes))
+    scratch_o = np.empty((max(scratch_rows(o_vval, o_bas, o_grp),
+                              scratch_rows(y_vval, y_bas, y_grp)), lanes))
+    scratch_c = np.empty((scratch_rows(c_vval, c_bas, c_grp), lanes))
     buf_u = np.empty((L1, lanes, 4))
     buf_y = np.empty((L2, lanes, 6))
     att = np.empty(max(n_att, 1))
