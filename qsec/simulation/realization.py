@@ -105,11 +105,15 @@ def draw_realization(setup: Setup, runs: int = 1, seed: int | np.random.SeedSequ
     dl_tau = np.empty((runs, steps), dtype=np.int64)
     ul_on = np.empty((runs, steps), dtype=bool)
     ul_tau = np.empty((runs, steps), dtype=np.int64)
+    sqrt_h = np.sqrt(h)
     for r, child in enumerate(children):
         rng = np.random.default_rng(child)
-        noise[r] = std * rng.standard_normal((steps, 6))
-        wiener[r] = np.sqrt(h) * rng.standard_normal(steps)
-        torque[r] = rng.standard_normal((steps, 3))
+        # drawn in place, then scaled in place: the numbers of std * draw, without temporaries
+        rng.standard_normal(out=noise[r])
+        noise[r] *= std
+        rng.standard_normal(out=wiener[r])
+        wiener[r] *= sqrt_h
+        rng.standard_normal(out=torque[r])
         dl = draw_channel(rng, net.downlink_delay_probability, net.downlink_delay_bounds, steps)
         ul = draw_channel(rng, net.uplink_delay_probability, net.uplink_delay_bounds, steps)
         dl_on[r], dl_tau[r], ul_on[r], ul_tau[r] = dl.delayed, dl.delay, ul.delayed, ul.delay
