@@ -8,8 +8,9 @@ Runs ``qsec.design.lmi_designs.lmi_security_design`` (``ours_lmi``) and
 problem, Clarabel status, iterations, seconds, PSD cone sides, scalar variables) and of the
 certificate (vertices, certified rho, rigorous lower bound); at the end the total wall time and
 the peak resident memory of the process (issue 14 target: both designs <= 10 min and <= 4 GiB).
-Stores nothing unless ``--out`` is given (then through ``qsec.design.save_result``, which
-refuses to overwrite). The exit status is 0 when both designs are certified.
+Stores nothing unless ``--out`` is given (then through ``qsec.design.save_result``); an
+``--out`` inside the stored data, or one that already holds either design, is refused before
+any work unless ``--force``. The exit status is 0 when both designs are certified.
 """
 
 import argparse
@@ -18,8 +19,12 @@ import sys
 import time
 
 from qsec import design
+from qsec.cli.paths import PathError, checked_output_dir
 from qsec.design import lmi_designs
 from qsec.model.params import paper_setup
+
+
+NAMES = ("ours_lmi", "conventional_pdc")
 
 
 def describe(name, res, seconds):
@@ -43,7 +48,16 @@ def describe(name, res, seconds):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=None, help="store the designs there (default: do not)")
+    ap.add_argument("--force", action="store_true", help="allow overwriting stored designs")
     args = ap.parse_args(argv)
+    if args.out:
+        try:
+            out = checked_output_dir(args.out, "--out", args.force)
+        except PathError as exc:
+            ap.error(str(exc))
+        held = [n for n in NAMES if (out / f"{n}.json").exists()]
+        if held and not args.force:
+            ap.error(f"--out {args.out}: holds {held}; give another folder or --force")
     setup = paper_setup()
     t0 = time.perf_counter()
 

@@ -9,7 +9,7 @@ import qsec
 from qsec.gains import load_design
 from qsec.model import fuzzy
 from qsec.model.augmented import augmented_models
-from qsec.simulation.kernel import BlendedOperator
+from qsec.simulation.blend import BlendedOperator
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
 

@@ -82,3 +82,18 @@ def test_bad_inputs_are_named(conventional, tmp_path):
     with pytest.raises(ValueError, match="force"):
         regenerate_brackets(out)
     assert out.read_text() == "stored\n"
+
+
+def test_table_arrays_round_trip_and_tamper_check(tmp_path):
+    # the storage the brackets and channel certificates share (qsec.report.sweeps)
+    import pandas as pd
+    from qsec.report.sweeps import load_table_arrays, save_table_arrays
+    path = tmp_path / "t.csv"
+    P = np.arange(6.0).reshape(2, 3)
+    save_table_arrays(pd.DataFrame({"a": [1.5]}), path, {"note": "x"}, {"P_d": P})
+    table, manifest, arrays = load_table_arrays(path)
+    assert table.a.tolist() == [1.5] and manifest["note"] == "x"
+    assert np.array_equal(arrays["P_d"], P)
+    np.savez(path.with_suffix(".npz"), P_d=2 * P)
+    with pytest.raises(ValueError, match="npz_sha256"):
+        load_table_arrays(path)

@@ -10,7 +10,8 @@ import pytest
 import qsec
 from qsec.model import quadrotor
 from qsec.gains import ObserverBasedDesign
-from qsec.simulation.kernel import BlendedOperator, plant_constants, plant_step
+from qsec.simulation.blend import BlendedOperator
+from qsec.simulation.kernel import plant_constants, plant_step
 
 sys.path.insert(0, str(pathlib.Path(__file__).parent / "data"))
 import engine_reference  # noqa: E402

@@ -17,7 +17,6 @@ core per design.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import sys
 import time
 from pathlib import Path
@@ -27,7 +26,7 @@ import numpy as np
 from qsec import certify
 from qsec.gains import load_certificate, load_design, read_manifest
 from qsec.model.params import Setup, paper_setup
-from qsec.report.sweeps import load_sweep_table, refuse_existing, save_sweep_table
+from qsec.report.sweeps import load_table_arrays, refuse_existing, save_table_arrays
 
 __all__ = ["BRACKET_TABLE", "BRACKET_DESIGNS", "BRACKET_COLUMNS", "design_bracket",
            "regenerate_brackets", "load_brackets", "main"]
@@ -99,10 +98,6 @@ def design_bracket(setup: Setup, name: str, gains_dir="data/gains",
     return row, res["P"], history
 
 
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
-
-
 def regenerate_brackets(path=BRACKET_TABLE, gains_dir="data/gains", force: bool = False,
                         designs=None, budget_seconds: float = 900.0, max_eval: int = 600,
                         progress=None) -> Path:
@@ -128,13 +123,9 @@ def regenerate_brackets(path=BRACKET_TABLE, gains_dir="data/gains", force: bool 
         rows.append(row)
         Ps[f"P_{name}"], Ps[f"rho_{name}"] = P, np.array(row["best_proven_rho"])
         histories[name] = hist
-    npz = path.with_suffix(".npz")
-    npz.parent.mkdir(parents=True, exist_ok=True)
-    np.savez(npz, **Ps)
     manifest = {"setup_hash": setup.hash(), "designs": designs,
                 "design_npz_sha256": {d: read_manifest(Path(gains_dir) / f"{d}.json")
                                       ["npz_sha256"] for d in designs},
-                "npz_file": npz.name, "npz_sha256": _sha256(npz),
                 "budget_seconds": float(budget_seconds), "max_eval_per_level": int(max_eval),
                 "target_factor": TARGET_FACTOR, "histories": histories,
                 "method": "continuation from the shipped certificate: geometric steps on "
@@ -142,7 +133,7 @@ def regenerate_brackets(path=BRACKET_TABLE, gains_dir="data/gains", force: bool 
                           "warm-started at the last proven P, each level proven by "
                           "verify_certificate (extended precision) at the distinct vertices; "
                           "the best P proven again at every vertex"}
-    return save_sweep_table(pd.DataFrame(rows, columns=BRACKET_COLUMNS), path, manifest)
+    return save_table_arrays(pd.DataFrame(rows, columns=BRACKET_COLUMNS), path, manifest, Ps)
 
 
 def load_brackets(path=BRACKET_TABLE):
@@ -156,14 +147,10 @@ def load_brackets(path=BRACKET_TABLE):
     Raises
     ------
     ValueError
-        As :func:`qsec.report.sweeps.load_sweep_table`; ``npz_sha256`` if the P's differ.
+        As :func:`qsec.report.sweeps.load_table_arrays`.
     """
-    table, manifest = load_sweep_table(path)
-    npz = Path(path).with_name(manifest["npz_file"])
-    if _sha256(npz) != manifest["npz_sha256"]:
-        raise ValueError(f"npz_sha256: {npz} differs from the manifest")
-    with np.load(npz, allow_pickle=False) as f:
-        Ps = {d: (f[f"P_{d}"], float(f[f"rho_{d}"])) for d in manifest["designs"]}
+    table, manifest, arrays = load_table_arrays(path)
+    Ps = {d: (arrays[f"P_{d}"], float(arrays[f"rho_{d}"])) for d in manifest["designs"]}
     return table, manifest, Ps
 
 

@@ -23,15 +23,13 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-import numpy as np
-
 from qsec import certify
 from qsec.certify.bounds import mean_system_hinf
 from qsec.certify.channels import CHANNEL_SLACK, channel_groups, channel_level, restricted_loop
 from qsec.gains import load_certificate, load_design, read_manifest
 from qsec.model.params import Setup, paper_setup
-from qsec.report.brackets import _sha256, design_loops
-from qsec.report.sweeps import load_sweep_table, refuse_existing, save_sweep_table
+from qsec.report.brackets import design_loops
+from qsec.report.sweeps import load_table_arrays, refuse_existing, save_table_arrays
 
 __all__ = ["CHANNEL_CERTIFICATE_TABLE", "FLOWN_CHANNELS", "CHANNEL_CERTIFICATE_COLUMNS",
            "channel_certificate", "regenerate_channel_certificates",
@@ -126,19 +124,15 @@ def regenerate_channel_certificates(path=CHANNEL_CERTIFICATE_TABLE, gains_dir="d
                      f"design's P, {row['own_P_level']:.4g} with its own "
                      f"({row['own_factor']:.3g} x the bound {row['lower_bound']:.3g}), "
                      f"{time.perf_counter() - t0:.0f} s")
-    npz = path.with_suffix(".npz")
-    npz.parent.mkdir(parents=True, exist_ok=True)
-    np.savez(npz, **Ps)
     manifest = {"setup_hash": setup.hash(), "designs": list(designs), "channels": list(channels),
                 "design_npz_sha256": {d: read_manifest(Path(gains_dir) / f"{d}.json")
                                       ["npz_sha256"] for d in designs},
-                "npz_file": npz.name, "npz_sha256": _sha256(npz),
                 "evaluations_per_channel": int(evaluations),
                 "method": "continuation_common_P on the restricted loop from the design's P at "
                           "its channel level, each level proven by verify_certificate "
                           "(extended precision) at the distinct vertices"}
-    return save_sweep_table(pd.DataFrame(rows, columns=CHANNEL_CERTIFICATE_COLUMNS), path,
-                            manifest)
+    return save_table_arrays(pd.DataFrame(rows, columns=CHANNEL_CERTIFICATE_COLUMNS), path,
+                             manifest, Ps)
 
 
 def load_channel_certificates(path=CHANNEL_CERTIFICATE_TABLE):
@@ -147,14 +141,10 @@ def load_channel_certificates(path=CHANNEL_CERTIFICATE_TABLE):
     Raises
     ------
     ValueError
-        As :func:`qsec.report.sweeps.load_sweep_table`; ``npz_sha256`` if the P's differ.
+        As :func:`qsec.report.sweeps.load_table_arrays`.
     """
-    table, manifest = load_sweep_table(path)
-    npz = Path(path).with_name(manifest["npz_file"])
-    if _sha256(npz) != manifest["npz_sha256"]:
-        raise ValueError(f"npz_sha256: {npz} differs from the manifest")
-    with np.load(npz, allow_pickle=False) as f:
-        Ps = {(d, c): f[f"P_{d}_{c}"] for d in manifest["designs"] for c in manifest["channels"]}
+    table, manifest, arrays = load_table_arrays(path)
+    Ps = {(d, c): arrays[f"P_{d}_{c}"] for d in manifest["designs"] for c in manifest["channels"]}
     return table, manifest, Ps
 
 

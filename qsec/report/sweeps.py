@@ -26,7 +26,8 @@ from qsec.model.params import Setup, paper_setup
 from qsec.simulation import draw_realization, flight_model_setup, simulate
 
 __all__ = ["sweep", "grid_setups", "noise_sweep", "noise_delay_sweep", "noise_delay_maps",
-           "load_sweep_table", "save_sweep_table", "regenerate_noise_delay",
+           "load_sweep_table", "save_sweep_table", "save_table_arrays", "load_table_arrays",
+           "regenerate_noise_delay",
            "stored_table_is_current", "recheck_first_runs", "SUMMARY_COLUMNS", "NOISE_DELAY_GRID",
            "NOISE_DELAY_DESIGNS", "NOISE_DELAY_TABLE"]
 
@@ -425,6 +426,32 @@ def load_sweep_table(path):
     if list(table.columns) != manifest.get("columns") or len(table) != manifest.get("rows"):
         raise ValueError(f"{path}: columns or row count differ from the manifest")
     return table, manifest
+
+
+def save_table_arrays(table, path, manifest: dict, arrays: dict) -> Path:
+    """:func:`save_sweep_table` with named arrays beside the table (``path`` .npz, plain
+    arrays; its name and sha256 in the manifest). Returns the manifest path."""
+    npz = Path(path).with_suffix(".npz")
+    npz.parent.mkdir(parents=True, exist_ok=True)
+    np.savez(npz, **arrays)
+    return save_sweep_table(table, path, dict(manifest, npz_file=npz.name,
+                                              npz_sha256=_sha256(npz)))
+
+
+def load_table_arrays(path):
+    """(table, manifest, {name: array}) stored by :func:`save_table_arrays`, all checked.
+
+    Raises
+    ------
+    ValueError
+        As :func:`load_sweep_table`; ``npz_sha256`` if the arrays differ from the manifest.
+    """
+    table, manifest = load_sweep_table(path)
+    npz = Path(path).with_name(manifest["npz_file"])
+    if _sha256(npz) != manifest["npz_sha256"]:
+        raise ValueError(f"npz_sha256: {npz} differs from the manifest")
+    with np.load(npz, allow_pickle=False) as f:
+        return table, manifest, {name: f[name] for name in f.files}
 
 
 def regenerate_noise_delay(path=NOISE_DELAY_TABLE, gains_dir="data/gains", client=None,

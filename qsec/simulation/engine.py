@@ -28,7 +28,8 @@ from qsec.model import fuzzy
 from qsec.model import quadrotor
 from qsec.model.augmented import augmented_models
 from qsec.model.params import Setup
-from qsec.simulation.kernel import LANES, BlendedOperator, closed_loop, plant_constants
+from qsec.simulation.blend import BlendedOperator
+from qsec.simulation.kernel import LANES, closed_loop, plant_constants
 from qsec.simulation.realization import (Realization, concat_realizations, disturbance,
                                          draw_realization, initial_states, scenario_signals)
 from qsec.simulation.results import SimulationResult

@@ -1,5 +1,9 @@
 """The compiled (numba) kernels of the closed loop: plant step, blended operators, step loop.
 
+Every compiled function of the simulator lives here, so that numba's disk cache (keyed on this
+file) never mixes versions; the packing of the blended operators they apply is
+:class:`qsec.simulation.blend.BlendedOperator` (plain Python).
+
 Per step k, for every Monte Carlo run (:func:`closed_loop`; compilation is cached on disk next
 to this module):
 
@@ -21,7 +25,7 @@ blended operator is one vector operation over the lanes. Each lane does exactly 
 arithmetic of one run alone, in the same order (elementwise vector operations round like
 scalar ones, and nothing is compiled with ``fastmath``: no contraction, no reassociation), so a
 run's numbers do not depend on its lane or on the runs beside it. Sums over rules are
-:class:`BlendedOperator` s: the rule-0 matrix once (its non-zero entries only, column by
+:class:`~qsec.simulation.blend.BlendedOperator` s: the rule-0 matrix once (its non-zero entries only, column by
 column, so each row adds its terms in ascending column order), plus the blended differences of
 the entries that vary. Set ``NUMBA_DISABLE_JIT=1`` to run the same code as plain Python (slow;
 for debugging).
@@ -44,7 +48,7 @@ from numba import njit
 
 from qsec.model.fuzzy import bases_at, premise_grade
 
-__all__ = ["LANES", "BlendedOperator", "plant_constants", "plant_step", "blend_lanes", "scratch_rows",
+__all__ = ["LANES", "FULL_MASK", "plant_constants", "plant_step", "blend_lanes", "scratch_rows",
            "fuzzy_bases", "closed_loop"]
 
 LANES = 64
@@ -57,232 +61,6 @@ SCALAR_LANES = 4
 
 FULL_MASK = 31
 """Premise mask of a blend group over all five premises: its weights are the bases h_i."""
-
-
-class BlendedOperator:
-    """y = sum_i h_i M_i z for a stack M (rules, p, q), packed for the compiled engine.
-
-    M_i = M_0 + Delta_i: M_0 is applied once (its non-zero entries), and only the entries
-    where some Delta_i is non-zero are blended (Delta is taken against M_0, not a rounded
-    mean, so entries equal across rules are exact). Identical stacks cost one product.
-
-    The varying entries are blended in one of three forms:
-
-    * exact (default): sum_{i >= 1} h_i Delta_i[e] over the rules in ascending order from 0.0.
-      These are the numbers of the engine before issue 16, bit for bit.
-    * by premise (``compress=True``): the membership h_i is a product of the five premise
-      grades (24), so an entry that depends on the premises S only (flipping any other
-      premise's operating point leaves it equal) is blended with the 2^|S| marginal weights
-      prod_{q in S} G_q, which sum to the same value as the 32 bases (the grades of the other
-      premises sum to 1). Gains scheduled on (phi, theta) (PDC) cost 3 terms instead of 31.
-    * low rank (``compress=True``): Delta = U W from the singular value decomposition,
-      truncated where the singular values drop below ``1e-13 max |M|``; the kernel blends the
-      r coefficients c = U^T h, then sum_k c_k W_k. Since |h|_2 <= sum_i h_i = 1, every
-      blended entry differs from the exact sum by at most the first dropped singular value,
-      plus rounding.
-
-    With ``compress=True`` the cheaper of the last two is taken when it saves at least a fifth
-    of the exact form's multiply-adds (both change rounding only; the engine asks for them only
-    with rule-dependent gains, so that common gains keep their numbers bit for bit).
-
-    Parameters
-    ----------
-    stack : array_like, shape (M, p, q) or (p, q)
-        M = 1 or 32 (rules numbered as :func:`qsec.model.fuzzy.rule_table`).
-    compress : bool
-        Allow the premise and low-rank forms.
-    """
-
-    RANK_TOLERANCE = 1e-13
-    """Singular values of Delta below this times max |M| are dropped (``compress=True``)."""
-
-    def __init__(self, stack, compress: bool = False):
-        S = np.asarray(stack, dtype=float)
-        if S.ndim == 2:
-            S = S[None]
-        if S.ndim != 3 or S.shape[0] not in (1, 2 ** 5):
-            raise ValueError(f"stack: must be (p, q), (1, p, q) or (32, p, q), got {S.shape}")
-        self.rules, self.p, self.q = S.shape
-        base = S[0]
-        # column by column; within a column ascending rows: each row adds its terms in
-        # ascending column order (the order of the dense product it replaced)
-        cols, rows = np.nonzero(base.T)
-        self.column_pointer = np.searchsorted(cols, np.arange(self.q + 1)).astype(np.int64)
-        self.base_rows = rows.astype(np.int64)
-        self.base_values = np.ascontiguousarray(base[rows, cols])
-        delta = S - base
-        v_cols, v_rows = np.nonzero((delta != 0).any(axis=0).T)     # column-major
-        self.varying = self.rules > 1 and v_rows.size > 0
-        self.basis = np.zeros((self.rules, 0))     # empty: not the low-rank form
-        self.form = "exact" if self.varying else "constant"
-        self.rank = self.rules - 1 if self.varying else 0
-        masks = np.full(v_rows.size, FULL_MASK, dtype=np.int64)
-        if compress and self.varying:
-            premise_masks = _premise_masks(delta[:, v_rows, v_cols])
-            self.form = self._cheapest_form(delta, S, v_rows, v_cols, premise_masks)
-            if self.form == "premise":
-                masks = premise_masks
-        order = np.lexsort((v_rows, v_cols, masks))     # by group, then column-major
-        self.varying_rows = v_rows[order].astype(np.int64)
-        self.varying_cols = v_cols[order].astype(np.int64)
-        self._groups(delta, masks[order])
-        if self.form == "premise":
-            self.rank = int(max(g[3] - 1 for g in self.groups))
-        elif self.form == "low rank":
-            self._low_rank(delta, S)
-        self._segments()
-
-    def _groups(self, delta, masks):
-        """(group rows: mask, first entry, end entry, terms) and the values (terms, entries)."""
-        values = np.zeros((self.rules, self.varying_rows.size))
-        groups = []
-        for mask in np.unique(masks):
-            idx = np.flatnonzero(masks == mask)
-            reps = _representative_rules(int(mask)) if self.rules > 1 else np.zeros(1, int)
-            values[:reps.size, idx] = delta[reps][:, self.varying_rows[idx],
-                                                  self.varying_cols[idx]]
-            groups.append([int(mask), int(idx[0]), int(idx[-1]) + 1, reps.size, 0])
-        # where each premise group's marginal weights sit in the scratch (after the entries)
-        offset = self.varying_rows.size
-        for g in groups:
-            if g[0] != FULL_MASK:
-                g[4], offset = offset, offset + g[3]
-        self.groups = np.array(groups, dtype=np.int64).reshape(-1, 5)
-        self.varying_values = np.ascontiguousarray(values)
-
-    def _cheapest_form(self, delta, S, v_rows, v_cols, premise_masks) -> str:
-        """'premise', 'low rank' or 'exact': the cheapest, if it saves a fifth of the exact."""
-        entries = v_rows.size
-        exact_cost = (self.rules - 1) * entries
-        premise_cost = 0
-        for mask in np.unique(premise_masks):
-            terms = 2 ** len(_rule_bits(int(mask)))
-            premise_cost += (terms - 1) * int(np.sum(premise_masks == mask))
-            premise_cost += terms if mask != FULL_MASK else 0     # the marginal weights
-        s = np.linalg.svd(delta[:, v_rows, v_cols], compute_uv=False)
-        r = int(np.count_nonzero(s > self.RANK_TOLERANCE * float(np.max(np.abs(S)))))
-        rank_cost = self.rules * r + r * entries
-        if min(premise_cost, rank_cost) > 0.8 * exact_cost:
-            return "exact"
-        return "premise" if premise_cost <= rank_cost else "low rank"
-
-    def _low_rank(self, delta, S):
-        """Replace the varying values by W (r, entries) and ``basis`` U (M, r)."""
-        V = delta[:, self.varying_rows, self.varying_cols]
-        U, s, Wt = np.linalg.svd(V, full_matrices=False)
-        r = int(np.count_nonzero(s > self.RANK_TOLERANCE * float(np.max(np.abs(S)))))
-        self.basis = np.ascontiguousarray(U[:, :r])
-        self.varying_values = np.ascontiguousarray(s[:r, None] * Wt[:r])
-        self.groups = np.zeros((0, 5), dtype=np.int64)
-        self.rank = r
-        # the bound of the class docstring: |sum_i h_i (Delta_i - (U W)_i)| <= s_(r+1)
-        self.truncation = float(s[r]) if r < s.size else 0.0
-
-    def _segments(self):
-        """Runs of consecutive rows in one column and one group (first entry, row, column,
-        length, group; group -1 in the low-rank form): the blended entries are added to the
-        output as contiguous slices, in entry order."""
-        v_rows, v_cols = self.varying_rows, self.varying_cols
-        group = np.full(v_rows.size, -1, dtype=np.int64)
-        for g, row in enumerate(self.groups):
-            group[row[1]:row[2]] = g
-        start = np.ones(v_rows.size, dtype=bool)
-        start[1:] = ((v_cols[1:] != v_cols[:-1]) | (v_rows[1:] != v_rows[:-1] + 1)
-                     | (group[1:] != group[:-1]))
-        first = np.flatnonzero(start)
-        self.segments = np.ascontiguousarray(np.stack(
-            [first, v_rows[first], v_cols[first], np.diff(np.append(first, v_rows.size)),
-             group[first]], axis=1).astype(np.int64).reshape(-1, 5))
-
-    @property
-    def entries(self) -> int:
-        """Number of varying entries (the blended ones)."""
-        return self.varying_rows.size
-
-    @property
-    def multiply_adds(self) -> int:
-        """Multiply-adds of one application (base entries, blend, blended entries)."""
-        if not self.varying:
-            return int(self.base_values.size)
-        if self.form == "low rank":
-            blend = self.rules * self.rank + self.rank * self.entries
-        else:
-            blend = int(sum((g[3] - 1) * (g[2] - g[1]) for g in self.groups))
-        return int(self.base_values.size + blend + self.entries)
-
-    @property
-    def scratch_rows(self) -> int:
-        """Rows of lane scratch the kernels need (:func:`scratch_rows`)."""
-        return int(scratch_rows(self.varying_values, self.basis, self.groups))
-
-    @property
-    def packed(self) -> tuple:
-        """The arrays the compiled kernels take, in their argument order."""
-        return (self.column_pointer, self.base_rows, self.base_values, self.segments,
-                self.varying_values, self.basis, self.groups)
-
-    def apply(self, w, z, grades=None):
-        """y_r = sum_i w_ri M_i z_r for every row r.
-
-        Parameters
-        ----------
-        w : array_like (R, M)
-            Fuzzy bases (ignored for a constant stack).
-        z : array_like (R, q)
-        grades : array_like (R, 5), optional
-            The premise grades G_q behind ``w`` (the premise form blends with them); default
-            their marginals sum_{i: rule i picks G_q} w_i.
-
-        Returns
-        -------
-        ndarray (R, p)
-        """
-        z = np.ascontiguousarray(z, dtype=float)
-        R = z.shape[0]
-        w = np.zeros((R, self.rules)) if w is None else np.asarray(w, dtype=float)
-        if grades is None:
-            grades = _marginal_grades(w) if self.rules > 1 else np.zeros((R, 5))
-        grades = np.asarray(grades, dtype=float)
-        out = np.empty((self.p, R))
-        scratch = np.empty((self.scratch_rows, R))
-        wl = np.ascontiguousarray(w.T) if self.rules > 1 else np.zeros((1, R))
-        blend_lanes(*self.packed, wl, np.ascontiguousarray(grades.T), np.ascontiguousarray(z.T),
-                    out, scratch, R)
-        return out.T.copy()
-
-
-def _rule_bits(mask: int) -> list:
-    """Premises (ascending) of a 5-bit mask whose bit 4 - q is premise q."""
-    return [q for q in range(5) if mask >> (4 - q) & 1]
-
-
-def _representative_rules(mask: int) -> np.ndarray:
-    """Rule of each grade pattern s of the premises in ``mask`` (the others at their first
-    operating point), s numbered like the kron of those premises' grade pairs."""
-    qs = _rule_bits(mask)
-    out = np.zeros(2 ** len(qs), dtype=int)
-    for s in range(out.size):
-        for t, q in enumerate(qs):
-            if s >> (len(qs) - 1 - t) & 1:
-                out[s] |= 1 << (4 - q)
-    return out
-
-
-def _premise_masks(values) -> np.ndarray:
-    """Mask of the premises each column of values (32, entries) depends on (exact equality)."""
-    masks = np.zeros(values.shape[1], dtype=np.int64)
-    rules = np.arange(values.shape[0])
-    for q in range(5):
-        bit = 1 << (4 - q)
-        depends = (values != values[rules ^ bit]).any(axis=0)
-        masks[depends] |= bit
-    return masks
-
-
-def _marginal_grades(w) -> np.ndarray:
-    """G_q = sum of the bases of the rules at premise q's second operating point."""
-    rules = np.arange(w.shape[1])
-    return np.stack([w[:, (rules >> (4 - q) & 1) == 1].sum(axis=1) for q in range(5)], axis=1)
 
 
 def plant_constants(quad, h: float) -> np.ndarray:
@@ -348,9 +126,9 @@ def blend_lanes(column_pointer, base_rows, base_values, segments, v_values, basi
                 w, grades, z, out, scratch, nl):
     """out[:, b] = M_0 z[:, b] + sum_e (blended Delta[e]) z[col e, b] for every lane b.
 
-    The packed arrays of a :class:`BlendedOperator`; ``w`` (M, lanes) the fuzzy bases,
+    The packed arrays of a :class:`~qsec.simulation.blend.BlendedOperator`; ``w`` (M, lanes) the fuzzy bases,
     ``grades`` (5, lanes) the premise grades behind them (the premise form's marginal
-    weights), ``scratch`` (:attr:`BlendedOperator.scratch_rows`, lanes): the blended entries,
+    weights), ``scratch`` (:func:`scratch_rows`, lanes): the blended entries,
     then the weights or coefficients; lanes 0 .. nl - 1 are computed. Every (row, lane) sums
     its terms in the order of the one-run kernel it replaced; each innermost loop runs over
     the lanes, contiguous, so that LLVM's loop vectorizer takes it (numba leaves the SLP
@@ -433,12 +211,13 @@ def blend_lanes(column_pointer, base_rows, base_values, segments, v_values, basi
 @njit(cache=True)
 def scratch_rows(v_values, basis, groups):
     """Rows of lane scratch :func:`blend_lanes` needs: the blended entries, then the low-rank
-    coefficients, the bases' slot or every premise group's marginal weights."""
+    coefficients or every premise group's marginal weights (the exact form reads the bases
+    from ``w``)."""
     weights = 0
     for g in range(groups.shape[0]):
         if groups[g, 0] != FULL_MASK:
             weights += groups[g, 3]
-    return v_values.shape[1] + max(max(basis.shape[0], basis.shape[1]), max(weights, 1))
+    return v_values.shape[1] + max(basis.shape[1], weights, 1)
 
 
 @njit(cache=True, nogil=True)
