@@ -1,7 +1,7 @@
 """Benchmark: runs lost at the start-up, with the zero pre-flight history and the start-up hold.
 
 Run:  python benchmarks/bench_startup_loss.py [--runs 20000] [--seed 0] [--design ours_security]
-                                              [--history zero first_packet]
+                                              [--history zero first_packet] [--yaw-scheduled]
 
 Flies a stored design (``data/gains``) on the paper's scenario (psi(0) = 0 as printed) for
 ``--runs`` seeded runs with each value of ``network.pre_flight_history`` (the same draws for
@@ -12,6 +12,11 @@ delayed back to before the flight (commands on the downlink, measurements on the
 start-up cause of REPRODUCTION.md, 'Run 359', is the first two commands: tau(0) >= 1 and
 tau(1) = 2, probability 2 delta-bar^2 / 9 = 5.6e-4 at delta-bar = 0.05).
 
+With ``--yaw-scheduled`` the flown design is not the stored one: the gains scheduled on the yaw
+premise (``FuzzyParams.yaw_points = (0, pi/2)``) are synthesized first by
+``qsec.design.yaw.yaw_scheduled_gains`` (about a minute: three LMIs), with the stored design's
+architecture, and flown with the observer and controller on the 64-rule yaw-aware model.
+
 Runs are drawn and flown in chunks of ``--chunk`` (``draw_realization(..., first_run=...)``),
 so run r is the same as in ``qsec.simulate(setup, design, runs=N, seed=seed)`` for any N > r.
 Not a unit test: about 1.5 minutes per setting for 20,000 runs on one quiet core (4.2 ms a run). Writes nothing.
@@ -21,6 +26,7 @@ runs for that).
 """
 
 import argparse
+import math
 from pathlib import Path
 
 import numpy as np
@@ -60,14 +66,17 @@ def startup_cause(rz, run: int) -> bool:
     return bool(on[0] and tau[0] >= 1 and on[1] and tau[1] >= 2)
 
 
-def lost_runs(setup, design, runs: int, seed: int, chunk: int, threads: int = 1):
-    """(lost run indices, divergence times in s, start-up cause per lost run) of ``runs`` runs."""
+def lost_runs(setup, design, runs: int, seed: int, chunk: int, threads: int = 1,
+              model_setup=None):
+    """(lost run indices, divergence times in s, start-up cause per lost run) of ``runs`` runs
+    (``model_setup``: the observer's and controller's models, as in ``qsec.simulate``)."""
     zero = setup.with_changes(network__pre_flight_history="zero")
     lost, when, cause = [], [], []
     for first in range(0, runs, chunk):
         count = min(chunk, runs - first)
         rz = draw_realization(setup, count, seed, first_run=first)
-        res = qsec.simulate(setup, design, realization=rz, trajectories=False, threads=threads)
+        res = qsec.simulate(setup, design, realization=rz, trajectories=False, threads=threads,
+                            model_setup=model_setup)
         raw = (rz if setup.network.pre_flight_history == "zero"
                else draw_realization(zero, count, seed, first_run=first))
         for r in np.flatnonzero(res.diverged):
@@ -88,11 +97,21 @@ def main(argv=None):
     ap.add_argument("--target", type=float, default=1e-4)
     ap.add_argument("--threads", type=int, default=1,
                     help="simulate(threads=...): changes no number")
+    ap.add_argument("--yaw-scheduled", action="store_true",
+                    help="fly the gains scheduled on the yaw premise instead (module doc)")
     args = ap.parse_args(argv)
     if args.runs < 1 or args.chunk < 1:
         ap.error("--runs and --chunk must be >= 1")
     paper = qsec.paper_setup()
     design = load_design(ROOT / "data" / "gains" / args.design, paper)
+    model_setup = None
+    if args.yaw_scheduled:
+        from qsec.design.yaw import yaw_scheduled_gains
+        model_setup = paper.with_changes(fuzzy__yaw_points=(0.0, math.pi / 2))
+        design, record = yaw_scheduled_gains(model_setup, design.attack_states)
+        print(f"yaw-scheduled gains for the {args.design} architecture: "
+              f"{[s['status'] for s in record['solves']]}, gain symmetry residual "
+              f"{record['gain_symmetry_residual']:.1e}")
     delta = paper.network.downlink_delay_probability
     print(f"design {args.design}, {args.runs} runs of seed {args.seed}, psi(0) = "
           f"{paper.initial.plant_state[10]}, start-up cause probability 2 delta^2/9 = "
@@ -101,7 +120,7 @@ def main(argv=None):
     for history in args.history:
         setup = paper.with_changes(network__pre_flight_history=history)
         lost, when, cause = lost_runs(setup, design, args.runs, args.seed, args.chunk,
-                                      args.threads)
+                                      args.threads, model_setup)
         rate = len(lost) / args.runs
         lo, hi = clopper_pearson(len(lost), args.runs)
         print(f"pre_flight_history={history!r}: {len(lost)} / {args.runs} runs lost, rate "

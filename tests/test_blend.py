@@ -157,5 +157,31 @@ def test_premise_masks_name_the_premises_an_entry_depends_on():
 
 
 def test_stack_of_another_rule_count_is_refused():
+    # M must be 1 or 2^P (the product grades of P premises)
     with pytest.raises(ValueError, match="stack"):
-        BlendedOperator(np.zeros((16, 3, 3)))
+        BlendedOperator(np.zeros((24, 3, 3)))
+    with pytest.raises(ValueError, match="stack"):
+        BlendedOperator(np.zeros((0, 3, 3)))
+
+
+def test_six_premises_blend_like_the_plain_sum():
+    """64 rules (the yaw premise, FuzzyParams.yaw_points): premise masks of six bits, the
+    exact and premise forms equal the plain sum sum_i h_i M_i z (hand-built stack)."""
+    setup = qsec.paper_setup().with_changes(fuzzy__yaw_points=(0.0, np.pi / 2))
+    rng = np.random.default_rng(4)
+    base = rng.normal(size=(3, 4))
+    stack = np.repeat(base[None], 64, axis=0)
+    rules = np.arange(64)
+    stack[:, 0, 0] += np.where(rules & 1, 0.5, -0.25)             # psi only (bit 0)
+    stack[:, 1, 2] += np.where(rules & 0b010000, 0.1, 0.0) * np.where(rules & 1, 2.0, 1.0)
+    stack[:, 2, 3] += rng.normal(size=64)                          # every premise
+    g2 = rng.random((7, 6))
+    w = fuzzy.FuzzyBases(setup).from_grades(g2)
+    z = rng.normal(size=(7, 4))
+    for compress in (False, True):
+        op = BlendedOperator(stack, compress=compress)
+        assert op.n_premises == 6 and op.full_mask == 63
+        assert np.max(np.abs(op.apply(w, z, grades=g2) - plain_sum(w, stack, z))) <= 1e-13
+    op = BlendedOperator(stack, compress=True)
+    assert op.form == "premise"
+    assert sorted(int(g[0]) for g in op.groups) == [0b000001, 0b010001, 63]

@@ -26,7 +26,7 @@ import numpy as np
 
 from qsec.design import standin
 from qsec.design.certificate import certify_design
-from qsec.design.pdc import (GAIN_PREMISES, LmiSolveError, design_rules, gain_rule,
+from qsec.design.pdc import (LmiSolveError, design_rules, gain_premises, gain_rule,
                              pdc_observer_gains, pdc_tracking_gains)
 from qsec.design.results import (DesignFailure, DesignResult, _certificate_report, _jsonable,
                                  _progress)
@@ -39,6 +39,7 @@ from qsec.model.models import DesignModels, design_models
 from qsec.model.params import Setup, paper_setup
 
 __all__ = ["pdc_security_design", "pdc_conventional_design", "lmi_security_design", "pdc_gains",
+           "observer_noise",
            "CONVENTIONAL_DISTURBANCE_STD", "OBSERVER_SCHEDULE"]
 
 OBSERVER_SCHEDULE = "hover"
@@ -63,6 +64,20 @@ def _security_noise(weights=None):
                   w["sensor_increment_std"]])
     measurement = [w["position_noise_std"]] * 3 + [w["angle_noise_std"]] * 3
     return process, measurement, w
+
+
+def observer_noise(setup: Setup, attack_states: bool, observer_weights=None):
+    """(process std, measurement std, weights record) the H2 observer LMI assumes.
+
+    Security architecture: :data:`~qsec.design.weights.SECURITY_OBSERVER_WEIGHTS` (with
+    ``observer_weights`` overrides) on v, delta_a, delta_s; conventional:
+    :data:`CONVENTIONAL_DISTURBANCE_STD` on v and the stand-in's measurement std.
+    """
+    if attack_states:
+        return _security_noise(observer_weights)
+    measurement = standin._measurement_std(setup, None).tolist()
+    return ([CONVENTIONAL_DISTURBANCE_STD] * 12, measurement,
+            {"disturbance_std": CONVENTIONAL_DISTURBANCE_STD, "measurement_std": measurement})
 
 
 def pdc_gains(setup: Setup, attack_states: bool, *, models: DesignModels | None = None,
@@ -103,8 +118,9 @@ def pdc_gains(setup: Setup, attack_states: bool, *, models: DesignModels | None 
     """
     models = design_models(setup) if models is None else models
     models.check_setup(setup)
-    rules = design_rules() if rules is None else [int(r) for r in rules]
-    missing = sorted({gain_rule(i) for i in range(fuzzy.N_RULES)} - set(rules))
+    rules = design_rules(setup) if rules is None else [int(r) for r in rules]
+    M = fuzzy.n_rules(setup)
+    missing = sorted({gain_rule(i, setup) for i in range(M)} - set(rules))
     if missing:
         raise ValueError(f"rules: every rule takes the gains of rule (i & mask); {missing} "
                          "missing")
@@ -120,12 +136,7 @@ def pdc_gains(setup: Setup, attack_states: bool, *, models: DesignModels | None 
                                   common=controller_schedule == "common")
     _progress(progress, f"synthesis: {rec_k.problem}: {rec_k.status}, {rec_k.iterations} "
                         f"iterations, {rec_k.seconds:.1f} s")
-    if attack_states:
-        process, measurement, obs_w = _security_noise(observer_weights)
-    else:
-        process = [CONVENTIONAL_DISTURBANCE_STD] * 12
-        measurement = standin._measurement_std(setup, None).tolist()
-        obs_w = {"disturbance_std": CONVENTIONAL_DISTURBANCE_STD, "measurement_std": measurement}
+    process, measurement, obs_w = observer_noise(setup, attack_states, observer_weights)
     L, rec_l = pdc_observer_gains(models, attack_states, process, measurement,
                                   "hover" if schedule == "hover" else rules)
     _progress(progress, f"synthesis: {rec_l.problem}: {rec_l.status}, {rec_l.iterations} "
@@ -142,28 +153,29 @@ def pdc_gains(setup: Setup, attack_states: bool, *, models: DesignModels | None 
                                      attack_states=attack_states, lag=setup.lag,
                                      status="uncertified", label="")
         return design, _record(rec_k, rec_l, t0, rules, schedule, controller_schedule,
-                               state_w, input_w, obs_w)
-    K1 = np.zeros((fuzzy.N_RULES, 4, n))
-    K2 = np.zeros((fuzzy.N_RULES, 4, n))
-    Ls = np.zeros((fuzzy.N_RULES, n, 6))
-    for i in range(fuzzy.N_RULES):
-        K2[i, :, :12] = K[gain_rule(i)]
-        Ls[i] = L["hover"] if schedule == "hover" else L[gain_rule(i)]
+                               state_w, input_w, obs_w, setup)
+    K1 = np.zeros((M, 4, n))
+    K2 = np.zeros((M, 4, n))
+    Ls = np.zeros((M, n, 6))
+    for i in range(M):
+        K2[i, :, :12] = K[gain_rule(i, setup)]
+        Ls[i] = L["hover"] if schedule == "hover" else L[gain_rule(i, setup)]
         if attack_states:
             K1[i, :, 12:16] = -np.eye(4)        # cancel f-hat_a(k), form (33)
     design = ObserverBasedDesign(name="tmp", K1=K1, K2=K2, L=Ls, attack_states=attack_states,
                                  lag=setup.lag, status="uncertified", label="")
     return design, _record(rec_k, rec_l, t0, rules, schedule, controller_schedule, state_w,
-                           input_w, obs_w)
+                           input_w, obs_w, setup)
 
 
-def _record(rec_k, rec_l, t0, rules, schedule, controller_schedule, state_w, input_w, obs_w):
+def _record(rec_k, rec_l, t0, rules, schedule, controller_schedule, state_w, input_w, obs_w,
+            setup=None):
     """The synthesis record of the manifest (issue 14: method, solver, status, seconds)."""
     return {"method": "lmi", "solver": "CLARABEL",
             "status": {"controller": rec_k.status, "observer": rec_l.status},
             "seconds": time.perf_counter() - t0,
             "solves": [rec_k.as_dict(), rec_l.as_dict()],
-            "design_rules": rules, "gain_premises": list(GAIN_PREMISES),
+            "design_rules": rules, "gain_premises": list(gain_premises(setup)),
             "observer_schedule": schedule, "controller_schedule": controller_schedule,
             "lqr_weights": {"state": list(state_w), "input": list(input_w)},
             "observer_weights": _jsonable(obs_w),

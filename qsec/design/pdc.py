@@ -63,7 +63,7 @@ from qsec.model import fuzzy
 from qsec.model.models import DesignModels
 
 __all__ = ["LmiSolve", "LmiSolveError", "GAIN_PREMISES", "GAIN_RULE_MASK", "gain_rule",
-           "design_rules", "pdc_tracking_gains", "pdc_observer_gains", "RECHECK_TOLERANCE",
+           "gain_premises", "gain_rule_mask", "design_rules", "pdc_tracking_gains", "pdc_observer_gains", "RECHECK_TOLERANCE",
            "CLARABEL_OPTIONS"]
 
 GAIN_PREMISES = ("phi", "theta")
@@ -137,14 +137,30 @@ class LmiSolve:
         return d
 
 
-def gain_rule(rule: int) -> int:
-    """The design rule whose gains rule ``rule`` uses (:data:`GAIN_RULE_MASK`)."""
-    return int(rule) & GAIN_RULE_MASK
+def gain_premises(setup=None) -> tuple:
+    """Premises the gains are scheduled on: :data:`GAIN_PREMISES`, and the yaw with the yaw
+    premise of ``setup`` (``FuzzyParams.yaw_points``: psi moves the local models by 90 degrees
+    of tilt direction, far more than roll and pitch)."""
+    names = fuzzy.premise_names(setup)
+    return GAIN_PREMISES + tuple(p for p in names if p == fuzzy.YAW_PREMISE[0])
 
 
-def design_rules() -> list:
-    """The distinct gain rules (the four corners of roll and pitch): [0, 2, 8, 10]."""
-    return sorted({gain_rule(i) for i in range(fuzzy.N_RULES)})
+def gain_rule_mask(setup=None) -> int:
+    """Bits of a rule index of ``setup`` that pick its gains (:data:`GAIN_RULE_MASK` for the
+    paper's five premises; with the yaw premise 0b010101: phi, theta, psi)."""
+    names = fuzzy.premise_names(setup)
+    return sum(1 << (len(names) - 1 - names.index(p)) for p in gain_premises(setup))
+
+
+def gain_rule(rule: int, setup=None) -> int:
+    """The design rule whose gains rule ``rule`` of ``setup`` uses (:func:`gain_rule_mask`)."""
+    return int(rule) & gain_rule_mask(setup)
+
+
+def design_rules(setup=None) -> list:
+    """The distinct gain rules: the four corners of roll and pitch, [0, 2, 8, 10] (with the
+    yaw premise the eight corners of roll, pitch and yaw)."""
+    return sorted({gain_rule(i, setup) for i in range(fuzzy.n_rules(setup))})
 
 
 def _sym_sqrt(M):
@@ -187,10 +203,11 @@ def _min_relative_eigenvalue(mats) -> float:
     return float(worst)
 
 
-def _checked_rules(rules):
-    rules = design_rules() if rules is None else [int(r) for r in rules]
-    if not rules or min(rules) < 0 or max(rules) >= fuzzy.N_RULES or len(set(rules)) != len(rules):
-        raise ValueError(f"rules: distinct rule indices in [0, {fuzzy.N_RULES}), got {rules}")
+def _checked_rules(rules, setup=None):
+    rules = design_rules(setup) if rules is None else [int(r) for r in rules]
+    M = fuzzy.n_rules(setup)
+    if not rules or min(rules) < 0 or max(rules) >= M or len(set(rules)) != len(rules):
+        raise ValueError(f"rules: distinct rule indices in [0, {M}), got {rules}")
     return rules
 
 
@@ -234,7 +251,7 @@ def pdc_tracking_gains(models: DesignModels, state_weights, input_weights, rules
         If Clarabel does not end 'optimal' or the re-check fails.
     """
     import cvxpy as cp
-    rules = _checked_rules(rules)
+    rules = _checked_rules(rules, models.setup)
     Q = np.diag(np.asarray(state_weights, dtype=float))
     R = np.diag(np.asarray(input_weights, dtype=float))
     if Q.shape != (12, 12) or R.shape != (4, 4) or min(np.diag(Q)) < 0 or min(np.diag(R)) <= 0:
@@ -315,7 +332,7 @@ def pdc_observer_gains(models: DesignModels, attack_states: bool, process_std, m
         m, rules, keys = hov, [0], {0: "hover"}
     else:
         m = models.augmented(attack_states)
-        rules = _checked_rules(rules)
+        rules = _checked_rules(rules, models.setup)
         keys = {i: i for i in rules}
     n = m.n_states
     cols = np.r_[0:12, 18:23] if attack_states else np.r_[0:12]

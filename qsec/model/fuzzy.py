@@ -21,7 +21,10 @@ Either way z2 enters f only through the linear drag, so rules that differ only i
 coincide: 16 distinct local models (measured).
 
 Yaw is frozen at ``local_model_yaw`` (its Jacobian column is dropped; a linear model in
-absolute coordinates cannot carry the offset psi = pi/2).
+absolute coordinates cannot carry the offset psi = pi/2). With ``FuzzyParams.yaw_points`` set
+(ours, not the paper's) psi = x[10] is a sixth premise, last in the numbering: 64 rules, each
+local model built at its rule's yaw point, 32 distinct (:func:`premise_indices`,
+:func:`n_rules`); the yaw column stays dropped, the yaw enters through the premise.
 
 The premise grades and their products h_i(z) have one implementation, the compiled kernels
 :func:`premise_grade`, :func:`kron_pair` and :func:`bases_at` (numba, cached on disk):
@@ -41,7 +44,8 @@ from numba import njit
 from qsec.model import quadrotor
 from qsec.model.params import Setup
 
-__all__ = ["PREMISE_NAMES", "PREMISE_INDICES", "N_RULES", "rule_table", "premise_variables",
+__all__ = ["PREMISE_NAMES", "PREMISE_INDICES", "N_RULES", "YAW_PREMISE", "premise_names",
+           "premise_indices", "n_rules", "rule_table", "premise_variables",
            "memberships", "FuzzyBases", "operating_points", "linearize", "local_linearizations",
            "hover_linearization", "local_models", "ApproximationErrors",
            "approximation_errors", "approximation_errors_along", "PAPER_EPSILON",
@@ -50,18 +54,44 @@ __all__ = ["PREMISE_NAMES", "PREMISE_INDICES", "N_RULES", "rule_table", "premise
 PREMISE_NAMES = ("z_dot", "phi", "phi_dot", "theta", "theta_dot")
 PREMISE_INDICES = (5, 6, 7, 8, 9)
 N_RULES = 2 ** len(PREMISE_INDICES)
+"""Rules of the paper's model (five premises); :func:`n_rules` gives a setup's count."""
+YAW_PREMISE = ("psi", 10)
+"""Name and state index of the optional yaw premise (``FuzzyParams.yaw_points``, ours)."""
 PAPER_EPSILON = (0.05, 0.08, 0.05, 0.0, 0.0, 0.0)
 """epsilon_1..epsilon_6 assumed in Section V."""
 
 
-def rule_table() -> np.ndarray:
-    """(32, 5) array of 0/1: which operating point each premise takes in rule i."""
-    return np.array(list(itertools.product((0, 1), repeat=len(PREMISE_INDICES))), dtype=int)
+def premise_names(setup: Setup | None = None) -> tuple:
+    """Names of the premise variables of ``setup`` (default the paper's five)."""
+    if setup is not None and setup.fuzzy.yaw_points is not None:
+        return PREMISE_NAMES + (YAW_PREMISE[0],)
+    return PREMISE_NAMES
 
 
-def premise_variables(x) -> np.ndarray:
-    """z(kh) = [z2, phi1, phi2, theta1, theta2] from a (batch of) state(s), shape (..., 5)."""
-    return np.asarray(x, dtype=float)[..., PREMISE_INDICES]
+def premise_indices(setup: Setup | None = None) -> tuple:
+    """State indices of the premise variables of ``setup``: (5, 6, 7, 8, 9), then 10 (psi)
+    with ``FuzzyParams.yaw_points``."""
+    if setup is not None and setup.fuzzy.yaw_points is not None:
+        return PREMISE_INDICES + (YAW_PREMISE[1],)
+    return PREMISE_INDICES
+
+
+def n_rules(setup: Setup | None = None) -> int:
+    """M = 2^(premises): 32 for the paper's model, 64 with the yaw premise."""
+    return 2 ** len(premise_indices(setup))
+
+
+def rule_table(setup: Setup | None = None) -> np.ndarray:
+    """(M, P) array of 0/1: which operating point each premise takes in rule i (binary, first
+    premise most significant); (32, 5) for the paper's model."""
+    return np.array(list(itertools.product((0, 1), repeat=len(premise_indices(setup)))),
+                    dtype=int)
+
+
+def premise_variables(x, setup: Setup | None = None) -> np.ndarray:
+    """z(kh) = [z2, phi1, phi2, theta1, theta2] (then psi with the yaw premise of ``setup``)
+    from a (batch of) state(s), shape (..., P)."""
+    return np.asarray(x, dtype=float)[..., list(premise_indices(setup))]
 
 
 class FuzzyBases:
@@ -81,13 +111,15 @@ class FuzzyBases:
     """
 
     def __init__(self, setup: Setup):
-        pts = np.asarray(setup.fuzzy.premise_points)        # (5, 2)
+        pts = np.asarray(setup.fuzzy.premise_points)        # (P, 2)
         self.lower = np.ascontiguousarray(pts[:, 0], dtype=float)
         self.inverse_span = np.ascontiguousarray(1.0 / (pts[:, 1] - pts[:, 0]), dtype=float)
-        n = len(PREMISE_INDICES)
-        # column of [G^1_1..G^1_5, G^2_1..G^2_5] that premise q contributes to rule i
-        self.pick = rule_table() * n + np.arange(n)[None, :]   # (32, 5)
-        if not np.array_equal(rule_table(), _binary_rule_table(n)):     # kron_pair relies on it
+        n = pts.shape[0]
+        self.premises = np.array(premise_indices(setup), dtype=np.int64)
+        self.n_rules = 2 ** n
+        # column of [G^1_1..G^1_P, G^2_1..G^2_P] that premise q contributes to rule i
+        self.pick = rule_table(setup) * n + np.arange(n)[None, :]   # (M, P)
+        if not np.array_equal(rule_table(setup), _binary_rule_table(n)):  # kron_pair relies on it
             raise ValueError("fuzzy.rule_table: rules must be numbered in binary, first premise "
                              "most significant")
 
@@ -123,9 +155,9 @@ class FuzzyBases:
         z = np.asarray(z, dtype=float)
         z = np.broadcast_to(z, np.broadcast_shapes(z.shape, self.lower.shape))
         rows = np.ascontiguousarray(z.reshape(-1, self.lower.size))
-        out = np.empty((rows.shape[0], N_RULES))
+        out = np.empty((rows.shape[0], self.n_rules))
         _basis_rows(rows, self.lower, self.inverse_span, out)
-        return out.reshape(z.shape[:-1] + (N_RULES,))
+        return out.reshape(z.shape[:-1] + (self.n_rules,))
 
 
 def _binary_rule_table(n: int) -> np.ndarray:
@@ -202,13 +234,13 @@ def memberships(z, setup: Setup) -> np.ndarray:
 
     Parameters
     ----------
-    z : array_like, shape (..., 5)
+    z : array_like, shape (..., P)
         Premise variables (see :func:`premise_variables`).
     setup : Setup
 
     Returns
     -------
-    ndarray, shape (..., 32)
+    ndarray, shape (..., M)
         h_i >= 0 with sum_i h_i = 1 (the linear grades of the two points sum to 1, so
         the products already sum to 1).
 
@@ -224,18 +256,19 @@ def memberships(z, setup: Setup) -> np.ndarray:
 
 
 def operating_points(setup: Setup) -> np.ndarray:
-    """The 32 operating states X_i (premises at their points, psi = local_model_yaw).
+    """The M operating states X_i (premises at their points; psi = local_model_yaw, or the
+    rule's yaw point with the yaw premise).
 
     Returns
     -------
-    ndarray, shape (32, 12)
+    ndarray, shape (M, 12)
     """
     pts = setup.fuzzy.premise_points
-    X = np.zeros((N_RULES, 12))
-    for i, row in enumerate(rule_table()):
-        for q, idx in enumerate(PREMISE_INDICES):
-            X[i, idx] = pts[q][row[q]]
+    X = np.zeros((n_rules(setup), 12))
     X[:, 10] = setup.fuzzy.local_model_yaw
+    for i, row in enumerate(rule_table(setup)):
+        for q, idx in enumerate(premise_indices(setup)):
+            X[i, idx] = pts[q][row[q]]
     return X
 
 
@@ -299,7 +332,7 @@ def linearize(x_op, setup: Setup):
 
 
 def local_linearizations(setup: Setup):
-    """(A_i, B_i) of (23) for all 32 rules, continuous time: arrays (32, 12, 12), (32, 12, 4)."""
+    """(A_i, B_i) of (23) for all M rules, continuous time: arrays (M, 12, 12), (M, 12, 4)."""
     X = operating_points(setup)
     pairs = [linearize(x, setup) for x in X]
     return np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
@@ -313,14 +346,15 @@ def hover_linearization(setup: Setup):
 
 
 def local_models(setup: Setup) -> list:
-    """The 32 discrete local models of (23) as ``control.StateSpace(dt=h)``.
+    """The M discrete local models of (23) as ``control.StateSpace(dt=h)`` (32, or 64 with the
+    yaw premise).
 
     Each is X(k+1) = (I + h A_i) X(k) + h B_i u(k), Y = C X (noise, attacks and the
     Wiener term E_i X dW enter the augmented models, see :mod:`qsec.augmented`).
 
     Returns
     -------
-    list of control.StateSpace, length 32
+    list of control.StateSpace, length M
     """
     h = setup.h
     A, B = local_linearizations(setup)
@@ -328,7 +362,7 @@ def local_models(setup: Setup) -> list:
     return [control.ss(np.eye(12) + h * A[i], h * B[i], C, np.zeros((6, 4)), dt=h,
                        states=list(quadrotor.STATE_NAMES), inputs=list(quadrotor.INPUT_NAMES),
                        outputs=list(quadrotor.OUTPUT_NAMES), name=f"rule{i}")
-            for i in range(N_RULES)]
+            for i in range(A.shape[0])]
 
 
 @dataclass(frozen=True)
@@ -359,7 +393,7 @@ def _approximation_ratios(X, setup: Setup):
     """
     quad, h = setup.quadrotor, setup.h
     A, B = local_linearizations(setup)
-    w = memberships(premise_variables(X), setup)
+    w = memberships(premise_variables(X, setup), setup)
     f_true = quadrotor.drift(X, quad)
     if setup.fuzzy.linearization == "trim":
         f_true = f_true + quadrotor.input_effect(X, quadrotor.hover_input(quad), quad)
@@ -381,7 +415,8 @@ def approximation_errors(setup: Setup, samples: int = 20000, seed: int = 0) -> A
     Delta j = (sigma(X) - sum h_i E_i X) h = 0 (sigma is linear in X).
 
     Region: premise variables uniform between their operating points; x2, y2 uniform in
-    +-error_region_velocity; psi within +-error_region_yaw_halfwidth of local_model_yaw;
+    +-error_region_velocity; psi within +-error_region_yaw_halfwidth of local_model_yaw
+    (uniform between the yaw points with the yaw premise);
     psi2 within +-0.05 error_region_velocity; positions zero (f does not depend on them,
     and nonzero positions only lower the ratios). :func:`approximation_errors_along` measures
     the same ratios along flown trajectories.
@@ -400,6 +435,8 @@ def approximation_errors(setup: Setup, samples: int = 20000, seed: int = 0) -> A
     X[:, 1] = rng.uniform(-vmax, vmax, samples)
     X[:, 3] = rng.uniform(-vmax, vmax, samples)
     X[:, 10] = fz.local_model_yaw + rng.uniform(-1, 1, samples) * fz.error_region_yaw_halfwidth
+    if fz.yaw_points is not None:       # drawn after the others: the paper's draws unchanged
+        X[:, 10] = rng.uniform(fz.yaw_points[0], fz.yaw_points[1], samples)
     X[:, 11] = rng.uniform(-1, 1, samples) * 0.05 * vmax
     df, dg = _approximation_ratios(X, setup)
     eps = (float(df.max()), float(dg.max()), float(dg.max()), 0.0, 0.0, 0.0)

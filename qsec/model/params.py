@@ -393,6 +393,17 @@ class FuzzyParams:
     say; psi_d = pi/2 swaps the roles of phi and theta in x'' and y'' against psi = 0.
     Yaw is frozen (its Jacobian column is not used): a linear model in absolute
     coordinates cannot carry the yaw offset."""
+    yaw_points: tuple | None = field(default=None, metadata={"hash_neutral_default": True})
+    """Switch (default None = the paper's five premises; a pair is deviation D21 of
+    REPRODUCTION.md, ours): None keeps the paper's model, yaw frozen at ``local_model_yaw``;
+    two increasing yaw angles (psi^1, psi^2), e.g. ``(0, pi/2)``, make the yaw psi = x[10] a
+    sixth premise (last in the rule numbering, least significant bit): M = 64 rules, each
+    local model built at its own yaw point, so that the T-S model describes the flight from
+    psi(0) = 0 to psi_d = pi/2, not only near local_model_yaw (issue 14, item 2). The yaw grade is
+    linear in psi like the others: between the points the model's tilt-to-translation
+    direction is (1 - g) R(psi^1) + g R(psi^2), measured as an approximation error
+    (:func:`qsec.model.fuzzy.approximation_errors_along`). Kept out of Setup.hash() at its
+    default, so the stored designs keep their setup hash."""
     error_region_yaw_halfwidth: float = 0.1
     """Half-width (rad) of the yaw interval around local_model_yaw over which the fuzzy
     approximation errors of Assumption 5 are measured (our choice)."""
@@ -413,6 +424,11 @@ class FuzzyParams:
         if self.linearization not in ("trim", "paper"):
             _fail(o, "linearization", f"must be 'trim' or 'paper', got {self.linearization!r}")
         _check_finite(o, "local_model_yaw", self.local_model_yaw)
+        if self.yaw_points is not None:
+            val = _as_tuple(self.yaw_points, o, "yaw_points", 2)
+            if not val[0] < val[1]:
+                _fail(o, "yaw_points", f"must be None or increasing (psi^1 < psi^2), got {val}")
+            object.__setattr__(self, "yaw_points", val)
 
     @classmethod
     def printed(cls, **changes) -> "FuzzyParams":
@@ -423,9 +439,11 @@ class FuzzyParams:
 
     @property
     def premise_points(self) -> tuple:
-        """Operating points of the five premise variables (z2, phi1, phi2, theta1, theta2)."""
-        return (self.z_dot_points, self.phi_points, self.phi_dot_points,
-                self.theta_points, self.theta_dot_points)
+        """Operating points of the premise variables (z2, phi1, phi2, theta1, theta2), then
+        psi when :attr:`yaw_points` is set."""
+        points = (self.z_dot_points, self.phi_points, self.phi_dot_points,
+                  self.theta_points, self.theta_dot_points)
+        return points if self.yaw_points is None else points + (self.yaw_points,)
 
 
 @dataclass(frozen=True)

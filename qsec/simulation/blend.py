@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from qsec.simulation.kernel import FULL_MASK, blend_lanes
+from qsec.simulation.kernel import blend_lanes
 from qsec.simulation.kernel import scratch_rows as kernel_scratch_rows
 
 __all__ = ["BlendedOperator"]
@@ -30,7 +30,7 @@ class BlendedOperator:
     * by premise (``compress=True``): the membership h_i is a product of the five premise
       grades (24), so an entry that depends on the premises S only (flipping any other
       premise's operating point leaves it equal) is blended with the 2^|S| marginal weights
-      prod_{q in S} G_q, which sum to the same value as the 32 bases (the grades of the other
+      prod_{q in S} G_q, which sum to the same value as the M bases (the grades of the other
       premises sum to 1). Gains scheduled on (phi, theta) (PDC) cost 3 terms instead of 31.
     * low rank (``compress=True``): Delta = U W from the singular value decomposition,
       truncated where the singular values drop below ``1e-13 max |M|``; the kernel blends the
@@ -45,7 +45,8 @@ class BlendedOperator:
     Parameters
     ----------
     stack : array_like, shape (M, p, q) or (p, q)
-        M = 1 or 32 (rules numbered as :func:`qsec.model.fuzzy.rule_table`).
+        M = 1 or 2^P for P premises (32; 64 with the yaw premise), rules numbered as
+        :func:`qsec.model.fuzzy.rule_table`.
     compress : bool
         Allow the premise and low-rank forms.
     """
@@ -57,9 +58,13 @@ class BlendedOperator:
         S = np.asarray(stack, dtype=float)
         if S.ndim == 2:
             S = S[None]
-        if S.ndim != 3 or S.shape[0] not in (1, 2 ** 5):
-            raise ValueError(f"stack: must be (p, q), (1, p, q) or (32, p, q), got {S.shape}")
+        if S.ndim != 3 or S.shape[0] < 1 or S.shape[0] & (S.shape[0] - 1):
+            raise ValueError(f"stack: must be (p, q) or (M, p, q) with M = 1 or a power of 2 "
+                             f"(2^premises), got {S.shape}")
         self.rules, self.p, self.q = S.shape
+        # premises behind the rules (5 for one rule: nothing is blended then)
+        self.n_premises = self.rules.bit_length() - 1 if self.rules > 1 else 5
+        self.full_mask = (1 << self.n_premises) - 1
         base = S[0]
         # column by column; within a column ascending rows: each row adds its terms in
         # ascending column order (the order of the dense product it replaced)
@@ -73,7 +78,7 @@ class BlendedOperator:
         self.basis = np.zeros((self.rules, 0))     # empty: not the low-rank form
         self.form = "exact" if self.varying else "constant"
         self.rank = self.rules - 1 if self.varying else 0
-        masks = np.full(v_rows.size, FULL_MASK, dtype=np.int64)
+        masks = np.full(v_rows.size, self.full_mask, dtype=np.int64)
         if compress and self.varying:
             varying = delta[:, v_rows, v_cols]
             premise_masks = _premise_masks(varying)
@@ -98,14 +103,15 @@ class BlendedOperator:
         groups = []
         for mask in np.unique(masks):
             idx = np.flatnonzero(masks == mask)
-            reps = _representative_rules(int(mask)) if self.rules > 1 else np.zeros(1, int)
+            reps = (_representative_rules(int(mask), self.n_premises) if self.rules > 1
+                    else np.zeros(1, int))
             values[:reps.size, idx] = delta[reps][:, self.varying_rows[idx],
                                                   self.varying_cols[idx]]
             groups.append([int(mask), int(idx[0]), int(idx[-1]) + 1, reps.size, 0])
         # where each premise group's marginal weights sit in the scratch (after the entries)
         offset = self.varying_rows.size
         for g in groups:
-            if g[0] != FULL_MASK:
+            if g[0] != self.full_mask:
                 g[4], offset = offset, offset + g[3]
         self.groups = np.array(groups, dtype=np.int64).reshape(-1, 5)
         self.varying_values = np.ascontiguousarray(values)
@@ -116,9 +122,9 @@ class BlendedOperator:
         exact_cost = (self.rules - 1) * entries
         premise_cost = 0
         for mask in np.unique(premise_masks):
-            terms = 2 ** len(_rule_bits(int(mask)))
+            terms = 2 ** len(_rule_bits(int(mask), self.n_premises))
             premise_cost += (terms - 1) * int(np.sum(premise_masks == mask))
-            premise_cost += terms if mask != FULL_MASK else 0     # the marginal weights
+            premise_cost += terms if mask != self.full_mask else 0     # the marginal weights
         rank_cost = self.rules * r + r * entries
         if min(premise_cost, rank_cost) > 0.8 * exact_cost:
             return "exact"
@@ -169,7 +175,8 @@ class BlendedOperator:
     @property
     def scratch_rows(self) -> int:
         """Rows of lane scratch the kernels need (:func:`qsec.simulation.kernel.scratch_rows`)."""
-        return int(kernel_scratch_rows(self.varying_values, self.basis, self.groups))
+        return int(kernel_scratch_rows(self.varying_values, self.basis, self.groups,
+                                       self.n_premises))
 
     @property
     def packed(self) -> tuple:
@@ -185,7 +192,7 @@ class BlendedOperator:
         w : array_like (R, M)
             Fuzzy bases (ignored for a constant stack).
         z : array_like (R, q)
-        grades : array_like (R, 5), optional
+        grades : array_like (R, P), optional
             The premise grades G_q behind ``w`` (the premise form blends with them); default
             their marginals sum_{i: rule i picks G_q} w_i.
 
@@ -197,7 +204,8 @@ class BlendedOperator:
         R = z.shape[0]
         w = np.zeros((R, self.rules)) if w is None else np.asarray(w, dtype=float)
         if grades is None:
-            grades = _marginal_grades(w) if self.rules > 1 else np.zeros((R, 5))
+            grades = (_marginal_grades(w) if self.rules > 1
+                      else np.zeros((R, self.n_premises)))
         grades = np.asarray(grades, dtype=float)
         out = np.empty((self.p, R))
         scratch = np.empty((self.scratch_rows, R))
@@ -207,29 +215,30 @@ class BlendedOperator:
         return out.T.copy()
 
 
-def _rule_bits(mask: int) -> list:
-    """Premises (ascending) of a 5-bit mask whose bit 4 - q is premise q."""
-    return [q for q in range(5) if mask >> (4 - q) & 1]
+def _rule_bits(mask: int, n: int) -> list:
+    """Premises (ascending) of an n-bit mask whose bit n - 1 - q is premise q."""
+    return [q for q in range(n) if mask >> (n - 1 - q) & 1]
 
 
-def _representative_rules(mask: int) -> np.ndarray:
+def _representative_rules(mask: int, n: int) -> np.ndarray:
     """Rule of each grade pattern s of the premises in ``mask`` (the others at their first
     operating point), s numbered like the kron of those premises' grade pairs."""
-    qs = _rule_bits(mask)
+    qs = _rule_bits(mask, n)
     out = np.zeros(2 ** len(qs), dtype=int)
     for s in range(out.size):
         for t, q in enumerate(qs):
             if s >> (len(qs) - 1 - t) & 1:
-                out[s] |= 1 << (4 - q)
+                out[s] |= 1 << (n - 1 - q)
     return out
 
 
 def _premise_masks(values) -> np.ndarray:
-    """Mask of the premises each column of values (32, entries) depends on (exact equality)."""
+    """Mask of the premises each column of values (M, entries) depends on (exact equality)."""
     masks = np.zeros(values.shape[1], dtype=np.int64)
     rules = np.arange(values.shape[0])
-    for q in range(5):
-        bit = 1 << (4 - q)
+    n = values.shape[0].bit_length() - 1
+    for q in range(n):
+        bit = 1 << (n - 1 - q)
         depends = (values != values[rules ^ bit]).any(axis=0)
         masks[depends] |= bit
     return masks
@@ -238,4 +247,6 @@ def _premise_masks(values) -> np.ndarray:
 def _marginal_grades(w) -> np.ndarray:
     """G_q = sum of the bases of the rules at premise q's second operating point."""
     rules = np.arange(w.shape[1])
-    return np.stack([w[:, (rules >> (4 - q) & 1) == 1].sum(axis=1) for q in range(5)], axis=1)
+    n = w.shape[1].bit_length() - 1
+    return np.stack([w[:, (rules >> (n - 1 - q) & 1) == 1].sum(axis=1) for q in range(n)],
+                    axis=1)

@@ -244,26 +244,27 @@ class _Engine:
         self.bound = np.ascontiguousarray(bound, dtype=float)
         n = models.n_states
         self.n = n
-        self._operators(design, models)
+        self._operators(design, models, fuzzy.n_rules(model))
         self.u0 = quadrotor.hover_input(model.quadrotor)
         self.q1 = setup.weights.estimation_diagonal(n)
         self.q2 = setup.weights.tracking_diagonal()
         self.lag = setup.lag
         self.plant = plant_constants(setup.quadrotor, setup.h)
         bases = fuzzy.FuzzyBases(model)     # checks the binary rule numbering bases_at needs
-        self.bases = (np.array(fuzzy.PREMISE_INDICES, dtype=np.int64),
+        self.bases = (np.array(bases.premises, dtype=np.int64),
                       np.array(bases.lower, dtype=float), np.array(bases.inverse_span, dtype=float))
         self._energy_terms(setup, signals)
 
-    def _operators(self, design, models):
+    def _operators(self, design, models, n_rules):
         """The blended operators of the observer (32), the output map and the controller (34)."""
         C = models.C
         if np.any(C != C[0]):
             raise ValueError("augmented models: C-bar_i must not vary with i")
         M = max(models.A.shape[0], design.L.shape[0])
         Mk = design.K1.shape[0]
-        if M not in (1, fuzzy.N_RULES) or Mk not in (1, fuzzy.N_RULES):
-            raise ValueError(f"design: gains must be common (1) or per rule ({fuzzy.N_RULES})")
+        if design.L.shape[0] not in (1, n_rules) or Mk not in (1, n_rules):
+            raise ValueError(f"design: gains must be common (1) or per rule ({n_rules} rules of "
+                             f"the model setup), got {design.L.shape[0]} and {Mk}")
         A = np.broadcast_to(models.A, (M,) + models.A.shape[1:])
         B = np.broadcast_to(models.B, (M,) + models.B.shape[1:])
         Lg = np.broadcast_to(design.L, (M,) + design.L.shape[1:])

@@ -48,7 +48,7 @@ from numba import njit
 
 from qsec.model.fuzzy import bases_at, premise_grade
 
-__all__ = ["LANES", "FULL_MASK", "plant_constants", "plant_step", "blend_lanes", "scratch_rows",
+__all__ = ["LANES", "FULL_MASK", "full_mask", "plant_constants", "plant_step", "blend_lanes", "scratch_rows",
            "fuzzy_bases", "closed_loop"]
 
 LANES = 64
@@ -60,7 +60,15 @@ SCALAR_LANES = 4
 """Fewer lanes than this run the blend lane by lane, scalar (see :func:`blend_lanes`)."""
 
 FULL_MASK = 31
-"""Premise mask of a blend group over all five premises: its weights are the bases h_i."""
+"""Premise mask of a blend group over all five premises of the paper's model: its weights are
+the bases h_i. With P premises (the yaw premise: 6) the full mask is ``2**P - 1``
+(:func:`full_mask`); the kernels take P from the rows of ``grades``."""
+
+
+@njit(cache=True)
+def full_mask(n_premises):
+    """The premise mask of a blend group over all ``n_premises`` premises (the bases h_i)."""
+    return (1 << n_premises) - 1
 
 
 def plant_constants(quad, h: float) -> np.ndarray:
@@ -136,6 +144,7 @@ def blend_lanes(column_pointer, base_rows, base_values, segments, v_values, basi
     each lane runs the scalar form :func:`_blend_lane` (the same operations in the same
     order: a loop of one or two iterations costs more to set up than its work).
     """
+    full, n_prem = full_mask(grades.shape[0]), grades.shape[0]
     if nl < SCALAR_LANES:
         for b in range(nl):
             _blend_lane(column_pointer, base_rows, base_values, segments, v_values, basis,
@@ -173,21 +182,21 @@ def blend_lanes(column_pointer, base_rows, base_values, segments, v_values, basi
         for g in range(groups.shape[0]):
             mask, e0, e1, terms, wo = groups[g, 0], groups[g, 1], groups[g, 2], groups[g, 3], \
                 groups[g, 4]
-            if mask == FULL_MASK:
+            if mask == full:
                 _blend_group(w, v_values, e0, e1, terms, scratch, nl)
                 continue
             weights = scratch[wo:wo + terms]   # marginal weights: kron of the grade pairs
             for b in range(nl):
                 size = 1
-                for q in range(5):
-                    if mask >> (4 - q) & 1:
+                for q in range(n_prem):
+                    if mask >> (n_prem - 1 - q) & 1:
                         size = _kron_lane(weights, size, grades[q, b], b)
             if terms > 4:
                 _blend_group(weights, v_values, e0, e1, terms, scratch, nl)
     for s in range(segments.shape[0]):       # entry by entry in column-major order
         e0, r0, c, g = segments[s, 0], segments[s, 1], segments[s, 2], segments[s, 4]
         terms = groups[g, 3] if g >= 0 else 0
-        if g < 0 or groups[g, 0] == FULL_MASK or terms > 4:
+        if g < 0 or groups[g, 0] == full or terms > 4:
             for t in range(segments[s, 3]):
                 for b in range(nl):
                     out[r0 + t, b] += scratch[e0 + t, b] * z[c, b]
@@ -209,13 +218,14 @@ def blend_lanes(column_pointer, base_rows, base_values, segments, v_values, basi
 
 
 @njit(cache=True)
-def scratch_rows(v_values, basis, groups):
+def scratch_rows(v_values, basis, groups, n_premises):
     """Rows of lane scratch :func:`blend_lanes` needs: the blended entries, then the low-rank
     coefficients or every premise group's marginal weights (the exact form reads the bases
     from ``w``)."""
     weights = 0
+    full = full_mask(n_premises)
     for g in range(groups.shape[0]):
-        if groups[g, 0] != FULL_MASK:
+        if groups[g, 0] != full:
             weights += groups[g, 3]
     return v_values.shape[1] + max(basis.shape[1], weights, 1)
 
@@ -235,15 +245,17 @@ def _blend_lane(column_pointer, base_rows, base_values, segments, v_values, basi
         return
     rank = basis.shape[1]
     if rank == 0:
+        n_prem = grades.shape[0]
+        full = full_mask(n_prem)
         for g in range(groups.shape[0]):
             mask, e0, e1, terms = groups[g, 0], groups[g, 1], groups[g, 2], groups[g, 3]
-            if mask == FULL_MASK:
+            if mask == full:
                 _blend_group_lane(w, v_values, e0, e1, terms, scratch, b)
             else:
                 weights = scratch[groups[g, 4]:groups[g, 4] + terms]
                 size = 1
-                for q in range(5):
-                    if mask >> (4 - q) & 1:
+                for q in range(n_prem):
+                    if mask >> (n_prem - 1 - q) & 1:
                         size = _kron_lane(weights, size, grades[q, b], b)
                 _blend_group_lane(weights, v_values, e0, e1, terms, scratch, b)
     else:
@@ -410,9 +422,9 @@ def closed_loop(x0, xhat0, u0, hv, sensor_offset, xr, feedforward, true_attack_f
     up = np.empty((lanes, 4))
     u_in = np.empty((lanes, 4))
     yp = np.empty((lanes, 6))
-    scratch_o = np.empty((max(scratch_rows(o_vval, o_bas, o_grp),
-                              scratch_rows(y_vval, y_bas, y_grp)), lanes))
-    scratch_c = np.empty((scratch_rows(c_vval, c_bas, c_grp), lanes))
+    scratch_o = np.empty((max(scratch_rows(o_vval, o_bas, o_grp, n_prem),
+                              scratch_rows(y_vval, y_bas, y_grp, n_prem)), lanes))
+    scratch_c = np.empty((scratch_rows(c_vval, c_bas, c_grp, n_prem), lanes))
     buf_u = np.empty((L1, lanes, 4))
     buf_y = np.empty((L2, lanes, 6))
     att = np.empty(max(n_att, 1))

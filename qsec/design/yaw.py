@@ -1,0 +1,234 @@
+"""Gains scheduled on the yaw premise (ours; issue 14, item 2).
+
+With ``FuzzyParams.yaw_points = (psi^1, psi^2)`` the T-S model has a sixth premise, the yaw, and
+describes the flight from psi(0) = 0 (the paper's start) to psi_d = pi/2, where the paper's
+model is frozen at one yaw. Its local models at the two yaw points are exact rotated copies:
+
+    A_i(psi^1) = T A_i(psi^2) T^-1,   B_i(psi^1) = T B_i(psi^2),
+
+T the rotation of the horizontal plane by psi^1 - psi^2 acting on (x, y) and (x', y')
+(:func:`yaw_rotation`; exact because the thrust tilts the body in a frame rotated by psi and
+the drag is the same along x and y, checked to rounding on every rule pair). So:
+
+* the tracking gains are synthesized per yaw point, each the robust (common-gain) LMI of
+  :func:`qsec.design.pdc.pdc_tracking_gains` over that yaw point's roll/pitch corners, and
+  rule i takes the gain of its yaw point (PDC on psi); by the symmetry K(psi^1) = K(psi^2) T^-1
+  up to the solver's accuracy (:func:`yaw_scheduled_gains` records the residual);
+* the observer gain is the hover H2 LMI gain at ``local_model_yaw`` (``observer='hover'``), or
+  one per yaw point (``observer='yaw'``: the hover models at psi^1 and psi^2). The sensor attack
+  direction D = [5 5 5 .5 .5 .5] is not rotation-invariant, so the observer gains are not
+  rotated copies.
+
+What this buys and what it cannot (measured, REPRODUCTION.md 'Yaw premise'): flown from
+psi(0) = 0 the yaw-scheduled design loses no run where the frozen-yaw design loses some at the
+start. With the hover observer no certificate over psi in [psi^1, psi^2] exists: the delay-mean
+loop is unstable at every psi^1 vertex. With ``observer='yaw'`` the frozen vertices are stable
+but the cross pairs (plant at one yaw point, controller at the other: a 90-degree error in the
+tilt direction) are not, so the pairwise vertex form of
+:func:`~qsec.design.certificate.certify_design` cannot hold; the averages of the cross pairs
+(the Tanaka-Wang relaxation) are stable (:func:`yaw_vertex_bounds`).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from qsec import certify
+from qsec.design.lmi_designs import observer_noise
+from qsec.design.pdc import design_rules, pdc_observer_gains, pdc_tracking_gains
+from qsec.design.results import _jsonable, _progress
+from qsec.design.weights import tracking_weights
+from qsec.gains import ObserverBasedDesign
+from qsec.model import fuzzy
+from qsec.model.models import DesignModels, design_models
+from qsec.model.params import Setup
+
+__all__ = ["yaw_rotation", "yaw_symmetry_residual", "yaw_scheduled_gains", "yaw_vertex_bounds",
+           "YAW_SYMMETRY_TOLERANCE"]
+
+YAW_SYMMETRY_TOLERANCE = 1e-12
+"""Largest |A_i(psi^1) - T A_i(psi^2) T^-1| and |B_i(psi^1) - T B_i(psi^2)|, relative to the
+largest entry, that :func:`yaw_rotation` accepts (measured 1e-16: rounding)."""
+
+
+def _yaw_points(setup: Setup) -> tuple:
+    if setup.fuzzy.yaw_points is None:
+        raise ValueError("setup: FuzzyParams.yaw_points must be set (the yaw premise) for "
+                         "gains scheduled on the yaw")
+    return setup.fuzzy.yaw_points
+
+
+def yaw_rotation(setup: Setup) -> np.ndarray:
+    """T (12, 12): the rotation by psi^1 - psi^2 of the horizontal position and velocity.
+
+    (x, y) -> R (x, y) and (x', y') -> R (x', y') with R = [[c, -s], [s, c]] at the angle
+    psi^1 - psi^2; every other state unchanged. For yaw points (0, pi/2): x -> y, y -> -x.
+
+    Parameters
+    ----------
+    setup : Setup
+        With ``FuzzyParams.yaw_points``.
+
+    Returns
+    -------
+    ndarray (12, 12)
+    """
+    lo, hi = _yaw_points(setup)
+    a = lo - hi
+    c, s = np.cos(a), np.sin(a)
+    # exact at multiples of pi/2 (cos(-pi/2) is 6e-17, not 0)
+    c, s = (round(c) if abs(c - round(c)) < 1e-15 else c), (round(s) if abs(s - round(s)) < 1e-15
+                                                          else s)
+    T = np.eye(12)
+    for p, q in ((0, 2), (1, 3)):           # (x, y), then (x', y')
+        T[p, p], T[p, q], T[q, p], T[q, q] = c, -s, s, c
+    return T
+
+
+def yaw_symmetry_residual(setup: Setup, *, models: DesignModels | None = None) -> float:
+    """max over rule pairs (psi bit 0, psi bit 1) of the relative mismatch of the symmetry
+    A_i(psi^1) = T A_i(psi^2) T^-1, B_i(psi^1) = T B_i(psi^2) (module docstring).
+
+    Returns
+    -------
+    float
+        Relative to the largest entry of the models.
+    """
+    models = design_models(setup) if models is None else models
+    models.check_setup(setup)
+    T = yaw_rotation(setup)
+    Ti = T.T                                  # orthogonal
+    A, B = models.linearizations
+    scale = max(np.abs(A).max(), np.abs(B).max())
+    low, high = np.arange(0, A.shape[0], 2), np.arange(1, A.shape[0], 2)   # psi is bit 0
+    err_a = np.abs(A[low] - T @ A[high] @ Ti).max()
+    err_b = np.abs(B[low] - T @ B[high]).max()
+    return float(max(err_a, err_b) / scale)
+
+
+def _hover_models_at(setup: Setup, yaw: float) -> DesignModels:
+    """The design models of ``setup`` with the hover model built at ``yaw``."""
+    return design_models(setup.with_changes(fuzzy__local_model_yaw=float(yaw)))
+
+
+def yaw_scheduled_gains(setup: Setup, attack_states: bool = True, *,
+                        models: DesignModels | None = None, observer: str = "hover",
+                        lqr_weights=None, observer_weights=None, progress=None):
+    """Gains scheduled on the yaw premise from LMIs (module docstring), uncertified.
+
+    Parameters
+    ----------
+    setup : Setup
+        With ``FuzzyParams.yaw_points`` (64 rules).
+    attack_states : bool
+        Security architecture (attack states, estimated actuator attack cancelled) or the
+        conventional one.
+    models : DesignModels, optional
+        The models of ``setup``.
+    observer : {'hover', 'yaw'}
+        One hover H2 observer gain at ``local_model_yaw``, or one per yaw point.
+    lqr_weights, observer_weights : dict, optional
+        Overrides of the named weights (as :func:`qsec.design.lmi_designs.pdc_gains`).
+    progress : callable(str), optional
+
+    Returns
+    -------
+    (ObserverBasedDesign, dict)
+        Gains of all 64 rules (status 'uncertified'; rule i takes the gains of its yaw
+        point) and the synthesis record: every LMI solve, ``symmetry_residual`` of the models
+        and ``gain_symmetry_residual`` = |K(psi^1) - K(psi^2) T^-1| / |K(psi^2)|.
+
+    Raises
+    ------
+    ValueError
+        Without the yaw premise, or ``observer`` not one of the two.
+    qsec.design.pdc.LmiSolveError
+        A solve that did not end accurately (no gains then).
+    """
+    points = _yaw_points(setup)
+    if observer not in ("hover", "yaw"):
+        raise ValueError(f"observer: must be 'hover' or 'yaw', got {observer!r}")
+    models = design_models(setup) if models is None else models
+    models.check_setup(setup)
+    t0 = time.perf_counter()
+    T = yaw_rotation(setup)
+    residual = yaw_symmetry_residual(setup, models=models)
+    if residual > YAW_SYMMETRY_TOLERANCE:
+        raise ValueError(f"setup: the local models at the two yaw points are not rotated copies "
+                         f"(residual {residual:.1e} > {YAW_SYMMETRY_TOLERANCE:g}); unequal drag "
+                         "along x and y breaks the symmetry")
+    state_w, input_w = tracking_weights(lqr_weights)
+    corners = design_rules(setup)                      # roll, pitch, yaw corners
+    K, solves = {}, []
+    # each LMI scaled by the hover Riccati solution at its own yaw point: then the two
+    # problems are rotated copies and so are their optima
+    hover = {bit: _hover_models_at(setup, points[bit]) for bit in (0, 1)}
+    for bit in (0, 1):
+        rules = [r for r in corners if r & 1 == bit]
+        gains, rec = pdc_tracking_gains(hover[bit], state_w, input_w, rules, common=True)
+        K[bit] = gains[rules[0]]
+        solves.append(rec.as_dict())
+        _progress(progress, f"synthesis: psi = {points[bit]:.4g}: {rec.problem}: {rec.status}")
+    gain_residual = float(np.abs(K[0] - K[1] @ T.T).max() / np.abs(K[1]).max())
+    process, measurement, obs_w = observer_noise(setup, attack_states, observer_weights)
+    L = {}
+    yaws = {0: points[0], 1: points[1]} if observer == "yaw" else {1: None}
+    for bit, yaw in yaws.items():
+        m = models if yaw is None else hover[bit]
+        gains, rec = pdc_observer_gains(m, attack_states, process, measurement, "hover")
+        L[bit] = gains["hover"]
+        solves.append(rec.as_dict())
+        _progress(progress, f"synthesis: {rec.problem} at psi = "
+                            f"{setup.fuzzy.local_model_yaw if yaw is None else yaw:.4g}: "
+                            f"{rec.status}")
+    M = fuzzy.n_rules(setup)
+    n = models.augmented(attack_states).n_states
+    K1, K2, Ls = np.zeros((M, 4, n)), np.zeros((M, 4, n)), np.zeros((M, n, 6))
+    for i in range(M):
+        K2[i, :, :12] = K[i & 1]
+        Ls[i] = L[i & 1] if observer == "yaw" else L[1]
+        if attack_states:
+            K1[i, :, 12:16] = -np.eye(4)        # cancel f-hat_a(k), form (33)
+    design = ObserverBasedDesign(name="yaw_scheduled", K1=K1, K2=K2, L=Ls,
+                                 attack_states=attack_states, lag=setup.lag,
+                                 status="uncertified",
+                                 label="ours (not the paper's): gains scheduled on the yaw "
+                                       "premise from LMIs, uncertified")
+    record = {"method": "lmi", "solver": "CLARABEL", "solves": solves,
+              "seconds": time.perf_counter() - t0, "yaw_points": list(points),
+              "controller_schedule": "yaw", "observer_schedule": observer,
+              "symmetry_residual": residual, "gain_symmetry_residual": gain_residual,
+              "lqr_weights": {"state": list(state_w), "input": list(input_w)},
+              "observer_weights": _jsonable(obs_w)}
+    return design, record
+
+
+def yaw_vertex_bounds(setup: Setup, design: ObserverBasedDesign, plant_rules, controller_rules,
+                      *, models: DesignModels | None = None, n_freq: int = 120) -> np.ndarray:
+    """Rigorous lower bounds (delay-mean H-infinity^2) at (plant rule, controller rule) pairs.
+
+    ``inf`` where the delay-mean loop is unstable: no common P can certify a set of vertices
+    that contains one (:func:`qsec.certify.mean_system_hinf`).
+
+    Parameters
+    ----------
+    setup : Setup
+    design : ObserverBasedDesign
+    plant_rules, controller_rules : sequence of int
+        Paired entry by entry (plant and observer on rule i, controller on rule k).
+    models : DesignModels, optional
+    n_freq : int
+
+    Returns
+    -------
+    ndarray
+    """
+    models = design_models(setup) if models is None else models
+    models.check_setup(setup)
+    am = models.augmented(design.attack_states)
+    loop = certify.lifted_loop(setup, design, am, vertices=list(plant_rules),
+                               controller_rules=list(controller_rules))
+    return np.array([certify.mean_system_hinf(loop, v, n_freq)[0]
+                     for v in range(loop.n_vertices)])
