@@ -123,3 +123,24 @@ def test_no_certificate_across_the_yaw_points(yaw_setup, scheduled):
     lbs = yaw_vertex_bounds(yaw_setup, design, [20, 21, 20], [20, 21, 21], models=models)
     assert np.isinf(lbs[0]) and np.isinf(lbs[2])
     assert lbs[1] == pytest.approx(751490, rel=1e-4)    # ours_lmi's bound at rule 10
+
+
+def test_stored_ours_yaw_is_this_synthesis(yaw_setup, scheduled):
+    """data/gains/ours_yaw (qsec design --yaw hover --force): the gains of the synthesis above,
+    stored uncertified with the measured reason, tied to the yaw setup by its hash."""
+    _, design, _ = scheduled
+    stored = load_design("data/gains/ours_yaw", yaw_setup)
+    assert stored.status == "uncertified" and stored.model_setup.fuzzy.yaw_points == YAW
+    for name in ("K1", "K2", "L"):
+        a, b = getattr(stored, name), getattr(design, name)
+        assert np.max(np.abs(a - b)) <= 1e-8 * max(np.abs(b).max(), 1.0), name
+    with pytest.raises(ValueError):
+        load_design("data/gains/ours_yaw", qsec.paper_setup())    # another setup hash
+
+
+def test_cli_yaw_refuses_the_stored_data_without_force(capsys):
+    from qsec.cli.design import design_cli
+    with pytest.raises(SystemExit):
+        design_cli(["--yaw", "hover"])                  # --out data/gains without --force
+    with pytest.raises(SystemExit):
+        design_cli(["--yaw", "hover", "--lmi", "--no-save"])

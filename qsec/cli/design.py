@@ -13,6 +13,7 @@ from qsec.cli.paths import PathError, checked_output_dir
 from qsec.design import (CONVENTIONAL_TARGET_FACTOR, QUICK_GRID, SECURITY_TARGET_FACTOR,
                          conventional_design, lmi_security_design, pdc_conventional_design,
                          save_result, security_design)
+from qsec.design.yaw import YAW_POINTS, yaw_security_design
 from qsec.model.params import paper_setup
 from qsec.report.ablation import design_tables, save_design_tables
 
@@ -62,6 +63,10 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--lmi", action="store_true",
                     help="gains from LMIs (Clarabel), stored as ours_lmi (common gains) and "
                          "conventional_pdc (PDC gains) (qsec.design.lmi_designs)")
+    ap.add_argument("--yaw", choices=("hover", "yaw"), default=None,
+                    help="gains scheduled on the yaw premise (fuzzy.yaw_points = (0, pi/2)), "
+                         "stored as ours_yaw, with the observer gain at hover or per yaw point "
+                         "(qsec.design.yaw)")
     return ap
 
 
@@ -75,6 +80,9 @@ def design_cli(argv: list[str] | None = None) -> int:
     """
     ap = _parser()
     args = ap.parse_args(argv)
+    if args.yaw and (args.lmi or args.rules is not None or args.observer != "kalman"
+                     or args.lag is not None):
+        ap.error("argument --yaw: takes none of --lmi, --rules, --observer, --lag")
     if args.lmi and (args.rules is not None or args.observer != "kalman"):
         ap.error("argument --lmi: the LMI designs take neither --rules nor --observer")
     if args.rules is not None and args.which != "conventional":
@@ -113,6 +121,8 @@ def design_cli(argv: list[str] | None = None) -> int:
             save_design_tables(tables, setup, Path(args.out).parent / "design")
             print(f"  stored {Path(args.out).parent / 'design'}")
         return 0
+    if args.yaw:
+        return _yaw_design(args, setup, progress)
     grid = QUICK_GRID if args.quick else None
     max_eval = 300 if args.quick else 3000
     if args.max_eval is not None:
@@ -154,3 +164,20 @@ def design_cli(argv: list[str] | None = None) -> int:
         save_design_tables(tables, setup, Path(args.out).parent / "design")
         print(f"  stored {Path(args.out).parent / 'design'} (ablation, scorecard, bound)")
     return status
+
+
+def _yaw_design(args, paper, progress) -> int:
+    """``qsec design --yaw``: ours_yaw on the paper's setup with the yaw premise."""
+    setup = paper.with_changes(fuzzy__yaw_points=YAW_POINTS)
+    max_eval = args.max_eval or (300 if args.quick else 3000)
+    res = yaw_security_design(setup, observer=args.yaw, target_factor=args.target_factor,
+                              max_eval=max_eval, progress=progress)
+    if res.ok:
+        print(f"{res.design.name}: certified rho = {res.rho:.5g} on the relaxed yaw loop "
+              f"(lower bound {res.report['certificate']['lower_bound']:.5g})")
+    else:
+        print(f"{res.name}: FAILED at {res.stage}: {res.reason}")
+    if not args.no_save:
+        print(f"  stored {save_result(res, setup, args.out)} (load it with the setup "
+              f"paper_setup().with_changes(fuzzy__yaw_points={YAW_POINTS}))")
+    return 0 if res.ok else 1

@@ -38,9 +38,12 @@ module                        contents
                               :func:`save_result`
 :mod:`~.standin`              the stand-in baseline: dlqr/dlqe gains at hover (the floor of
                               the subpackage: it imports no other design module)
+:mod:`~.yaw`                  gains scheduled on the yaw premise (``fuzzy.yaw_points``):
+                              :func:`yaw_security_design` (``ours_yaw``),
+                              :func:`yaw_scheduled_gains`, :func:`relaxed_yaw_loop`
 ============================  ===============================================================
 
-Layers (import-linter contract "design layers"): security, conventional, lmi_designs >
+Layers (import-linter contract "design layers"): yaw > security, conventional, lmi_designs >
 certificate, synthesis > filters, weights, results, pdc > standin.
 """
 
@@ -62,6 +65,7 @@ from qsec.design.weights import (CHECKED_GRADE_MISMATCH, CONVENTIONAL_TARGET_FAC
                                  PREVIOUS_OBSERVER_WEIGHTS, PREVIOUS_TRACKING_WEIGHTS,
                                  SECURITY_OBSERVER_WEIGHTS, SECURITY_TARGET_FACTOR,
                                  TRACKING_WEIGHTS, tracking_weights)
+from qsec.design.yaw import relaxed_yaw_loop, yaw_scheduled_gains, yaw_security_design
 
 __all__ = [
     # the designs
@@ -70,6 +74,8 @@ __all__ = [
     "lmi_security_design", "pdc_security_design", "pdc_conventional_design", "pdc_gains",
     "pdc_tracking_gains",
     "pdc_observer_gains", "LmiSolve", "LmiSolveError", "design_rules", "gain_rule",
+    # gains scheduled on the yaw premise
+    "yaw_security_design", "yaw_scheduled_gains", "relaxed_yaw_loop",
     # the certificate
     "certify_design", "standin_certificate",
     # synthesis

@@ -31,22 +31,31 @@ tilt direction) are not, so the pairwise vertex form of
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
 
 from qsec import certify
+from qsec.design.certificate import _common_P_search
 from qsec.design.lmi_designs import observer_noise
-from qsec.design.pdc import design_rules, pdc_observer_gains, pdc_tracking_gains
-from qsec.design.results import _jsonable, _progress
+from qsec.design.pdc import (LmiSolveError, design_rules, pdc_observer_gains,
+                             pdc_tracking_gains)
+from qsec.design.results import (DesignFailure, DesignResult, _certificate_report, _jsonable,
+                                 _progress)
+from qsec.design.weights import SECURITY_TARGET_FACTOR
 from qsec.design.weights import tracking_weights
 from qsec.gains import ObserverBasedDesign
 from qsec.model import fuzzy
 from qsec.model.models import DesignModels, design_models
-from qsec.model.params import Setup
+from qsec.model.params import Setup, paper_setup
 
 __all__ = ["yaw_rotation", "yaw_symmetry_residual", "yaw_scheduled_gains", "yaw_vertex_bounds",
-           "YAW_SYMMETRY_TOLERANCE"]
+           "relaxed_yaw_loop", "certify_yaw_design", "yaw_security_design",
+           "YAW_SYMMETRY_TOLERANCE", "YAW_POINTS"]
+
+YAW_POINTS = (0.0, 0.5 * np.pi)
+"""The yaw points of :func:`yaw_security_design` (ours): the paper's psi(0) and psi_d."""
 
 YAW_SYMMETRY_TOLERANCE = 1e-12
 """Largest |A_i(psi^1) - T A_i(psi^2) T^-1| and |B_i(psi^1) - T B_i(psi^2)|, relative to the
@@ -232,3 +241,151 @@ def yaw_vertex_bounds(setup: Setup, design: ObserverBasedDesign, plant_rules, co
                                controller_rules=list(controller_rules))
     return np.array([certify.mean_system_hinf(loop, v, n_freq)[0]
                      for v in range(loop.n_vertices)])
+
+
+def relaxed_yaw_loop(setup: Setup, design: ObserverBasedDesign, *,
+                     models: DesignModels | None = None):
+    """The lifted loop at the vertices of the relaxed double sum over the yaw premise.
+
+    With plant, observer and controller on the same grades, the loop at grades h is
+    sum_i sum_k h_i h_k M_ik (plant and observer on rule i, controller on rule k). For gains
+    that depend on the yaw bit only, write i = (j, a), k = (j', b) with a, b the yaw bits; the
+    controller sees only b, so per remaining rule j
+
+        sum_{a,b} g_a g_b M_(j,a),b = g_0^2 M_(j,0),0 + g_1^2 M_(j,1),1
+                                      + 2 g_0 g_1 (M_(j,0),1 + M_(j,1),0) / 2,
+
+    a convex combination (weights g_0^2, g_1^2, 2 g_0 g_1 sum to 1) of the two frozen loops and
+    the average of the two cross loops (the relaxation of Tanaka & Wang, 2001, Theorem 2.2).
+    (MS-BRL) is convex in the loop matrices of every delay mode at once, so a P that holds at
+    these three vertices per j holds for every grade. Rules j with z2 at its lower point only
+    (z2 moves no local model).
+
+    Returns
+    -------
+    qsec.certify.LiftedLoop
+        3 V vertices: the V frozen loops at psi^1, then the V at psi^2, then the V averaged
+        cross loops; ``vertices`` numbers them 0 .. 3 V - 1.
+    """
+    _yaw_points(setup)
+    models = design_models(setup) if models is None else models
+    models.check_setup(setup)
+    K = design.K1 + design.K2
+    if K.shape[0] != fuzzy.n_rules(setup) or any(
+            not np.array_equal(K[i], K[i & 1]) or not np.array_equal(design.K2[i], design.K2[i & 1])
+            for i in range(K.shape[0])):
+        raise ValueError("design: controller gains must be per rule and depend on the yaw bit "
+                         "only (yaw_scheduled_gains)")
+    z2_bit = 1 << (len(fuzzy.premise_names(setup)) - 1)
+    base = [j for j in range(0, fuzzy.n_rules(setup), 2) if not j & z2_bit]
+    plant, ctl = [], []
+    for j in base:
+        plant += [j, j + 1, j, j + 1]
+        ctl += [j, j + 1, j + 1, j]
+    loop = certify.lifted_loop(setup, design, models.augmented(design.attack_states),
+                               vertices=plant, controller_rules=ctl)
+    V = len(base)
+    A = loop.A.reshape((V, 4) + loop.A.shape[1:])
+    B = loop.B.reshape((V, 4) + loop.B.shape[1:])
+    return dataclasses.replace(
+        loop, A=np.concatenate([A[:, 0], A[:, 1], 0.5 * (A[:, 2] + A[:, 3])]),
+        B=np.concatenate([B[:, 0], B[:, 1], 0.5 * (B[:, 2] + B[:, 3])]),
+        vertices=np.arange(3 * V))
+
+
+def certify_yaw_design(setup: Setup, design: ObserverBasedDesign, *, target_factor: float = 4.0,
+                       max_eval: int = 3000, models: DesignModels | None = None,
+                       progress=None) -> dict:
+    """One common P over the vertices of :func:`relaxed_yaw_loop`, proven, or a failed record.
+
+    The steps of :func:`qsec.design.certificate.certify_design` on that loop: rigorous
+    delay-mean lower bounds at every vertex (``inf`` ends it), the first-order common-P search
+    at rho = ``target_factor`` x the largest bound, and the judge, a floating-point proof in
+    extended precision at every vertex (:func:`qsec.certify.verify_certificate`).
+
+    Returns
+    -------
+    dict
+        'ok', 'rho', 'P' (None unless proven), 'lower_bound', 'lower_bounds' (per vertex),
+        'history' (of the search), 'vertices', 'seconds'.
+    """
+    t0 = time.perf_counter()
+    loop = relaxed_yaw_loop(setup, design, models=models)
+    lbs = np.array([certify.mean_system_hinf(loop, v, 120)[0] for v in range(loop.n_vertices)])
+    out = {"ok": False, "rho": float("nan"), "P": None, "lower_bound": float(lbs.max()),
+           "lower_bounds": lbs.tolist(), "vertices": int(loop.n_vertices), "history": []}
+    _progress(progress, f"analysis: relaxed yaw loop, {loop.n_vertices} vertices, lower bound "
+                        f"{lbs.max():.6g}")
+    if not np.all(np.isfinite(lbs)):
+        out.update(reason="the delay-mean loop is unstable at some vertex",
+                   seconds=time.perf_counter() - t0)
+        return out
+    data = certify._vertex_data(loop, None, 1e-6)
+    rho = target_factor * float(lbs.max())
+    best, history = _common_P_search(loop, loop, data, rho, float(lbs.max()), 1, max_eval,
+                                     1e-9, 1e-10, progress)
+    out["history"] = _jsonable(history)
+    if best is None:
+        out.update(reason=f"no common P passed the proof at rho = {rho:.5g}",
+                   seconds=time.perf_counter() - t0)
+        return out
+    out.update(ok=True, rho=float(best[0]), P=best[1], verified=best[3].passed,
+               seconds=time.perf_counter() - t0)
+    return out
+
+
+def yaw_security_design(setup: Setup | None = None, *, observer: str = "hover",
+                        models: DesignModels | None = None, target_factor: float | None = None,
+                        max_eval: int = 3000, progress=None):
+    """Our security design scheduled on the yaw premise (stored as ``ours_yaw``), judged.
+
+    :func:`yaw_scheduled_gains` on ``setup`` (default the paper's setup with
+    ``fuzzy.yaw_points`` = :data:`YAW_POINTS`), then :func:`certify_yaw_design`. With the hover
+    observer (default: it flies best) the certificate fails by construction (the loop is
+    unstable at the psi^1 vertices: no P exists), so the result is a
+    :class:`~qsec.design.results.DesignFailure` that carries the uncertified gains; the
+    measured reason is in its report.
+
+    Parameters
+    ----------
+    setup : Setup, optional
+        With ``FuzzyParams.yaw_points``.
+    observer : {'hover', 'yaw'}
+    models : DesignModels, optional
+    target_factor : float, optional
+        Default :data:`~qsec.design.weights.SECURITY_TARGET_FACTOR`.
+    max_eval : int
+    progress : callable(str), optional
+
+    Returns
+    -------
+    DesignResult or DesignFailure
+    """
+    t0 = time.perf_counter()
+    setup = paper_setup().with_changes(fuzzy__yaw_points=YAW_POINTS) if setup is None else setup
+    models = design_models(setup) if models is None else models
+    name = "ours_yaw"
+    label = ("ours (not the paper's): gains scheduled on the yaw premise from LMIs (Clarabel): "
+             "the robust tracking LMI per yaw point, the H2 observer LMI "
+             + ("at hover" if observer == "hover" else "per yaw point")
+             + "; 64-rule model with psi a premise; estimated actuator attack cancelled")
+    try:
+        gains, syn = yaw_scheduled_gains(setup, True, models=models, observer=observer,
+                                         progress=progress)
+    except LmiSolveError as exc:
+        return DesignFailure(name=name, stage="synthesis", reason=str(exc),
+                             report={"synthesis": exc.record.as_dict()})
+    factor = SECURITY_TARGET_FACTOR if target_factor is None else float(target_factor)
+    cert = certify_yaw_design(setup, gains, target_factor=factor, max_eval=max_eval,
+                              models=models, progress=progress)
+    cert["method"] = "relaxed double sum over the yaw premise (relaxed_yaw_loop)"
+    info = {"synthesis": syn, "certificate": _certificate_report(cert, t0)}
+    kw = dict(name=name, K1=gains.K1, K2=gains.K2, L=gains.L, attack_states=True,
+              lag=setup.lag, info=info)
+    if not cert["ok"]:
+        unc = ObserverBasedDesign(status="uncertified",
+                                  label=label + " [certificate FAILED: uncertified]", **kw)
+        return DesignFailure(name=name, stage="certificate", reason=cert["reason"],
+                             gains={"design": unc}, report=info)
+    return DesignResult(design=ObserverBasedDesign(status="certified", label=label, **kw),
+                        P=cert["P"], rho=float(cert["rho"]), report=info)
