@@ -18,6 +18,8 @@ import scipy.linalg as sla
 from scipy.linalg import lapack
 from scipy.sparse.linalg import LinearOperator, gmres
 
+from qsec.certify.parallel import run_chunks
+
 __all__ = ["SecondMomentOperator", "stochastic_lyapunov"]
 
 
@@ -62,6 +64,11 @@ class SecondMomentOperator:
         self.rows = np.flatnonzero(np.abs(Ds).max(axis=(0, 2)) > 0)
         self.Gs = [(self.probs[t], Ds[t][self.rows]) for t in range(len(self.probs))
                    if np.any(Ds[t])]
+        # the factors of positive_part stacked once: p_t G_t (so that its transposed view is
+        # bitwise p_t * G_t^T, the left factor of the serial loop) and G_t
+        r = self.rows.size
+        self._pG = np.array([p * G for p, G in self.Gs]).reshape(len(self.Gs), r, self.N)
+        self._G = np.array([G for _, G in self.Gs]).reshape(len(self.Gs), r, self.N)
         self.Wr = []
         for W in Ws:
             wr = np.flatnonzero(np.abs(W).max(axis=1) > 0)
@@ -74,11 +81,24 @@ class SecondMomentOperator:
                 self.stein = None
 
     def positive_part(self, P):
-        """T'(P) = sum_t p_t D_t^T P D_t + sum_W W^T P W."""
+        """T'(P) = sum_t p_t D_t^T P D_t + sum_W W^T P W.
+
+        The mode terms (p_t G_t^T P_RR) G_t are computed in chunks of modes on
+        :func:`qsec.certify.parallel.threads` threads and summed in the order of the modes:
+        bitwise the serial loop ``out += p * G.T @ Pr @ G``.
+        """
         out = np.zeros((self.N, self.N))
         Pr = P[np.ix_(self.rows, self.rows)]
-        for p, G in self.Gs:
-            out += p * G.T @ Pr @ G
+        m = len(self.Gs)
+        terms = np.empty((m, self.N, self.N))
+
+        def chunk(lo, hi):
+            np.matmul(np.matmul(np.swapaxes(self._pG[lo:hi], 1, 2), Pr), self._G[lo:hi],
+                      out=terms[lo:hi])
+
+        run_chunks(chunk, m)
+        for term in terms:
+            out += term
         for wr, Wm in self.Wr:
             out += Wm.T @ P[np.ix_(wr, wr)] @ Wm
         return out

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from qsec.certify.lifted import LiftedLoop, vertex_matrix
+from qsec.certify.parallel import run_chunks
 from qsec.certify.rounding import _LD, _UNIT_ROUNDOFF, _UNIT_ROUNDOFF_LD, _gamma, _gamma_ld
 
 __all__ = ["equilibrator", "verified_positive_definite", "assembly_error_bound", "VerifiedCheck",
@@ -327,7 +328,8 @@ def verify_certificate(loop: LiftedLoop, P, rho: float, relative_margin: float =
     ext = precision == "extended"
     Pl = P.astype(_LD) if ext else None
     Tl = That.astype(_LD) if ext and That is not None else None
-    for v in range(V):
+
+    def one(v):
         Phi0, Phi = _transformed_vertex_matrix(loop, v, P, rho, That, Pl, Tl)
         d = equilibrator(Phi)
         Ps = Phi * d[:, None] * d[None, :]
@@ -338,9 +340,13 @@ def verify_certificate(loop: LiftedLoop, P, rho: float, relative_margin: float =
             # a computed eigenvalue above the required margin: no proof can succeed, so the
             # error bound is not computed (reported as NaN)
             err[v] = np.nan
-            continue
+            return
         E = _error_bound(loop, v, P, rho, dA, dB, That, Phi0, Phi, ext)
         err[v], ok[v] = _proven_with_margin(Ps, E, d, nrm, relative_margin)
+
+    # every vertex is proven on its own: chunks of vertices on qsec.certify.parallel's
+    # threads give the serial numbers
+    run_chunks(lambda lo, hi: [one(v) for v in range(lo, hi)], V)
     Pok = verified_positive_definite(P, 0.0)
     return VerifiedCheck(passed=bool(Pok and ok.all()), verified=ok,
                          equilibrated_max_eigenvalue=lam, equilibrated_relative=rel,

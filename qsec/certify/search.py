@@ -21,6 +21,7 @@ from scipy.optimize import minimize
 
 from qsec.certify.blends import BlendedLoops, verify_blends
 from qsec.certify.lifted import LiftedLoop
+from qsec.certify.parallel import run_chunks
 
 __all__ = ["first_order_common_P", "select_vertices", "active_set_common_P"]
 
@@ -60,6 +61,11 @@ class _ScaledFamily:
         self.V = loop.n_vertices
 
     def matrices(self, S):
+        """Phi~_v(S) of every vertex (V, N + nw, N + nw).
+
+        The vertices are independent: they run in chunks on
+        :func:`qsec.certify.parallel.threads` threads, each vertex by the serial formula.
+        """
         N = self.N
         SU = S @ self.U
         out = np.empty((self.V, N + self.nw, N + self.nw))
@@ -71,32 +77,80 @@ class _ScaledFamily:
             base += p * Mc.T @ S @ Mc
             cross.append((p, Mc.T @ SU))
         USU = self.U.T @ SU
-        for v in range(self.V):
-            Phi = base.copy()
-            for t, (p, McSU) in enumerate(cross):
-                Gm = self.G[v, t]
-                X = McSU @ Gm
-                Phi += p * (X + X.T + Gm.T @ USU @ Gm)
-            out[v] = 0.5 * (Phi + Phi.T)
+
+        def chunk(lo, hi):
+            for v in range(lo, hi):
+                Phi = base.copy()
+                for t, (p, McSU) in enumerate(cross):
+                    Gm = self.G[v, t]
+                    X = McSU @ Gm
+                    Phi += p * (X + X.T + Gm.T @ USU @ Gm)
+                out[v] = 0.5 * (Phi + Phi.T)
+
+        run_chunks(chunk, self.V)
         return out
 
     def adjoint(self, Gs):
-        """Gradient of sum_v <G_v, Phi~_v(S)> with respect to S (symmetric G_v)."""
+        """Gradient of sum_v <G_v, Phi~_v(S)> with respect to S (symmetric G_v).
+
+        The terms of the modes are independent: they run in chunks of modes on
+        :func:`qsec.certify.parallel.threads` threads and are added in the order of the
+        modes, as in the serial loop.
+        """
         N = self.N
         Gsum = Gs.sum(axis=0)
         grad = self.W @ Gsum[:N, :N] @ self.W.T - Gsum[:N, :N]
-        for t, p in enumerate(self.p):
-            Mc = self.Mc[t]
-            grad += p * Mc @ Gsum @ Mc.T
-            A1 = np.zeros((N + self.nw, self.U.shape[1]))
-            A2 = np.zeros((self.U.shape[1], self.U.shape[1]))
-            for v in range(self.V):
-                Gm = self.G[v, t]
-                A1 += Gs[v] @ Gm.T
-                A2 += Gm @ Gs[v] @ Gm.T
-            X = Mc @ A1 @ self.U.T
-            grad += p * (X + X.T + self.U @ A2 @ self.U.T)
+        T = len(self.p)
+        k = self.U.shape[1]
+        terms = np.empty((T, 2, N, N))
+
+        def chunk(lo, hi):
+            for t in range(lo, hi):
+                p = self.p[t]
+                Mc = self.Mc[t]
+                terms[t, 0] = p * Mc @ Gsum @ Mc.T
+                A1 = np.zeros((N + self.nw, k))
+                A2 = np.zeros((k, k))
+                for v in range(self.V):
+                    Gm = self.G[v, t]
+                    A1 += Gs[v] @ Gm.T
+                    A2 += Gm @ Gs[v] @ Gm.T
+                X = Mc @ A1 @ self.U.T
+                terms[t, 1] = p * (X + X.T + self.U @ A2 @ self.U.T)
+
+        run_chunks(chunk, T)
+        for t in range(T):
+            grad += terms[t, 0]
+            grad += terms[t, 1]
         return 0.5 * (grad + grad.T)
+
+
+def _eigh(Phis):
+    """np.linalg.eigh of a stack, in chunks on :func:`qsec.certify.parallel.threads` threads.
+
+    LAPACK decomposes each matrix of a stack on its own, so the chunks give the serial
+    numbers.
+    """
+    lam = np.empty(Phis.shape[:2])
+    vec = np.empty(Phis.shape)
+
+    def chunk(lo, hi):
+        lam[lo:hi], vec[lo:hi] = np.linalg.eigh(Phis[lo:hi])
+
+    run_chunks(chunk, Phis.shape[0])
+    return lam, vec
+
+
+def _hinge_weights(vec, h1):
+    """sum_j 2 (lambda_j + target)_+ u_j u_j^T per vertex (batched products, in chunks)."""
+    Gs = np.empty(vec.shape)
+
+    def chunk(lo, hi):
+        v = vec[lo:hi]
+        np.matmul(v * (2 * h1[lo:hi])[:, None, :], np.swapaxes(v, 1, 2), out=Gs[lo:hi])
+
+    run_chunks(chunk, vec.shape[0])
+    return Gs
 
 
 def first_order_common_P(loop: LiftedLoop, rho: float, P0, target: float = 1e-4,
@@ -127,7 +181,7 @@ def first_order_common_P(loop: LiftedLoop, rho: float, P0, target: float = 1e-4,
         S = 0.5 * (S + S.T)
         n_eval[0] += 1
         Phis = fam.matrices(S)
-        lam, vec = np.linalg.eigh(Phis)
+        lam, vec = _eigh(Phis)
         ls, vs = np.linalg.eigh(S)
         if ls[0] > 0 and lam.max() < best["val"]:
             best["val"], best["S"] = float(lam.max()), S.copy()
@@ -136,8 +190,7 @@ def first_order_common_P(loop: LiftedLoop, rho: float, P0, target: float = 1e-4,
         h1 = np.maximum(lam + target, 0.0)
         h2 = np.maximum(target - ls, 0.0)
         f = float(np.sum(h1 ** 2) + np.sum(h2 ** 2))
-        # sum_j 2 (lambda_j + target)_+ u_j u_j^T per vertex, as one batched matrix product
-        Gs = (vec * (2 * h1)[:, None, :]) @ np.swapaxes(vec, 1, 2)
+        Gs = _hinge_weights(vec, h1)
         grad = fam.adjoint(Gs) - (vs * (2 * h2)) @ vs.T
         return f, grad.ravel()
 
