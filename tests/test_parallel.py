@@ -155,3 +155,27 @@ def test_run_chunks_covers_the_range_and_raises():
 
         with pytest.raises(RuntimeError, match="chunk failed"):
             parallel.run_chunks(bad, 4)
+
+
+def test_verify_blends_does_not_depend_on_the_threads():
+    import pathlib
+
+    from qsec.certify import BlendedLoops, mismatch_grade_vertices, verify_blends
+    from qsec.design.weights import LMI_GRADE_MISMATCH
+    from qsec.gains import load_certificate, load_design
+    from qsec.model.params import paper_setup
+
+    stem = pathlib.Path(__file__).resolve().parents[1] / "data" / "gains" / "ours_lmi"
+    setup = paper_setup()
+    design = load_design(stem, setup)
+    P, rho = load_certificate(stem)
+    blend = BlendedLoops(setup, design)
+    g, gh = mismatch_grade_vertices(LMI_GRADE_MISMATCH, blend.relevant)
+    pick = np.r_[0:3, 600:603, 1290:1293]           # 9 vertices in 3 chunks of 3
+    runs = []
+    for threads in (1, 2):
+        with parallel.using_threads(threads):
+            chk = verify_blends(blend, g[pick], gh[pick], P, rho, chunk=3, precision="double")
+        runs.append((chk.verified, chk.equilibrated_relative, chk.error_bound_relative))
+    for a, b in zip(*runs):
+        assert np.array_equal(a, b, equal_nan=True)

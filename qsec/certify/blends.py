@@ -19,6 +19,7 @@ import itertools
 import numpy as np
 
 from qsec.certify.lifted import lifted_loop
+from qsec.certify.parallel import run_chunks
 from qsec.certify.proof import VerifiedCheck, verify_certificate
 from qsec.certify.rounding import _LD, _gamma, _gamma_ld
 from qsec.gains import ObserverBasedDesign
@@ -161,15 +162,24 @@ def verify_blends(blend: "BlendedLoops", plant_grades, observer_grades, P, rho: 
 
     With ``precision`` 'extended' the blends, their bounds and the vertex matrices are
     computed in longdouble (about 0.1 s per vertex); 'double' is about 10 times faster and its
-    error bounds about 2^11 times larger. A chunk of 64 vertices holds about 100 MB.
+    error bounds about 2^11 times larger. A chunk of 64 vertices holds about 100 MB (one
+    per thread of :func:`qsec.certify.parallel.threads`: the chunks, blending and proof, run
+    side by side; each chunk's numbers do not depend on the others).
     """
     g = np.asarray(plant_grades, dtype=float)
     gh = np.asarray(observer_grades, dtype=float)
-    parts = []
-    for a in range(0, g.shape[0], chunk):
-        loop, dA, dB = blend.loop(g[a:a + chunk], gh[a:a + chunk], precision=precision)
-        parts.append(verify_certificate(loop, P, rho, relative_margin, dA, dB, congruence="P",
-                                        precision=precision))
+    starts = list(range(0, g.shape[0], chunk))
+    parts = [None] * len(starts)
+
+    def run(lo, hi):
+        for j in range(lo, hi):
+            a = starts[j]
+            loop, dA, dB = blend.loop(g[a:a + chunk], gh[a:a + chunk], precision=precision)
+            parts[j] = verify_certificate(loop, P, rho, relative_margin, dA, dB,
+                                          congruence="P", precision=precision)
+            del loop, dA, dB                # one chunk's blends in memory per thread
+
+    run_chunks(run, len(starts))
 
     def cat(name):
         return np.concatenate([getattr(c, name) for c in parts])
