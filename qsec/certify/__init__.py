@@ -17,6 +17,9 @@ Module                                 Holds
 :mod:`qsec.certify.lyapunov`           :class:`SecondMomentOperator`,
                                        :func:`stochastic_lyapunov` (mean-square stability)
 :mod:`qsec.certify.rounding`           unit roundoffs and gamma_k (floating-point error analysis)
+:mod:`qsec.certify.parallel`           threads for the independent pieces of the loops below
+                                       (:func:`~qsec.certify.parallel.set_threads`,
+                                       ``QSEC_THREADS``; the numbers do not change)
 :mod:`qsec.certify.bounds`             :func:`riccati_policy_iteration`, :func:`vertex_optimum`,
                                        :func:`mean_system_hinf` (rho of one vertex, lower bound)
 :mod:`qsec.certify.check`              :func:`check_certificate` (eigenvalue re-check),
@@ -33,7 +36,8 @@ Module                                 Holds
 =====================================  ==========================================================
 
 The layers (pyproject.toml, contract "certify layers"): continuation > search > blends > check | proof |
-bounds | trajectories > lifted | lyapunov | rounding. The subpackage imports only from
+bounds | trajectories > lifted | lyapunov | rounding (> parallel, which imports nothing of the
+package and is not in the contract). The subpackage imports only from
 :mod:`qsec.model`, :mod:`qsec.gains`, :mod:`qsec.simulation` and :mod:`qsec.lmi`, and never
 imports cvxpy or an SDP solver. :func:`delay_modes` (of :mod:`qsec.model.network`) is
 re-exported here.
