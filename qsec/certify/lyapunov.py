@@ -83,22 +83,28 @@ class SecondMomentOperator:
     def positive_part(self, P):
         """T'(P) = sum_t p_t D_t^T P D_t + sum_W W^T P W.
 
-        The mode terms (p_t G_t^T P_RR) G_t are computed in chunks of modes on
-        :func:`qsec.certify.parallel.threads` threads and summed in the order of the modes:
-        bitwise the serial loop ``out += p * G.T @ Pr @ G``.
+        The mode terms (p_t G_t^T P_RR) G_t are summed in the order of the modes, bitwise the
+        serial loop ``out += p * G.T @ Pr @ G``: the first chunk of modes is added as it goes
+        (with one thread that is the serial loop, no stack in memory), the other chunks (on
+        :func:`qsec.certify.parallel.threads` threads) are computed as stacks and added after
+        it, in order.
         """
         out = np.zeros((self.N, self.N))
         Pr = P[np.ix_(self.rows, self.rows)]
-        m = len(self.Gs)
-        terms = np.empty((m, self.N, self.N))
+        pGT = np.swapaxes(self._pG, 1, 2)       # bitwise p_t * G_t^T, with its strides
+        later = {}
 
         def chunk(lo, hi):
-            np.matmul(np.matmul(np.swapaxes(self._pG[lo:hi], 1, 2), Pr), self._G[lo:hi],
-                      out=terms[lo:hi])
+            if lo == 0:
+                for t in range(hi):
+                    np.add(out, pGT[t] @ Pr @ self._G[t], out=out)
+            else:
+                later[lo] = np.matmul(np.matmul(pGT[lo:hi], Pr), self._G[lo:hi])
 
-        run_chunks(chunk, m)
-        for term in terms:
-            out += term
+        run_chunks(chunk, len(self.Gs))
+        for lo in sorted(later):
+            for term in later[lo]:
+                out += term
         for wr, Wm in self.Wr:
             out += Wm.T @ P[np.ix_(wr, wr)] @ Wm
         return out
