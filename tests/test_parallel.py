@@ -156,6 +156,16 @@ def test_run_chunks_covers_the_range_and_raises():
         with pytest.raises(RuntimeError, match="chunk failed"):
             parallel.run_chunks(bad, 4)
 
+        # nested loops run serially inside a chunk (no deadlock), still covering their range
+        inner = np.zeros((4, 5), dtype=int)
+
+        def outer(lo, hi):
+            for i in range(lo, hi):
+                parallel.run_chunks(lambda a, b, i=i: inner[i, a:b].__iadd__(1), 5)
+
+        parallel.run_chunks(outer, 4)
+        assert np.all(inner == 1)
+
 
 def test_verify_blends_does_not_depend_on_the_threads():
     import pathlib

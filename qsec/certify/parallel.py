@@ -74,11 +74,12 @@ def using_threads(n: int | None):
 
 
 def _executor(k: int) -> ThreadPoolExecutor:
+    """The shared pool, with at least ``k`` workers."""
     global _pool, _pool_size
     with _lock:
         if _pool is None or _pool_size < k:
-            if _pool is not None:
-                _pool.shutdown(wait=False)
+            # a larger pool replaces the old one, which is not shut down: another thread may
+            # still submit to it (its idle workers end with the interpreter)
             _pool = ThreadPoolExecutor(max_workers=k, thread_name_prefix="qsec-certify",
                                        initializer=_mark_worker)
             _pool_size = k
@@ -86,6 +87,7 @@ def _executor(k: int) -> ThreadPoolExecutor:
 
 
 def _mark_worker():
+    """Pool initializer: the workers run nested run_chunks serially."""
     _local.worker = True
 
 
@@ -94,8 +96,8 @@ def run_chunks(func, n: int, min_chunk: int = 1) -> None:
 
     ``func`` must write its results into places of its own (e.g. rows lo:hi of a
     preallocated array); the caller combines them afterwards in the serial order. With one
-    thread, fewer than ``2 * min_chunk`` items, or when called from a worker of this pool
-    (nested loops run serially there, so the pool cannot deadlock), it is ``func(0, n)``.
+    thread, fewer than ``2 * min_chunk`` items, or when called from inside a chunk (nested
+    loops run serially there, so the pool cannot deadlock), it is ``func(0, n)``.
     The first exception of a chunk is raised after all chunks have finished.
     """
     k = min(threads(), n // max(1, int(min_chunk)))
