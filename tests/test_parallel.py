@@ -189,3 +189,4 @@ def test_verify_blends_does_not_depend_on_the_threads():
         runs.append((chk.verified, chk.equilibrated_relative, chk.error_bound_relative))
     for a, b in zip(*runs):
         assert np.array_equal(a, b, equal_nan=True)
+

@@ -72,7 +72,8 @@ def certify_design(setup: Setup, design: ObserverBasedDesign, vertices=None,
                    relative_margin: float = 1e-10, steps: int = 1, pairs: bool = True,
                    n_freq: int = 120, vertex_bisection: bool = False, mismatch=None,
                    mismatch_rounds: int = 1, mismatch_max_eval: int = 600,
-                   progress=None, *, models: DesignModels | None = None) -> dict:
+                   progress=None, *, models: DesignModels | None = None,
+                   riccati_tol: float = 1e-11) -> dict:
     """Joint analysis (step 3): lower bounds, per-vertex optimum, one common P, re-checks.
 
     Steps 1-5 of the module docstring, each a helper of this module.
@@ -91,6 +92,13 @@ def certify_design(setup: Setup, design: ObserverBasedDesign, vertices=None,
     models : DesignModels, optional
         The models of ``setup`` (:func:`qsec.model.models.design_models`); default built
         here. Every lifted loop is assembled from them.
+    riccati_tol : float
+        Relative step at which the policy iteration of the vertex-averaged Riccati (the start
+        of the common-P search) stops. The default 1e-11 gives the stored certificates; for
+        ``ours_lmi`` it lies below the iteration's rounding noise (relative steps 2e-11 to
+        1.2e-10 from iteration 5 on), so all 80 iterations run (about 300 s at one core).
+        1e-10 stops it after 5 (17 s) and gives another P, proven as well (measured: ours_lmi
+        in 198 s of CPU in all, 1209 search evaluations, same rho, P 5.5 % apart).
 
     Returns
     -------
@@ -128,10 +136,13 @@ def certify_design(setup: Setup, design: ObserverBasedDesign, vertices=None,
     if mismatch is not None:
         blend, g, gh = _mismatch_vertices(setup, design, am, mismatch, progress)
     best, history = _common_P_search(full, loop, data, rho, float(lbs.max()), steps, max_eval,
-                                     margin, relative_margin, progress)
+                                     margin, relative_margin, progress, riccati_tol)
     out["common"] = {"history": _jsonable(history), "seconds": time.perf_counter() - t2,
                      "method": "L-BFGS on squared-hinge eigenvalue penalty, scaled by the "
                                "vertex-averaged Riccati P"}
+    if riccati_tol != 1e-11:
+        # recorded only when not the default, so that the stored manifests stay as they are
+        out["common"]["riccati_tol"] = float(riccati_tol)
     if best is None:
         out.update(ok=False, reason="no common P over all rules passed the verified re-check "
                                     f"(tried rho = {history[0]['rho']:.5g})" if history else
@@ -211,13 +222,14 @@ def _mismatch_vertices(setup, design, am, mismatch, progress):
 
 
 def _common_P_search(full, loop, data, rho, lower_bound, steps, max_eval, margin,
-                     relative_margin, progress):
+                     relative_margin, progress, riccati_tol=1e-11):
     """Step 4 over the rules: (best, history); best = (rho, P, check, verified, S, P0) or None."""
     A, B, Q, Ws, pr = data
     best = None
     history = []
     for step in range(steps):
-        r = certify.riccati_policy_iteration(A, B, pr, Q, rho * np.eye(loop.n_inputs), Ws)
+        r = certify.riccati_policy_iteration(A, B, pr, Q, rho * np.eye(loop.n_inputs), Ws,
+                                             tol=riccati_tol)
         if not r.feasible:
             history.append({"rho": rho, "result": "averaged Riccati infeasible"})
             break

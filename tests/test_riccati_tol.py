@@ -1,0 +1,27 @@
+"""certify_design's riccati_tol: the default gives the stored certificates."""
+
+import pytest
+
+
+@pytest.mark.parametrize("tol", [None, 1e-10])
+def test_riccati_tol_reaches_the_averaged_riccati(monkeypatch, tol):
+    """certify_design's riccati_tol (default 1e-11: the stored certificates) is the one used."""
+    import types
+
+    from qsec import certify
+    from qsec.certify.bounds import RiccatiResult
+    from qsec.design import certificate
+
+    seen = {}
+
+    def fake(*args, **kw):
+        seen.update(kw)
+        return RiccatiResult(None, False, 0, "stub")
+
+    monkeypatch.setattr(certify, "riccati_policy_iteration", fake)
+    data = (None, None, None, (), None)
+    extra = () if tol is None else (tol,)
+    best, history = certificate._common_P_search(None, types.SimpleNamespace(n_inputs=2), data,
+                                                 1.0, 0.5, 1, 10, 1e-9, 1e-10, None, *extra)
+    assert best is None and history[0]["result"] == "averaged Riccati infeasible"
+    assert seen["tol"] == (1e-11 if tol is None else tol)
