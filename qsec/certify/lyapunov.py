@@ -18,6 +18,8 @@ import scipy.linalg as sla
 from scipy.linalg import lapack
 from scipy.sparse.linalg import LinearOperator, gmres
 
+from qsec.certify.parallel import run_chunks
+
 __all__ = ["SecondMomentOperator", "stochastic_lyapunov"]
 
 
@@ -62,6 +64,11 @@ class SecondMomentOperator:
         self.rows = np.flatnonzero(np.abs(Ds).max(axis=(0, 2)) > 0)
         self.Gs = [(self.probs[t], Ds[t][self.rows]) for t in range(len(self.probs))
                    if np.any(Ds[t])]
+        # the factors of positive_part stacked once: p_t G_t (so that its transposed view is
+        # bitwise p_t * G_t^T, the left factor of the serial loop) and G_t
+        r = self.rows.size
+        self._pG = np.array([p * G for p, G in self.Gs]).reshape(len(self.Gs), r, self.N)
+        self._G = np.array([G for _, G in self.Gs]).reshape(len(self.Gs), r, self.N)
         self.Wr = []
         for W in Ws:
             wr = np.flatnonzero(np.abs(W).max(axis=1) > 0)
@@ -74,11 +81,30 @@ class SecondMomentOperator:
                 self.stein = None
 
     def positive_part(self, P):
-        """T'(P) = sum_t p_t D_t^T P D_t + sum_W W^T P W."""
+        """T'(P) = sum_t p_t D_t^T P D_t + sum_W W^T P W.
+
+        The mode terms (p_t G_t^T P_RR) G_t are summed in the order of the modes, bitwise the
+        serial loop ``out += p * G.T @ Pr @ G``: the first chunk of modes is added as it goes
+        (with one thread that is the serial loop, no stack in memory), the other chunks (on
+        :func:`qsec.certify.parallel.threads` threads) are computed as stacks and added after
+        it, in order.
+        """
         out = np.zeros((self.N, self.N))
         Pr = P[np.ix_(self.rows, self.rows)]
-        for p, G in self.Gs:
-            out += p * G.T @ Pr @ G
+        pGT = np.swapaxes(self._pG, 1, 2)       # bitwise p_t * G_t^T, with its strides
+        later = {}
+
+        def chunk(lo, hi):
+            if lo == 0:
+                for t in range(hi):
+                    np.add(out, pGT[t] @ Pr @ self._G[t], out=out)
+            else:
+                later[lo] = np.matmul(np.matmul(pGT[lo:hi], Pr), self._G[lo:hi])
+
+        run_chunks(chunk, len(self.Gs))
+        for lo in sorted(later):
+            for term in later[lo]:
+                out += term
         for wr, Wm in self.Wr:
             out += Wm.T @ P[np.ix_(wr, wr)] @ Wm
         return out
