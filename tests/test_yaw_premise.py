@@ -144,3 +144,18 @@ def test_cli_yaw_refuses_the_stored_data_without_force(capsys):
         design_cli(["--yaw", "hover"])                  # --out data/gains without --force
     with pytest.raises(SystemExit):
         design_cli(["--yaw", "hover", "--lmi", "--no-save"])
+
+
+def test_engine_flies_64_rules_like_32_when_the_yaw_points_carry_one_model(paper):
+    """Yaw points pi/2 and pi/2 + 2 pi carry the same local models (to 2e-15: sin and cos of
+    5 pi/2 round differently), so the 64-rule observer and controller must fly like the
+    paper's 32-rule ones: the engine's premise indices, bases and blends of six premises."""
+    same = paper.with_changes(fuzzy__yaw_points=(math.pi / 2, 2.5 * math.pi))
+    A, _ = fuzzy.local_linearizations(same)
+    A0, _ = fuzzy.local_linearizations(paper)
+    assert np.array_equal(A[0::2], A0) and np.abs(A[1::2] - A0).max() < 1e-14
+    ours = load_design("data/gains/ours_lmi", paper)
+    r32 = qsec.simulate(paper, ours, runs=3, seed=0, trajectories=True)
+    r64 = qsec.simulate(paper, ours, runs=3, seed=0, trajectories=True, model_setup=same)
+    assert np.abs(r64.x - r32.x).max() <= 1e-12 * np.abs(r32.x).max()
+    assert np.abs(r64.xhat - r32.xhat).max() <= 1e-11 * np.abs(r32.xhat).max()
