@@ -337,7 +337,8 @@ def certify_yaw_design(setup: Setup, design: ObserverBasedDesign, *, target_fact
 def yaw_security_design(setup: Setup | None = None, *, observer: str = "hover",
                         models: DesignModels | None = None, target_factor: float | None = None,
                         max_eval: int = 3000, progress=None):
-    """Our security design scheduled on the yaw premise (stored as ``ours_yaw``), judged.
+    """Our security design scheduled on the yaw premise (stored as ``ours_yaw``; with
+    ``observer='yaw'`` named ``ours_yaw_observer``), judged.
 
     :func:`yaw_scheduled_gains` on ``setup`` (default the paper's setup with
     ``fuzzy.yaw_points`` = :data:`YAW_POINTS`), then :func:`certify_yaw_design`. With the hover
@@ -364,7 +365,9 @@ def yaw_security_design(setup: Setup | None = None, *, observer: str = "hover",
     t0 = time.perf_counter()
     setup = paper_setup().with_changes(fuzzy__yaw_points=YAW_POINTS) if setup is None else setup
     models = design_models(setup) if models is None else models
-    name = "ours_yaw"
+    if observer not in ("hover", "yaw"):
+        raise ValueError(f"observer: must be 'hover' or 'yaw', got {observer!r}")
+    name = "ours_yaw" if observer == "hover" else "ours_yaw_observer"
     label = ("ours (not the paper's): gains scheduled on the yaw premise from LMIs (Clarabel): "
              "the robust tracking LMI per yaw point, the H2 observer LMI "
              + ("at hover" if observer == "hover" else "per yaw point")
