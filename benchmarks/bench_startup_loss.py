@@ -12,10 +12,10 @@ delayed back to before the flight (commands on the downlink, measurements on the
 start-up cause of REPRODUCTION.md, 'Run 359', is the first two commands: tau(0) >= 1 and
 tau(1) = 2, probability 2 delta-bar^2 / 9 = 5.6e-4 at delta-bar = 0.05).
 
-With ``--yaw-scheduled`` the flown design is not the stored one: the gains scheduled on the yaw
-premise (``FuzzyParams.yaw_points = (0, pi/2)``) are synthesized first by
-``qsec.design.yaw.yaw_scheduled_gains`` (about a minute: three LMIs), with the stored design's
-architecture, and flown with the observer and controller on the 64-rule yaw-aware model.
+With ``--yaw-scheduled`` the flown design is the stored ``ours_yaw`` (gains scheduled on the yaw
+premise, ``qsec.design.yaw``), loaded with the setup its manifest names
+(``FuzzyParams.yaw_points = (0, pi/2)``), so that observer and controller run on the 64-rule
+yaw-aware model; ``--design`` is then not used.
 
 Runs are drawn and flown in chunks of ``--chunk`` (``draw_realization(..., first_run=...)``),
 so run r is the same as in ``qsec.simulate(setup, design, runs=N, seed=seed)`` for any N > r.
@@ -26,7 +26,6 @@ runs for that).
 """
 
 import argparse
-import math
 from pathlib import Path
 
 import numpy as np
@@ -98,20 +97,19 @@ def main(argv=None):
     ap.add_argument("--threads", type=int, default=1,
                     help="simulate(threads=...): changes no number")
     ap.add_argument("--yaw-scheduled", action="store_true",
-                    help="fly the gains scheduled on the yaw premise instead (module doc)")
+                    help="fly the stored ours_yaw on its yaw-aware models instead of --design (module doc)")
     args = ap.parse_args(argv)
     if args.runs < 1 or args.chunk < 1:
         ap.error("--runs and --chunk must be >= 1")
     paper = qsec.paper_setup()
-    design = load_design(ROOT / "data" / "gains" / args.design, paper)
     model_setup = None
-    if args.yaw_scheduled:
-        from qsec.design.yaw import yaw_scheduled_gains
-        model_setup = paper.with_changes(fuzzy__yaw_points=(0.0, math.pi / 2))
-        design, record = yaw_scheduled_gains(model_setup, design.attack_states)
-        print(f"yaw-scheduled gains for the {args.design} architecture: "
-              f"{[s['status'] for s in record['solves']]}, gain symmetry residual "
-              f"{record['gain_symmetry_residual']:.1e}")
+    if not args.yaw_scheduled:
+        design = load_design(ROOT / "data" / "gains" / args.design, paper)
+    else:
+        from qsec.design.yaw import YAW_POINTS
+        model_setup = paper.with_changes(fuzzy__yaw_points=YAW_POINTS)
+        args.design = "ours_yaw"
+        design = load_design(ROOT / "data" / "gains" / args.design, model_setup)
     delta = paper.network.downlink_delay_probability
     print(f"design {args.design}, {args.runs} runs of seed {args.seed}, psi(0) = "
           f"{paper.initial.plant_state[10]}, start-up cause probability 2 delta^2/9 = "

@@ -86,10 +86,9 @@ def yaw_rotation(setup: Setup) -> np.ndarray:
     """
     lo, hi = _yaw_points(setup)
     a = lo - hi
-    c, s = np.cos(a), np.sin(a)
     # exact at multiples of pi/2 (cos(-pi/2) is 6e-17, not 0)
-    c, s = (round(c) if abs(c - round(c)) < 1e-15 else c), (round(s) if abs(s - round(s)) < 1e-15
-                                                          else s)
+    c, s = (float(round(v)) if abs(v - round(v)) < 1e-15 else float(v)
+            for v in (np.cos(a), np.sin(a)))
     T = np.eye(12)
     for p, q in ((0, 2), (1, 3)):           # (x, y), then (x', y')
         T[p, p], T[p, q], T[q, p], T[q, q] = c, -s, s, c
@@ -117,8 +116,11 @@ def yaw_symmetry_residual(setup: Setup, *, models: DesignModels | None = None) -
     return float(max(err_a, err_b) / scale)
 
 
-def _hover_models_at(setup: Setup, yaw: float) -> DesignModels:
-    """The design models of ``setup`` with the hover model built at ``yaw``."""
+def _hover_models_at(setup: Setup, models: DesignModels, yaw: float) -> DesignModels:
+    """The design models of ``setup`` with the hover model built at ``yaw`` (``models`` itself
+    when that is ``local_model_yaw``: the rule models do not depend on it)."""
+    if float(yaw) == setup.fuzzy.local_model_yaw:
+        return models
     return design_models(setup.with_changes(fuzzy__local_model_yaw=float(yaw)))
 
 
@@ -173,7 +175,7 @@ def yaw_scheduled_gains(setup: Setup, attack_states: bool = True, *,
     K, solves = {}, []
     # each LMI scaled by the hover Riccati solution at its own yaw point: then the two
     # problems are rotated copies and so are their optima
-    hover = {bit: _hover_models_at(setup, points[bit]) for bit in (0, 1)}
+    hover = {bit: _hover_models_at(setup, models, points[bit]) for bit in (0, 1)}
     for bit in (0, 1):
         rules = [r for r in corners if r & 1 == bit]
         gains, rec = pdc_tracking_gains(hover[bit], state_w, input_w, rules, common=True)
