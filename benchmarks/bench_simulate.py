@@ -16,19 +16,14 @@ Usage:  python benchmarks/bench_simulate.py [--repeats 5] [--mc-runs 1000] [--ol
 
 import argparse
 import json
-import statistics
 import subprocess
 import sys
 import tempfile
 import textwrap
-import time
 from pathlib import Path
-
-import numpy as np
 
 import qsec
 from qsec.simulation import nlsys_loop
-from qsec.gains import ObserverBasedDesign, load_design
 
 ROOT = Path(__file__).resolve().parents[1]
 

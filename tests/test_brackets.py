@@ -97,3 +97,25 @@ def test_table_arrays_round_trip_and_tamper_check(tmp_path):
     np.savez(path.with_suffix(".npz"), P_d=2 * P)
     with pytest.raises(ValueError, match="npz_sha256"):
         load_table_arrays(path)
+
+
+def test_update_keeps_the_other_rows_and_checks_the_budget(tmp_path):
+    # --update with nothing to recompute (no design stored in the empty gains folder) must
+    # write back the stored rows, P's and histories unchanged; another budget is refused
+    import shutil
+    stored, manifest, Ps = load_brackets(BRACKET_TABLE)
+    for suffix in (".csv", ".json", ".npz"):
+        shutil.copy(BRACKET_TABLE.with_suffix(suffix), tmp_path)
+    out = tmp_path / BRACKET_TABLE.name
+    with pytest.raises(ValueError, match="update: budget"):
+        regenerate_brackets(out, tmp_path, force=True, designs=["ours_lmi"], update=True,
+                            budget_seconds=manifest["budget_seconds"] + 1)
+    regenerate_brackets(out, tmp_path, force=True, designs=["ours_lmi"], update=True,
+                        budget_seconds=manifest["budget_seconds"],
+                        max_eval=manifest["max_eval_per_level"])
+    table, again, Ps2 = load_brackets(out)
+    assert table.equals(stored) and again["histories"] == manifest["histories"]
+    assert again["design_npz_sha256"] == manifest["design_npz_sha256"]
+    assert all(np.array_equal(Ps[d][0], Ps2[d][0]) and Ps[d][1] == Ps2[d][1] for d in Ps)
+    with pytest.raises(ValueError, match="update: .* does not exist"):
+        regenerate_brackets(tmp_path / "none.csv", tmp_path, designs=["ours_lmi"], update=True)

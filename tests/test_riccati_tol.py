@@ -1,4 +1,5 @@
-"""certify_design's riccati_tol: the default gives the stored certificates."""
+"""certify_design's riccati_tol: the default gives the stored Kalman designs' certificates, the LMI
+designs pass LMI_RICCATI_TOL (theirs)."""
 
 import pytest
 
@@ -25,3 +26,25 @@ def test_riccati_tol_reaches_the_averaged_riccati(monkeypatch, tol):
                                                  1.0, 0.5, 1, 10, 1e-9, 1e-10, None, *extra)
     assert best is None and history[0]["result"] == "averaged Riccati infeasible"
     assert seen["tol"] == (1e-11 if tol is None else tol)
+
+
+def test_lmi_designs_certify_at_the_named_riccati_tol(monkeypatch):
+    """The LMI designs' certificates use LMI_RICCATI_TOL (their stored certificates were made
+    with it); the Kalman designs keep certify_design's default."""
+    from qsec.design import lmi_designs
+    from qsec.design.weights import LMI_RICCATI_TOL
+
+    seen = {}
+
+    class Stop(Exception):
+        pass
+
+    def fake_certify(setup, gains, **kw):
+        seen.update(kw)
+        raise Stop
+
+    monkeypatch.setattr(lmi_designs, "certify_design", fake_certify)
+    monkeypatch.setattr(lmi_designs, "pdc_gains", lambda *a, **k: (None, {}))
+    with pytest.raises(Stop):
+        lmi_designs.pdc_conventional_design()
+    assert seen["riccati_tol"] == LMI_RICCATI_TOL == 1e-10

@@ -94,11 +94,12 @@ def certify_design(setup: Setup, design: ObserverBasedDesign, vertices=None,
         here. Every lifted loop is assembled from them.
     riccati_tol : float
         Relative step at which the policy iteration of the vertex-averaged Riccati (the start
-        of the common-P search) stops. The default 1e-11 gives the stored certificates; for
-        ``ours_lmi`` it lies below the iteration's rounding noise (relative steps 2e-11 to
-        1.2e-10 from iteration 5 on), so all 80 iterations run (about 300 s at one core).
-        1e-10 stops it after 5 (17 s) and gives another P, proven as well (measured: ours_lmi
-        in 198 s of CPU in all, 1209 search evaluations, same rho, P 5.5 % apart).
+        of the common-P search) stops. The default 1e-11 gives the stored certificates of the
+        Kalman designs (``ours_security``, ``conventional``); the LMI designs pass
+        :data:`~qsec.design.weights.LMI_RICCATI_TOL` = 1e-10: for ``ours_lmi`` 1e-11 lies
+        below the iteration's rounding noise (relative steps 2e-11 to 1.2e-10 from iteration 5
+        on), so all 80 iterations ran (about 300 s at one core), while 1e-10 stops it after 5
+        (17 s; ours_lmi in 197 s of CPU in all, 1209 search evaluations, the same rho).
 
     Returns
     -------

@@ -31,8 +31,8 @@ from qsec.design.pdc import (LmiSolveError, design_rules, gain_premises, gain_ru
 from qsec.design.results import (DesignFailure, DesignResult, _certificate_report, _jsonable,
                                  _progress)
 from qsec.design.weights import (CONVENTIONAL_TARGET_FACTOR, LMI_GRADE_MISMATCH,
-                                 SECURITY_OBSERVER_WEIGHTS, SECURITY_TARGET_FACTOR,
-                                 tracking_weights)
+                                 LMI_RICCATI_TOL, SECURITY_OBSERVER_WEIGHTS,
+                                 SECURITY_TARGET_FACTOR, tracking_weights)
 from qsec.gains import ObserverBasedDesign
 from qsec.model import fuzzy
 from qsec.model.models import DesignModels, design_models
@@ -196,7 +196,7 @@ def _design(setup, attack_states, name, label, target_factor, certify_options, m
     except LmiSolveError as exc:
         return DesignFailure(name=name, stage="synthesis", reason=str(exc),
                              report={"synthesis": exc.record.as_dict()})
-    opts = {"target_factor": target_factor}
+    opts = {"target_factor": target_factor, "riccati_tol": LMI_RICCATI_TOL}
     opts.update(certify_options or {})
     cert = certify_design(setup, gains, max_eval=max_eval, progress=progress, models=models,
                           **opts)
@@ -226,7 +226,8 @@ def pdc_security_design(setup: Setup | None = None, *, models: DesignModels | No
         Overrides of the named weights (see :func:`pdc_gains`).
     certify_options : dict, optional
         Keyword arguments of :func:`~qsec.design.certificate.certify_design` (default
-        ``target_factor`` = :data:`~qsec.design.weights.SECURITY_TARGET_FACTOR`).
+        ``target_factor`` = :data:`~qsec.design.weights.SECURITY_TARGET_FACTOR`,
+        ``riccati_tol`` = :data:`~qsec.design.weights.LMI_RICCATI_TOL`).
     max_eval : int
         Evaluation budget of the common-P search.
     progress : callable(str), optional

@@ -9,6 +9,8 @@
 * :data:`CHECKED_GRADE_MISMATCH`: the plant/observer premise-grade mismatch at which the
   certificate of ``ours_security`` is checked; :data:`LMI_GRADE_MISMATCH`, the one measured
   along the flights of ``ours_lmi``, at which its certificate is checked;
+* :data:`LMI_RICCATI_TOL`: where the LMI designs' certificates stop the averaged Riccati
+  iteration that starts their common-P search;
 * :func:`tracking_weights`: the LQR diagonals from named weights with checked overrides.
 
 The weight sets were chosen by a screen on the *nonlinear* plant
@@ -23,7 +25,7 @@ from qsec.design import standin
 
 __all__ = ["TRACKING_WEIGHTS", "PREVIOUS_TRACKING_WEIGHTS", "SECURITY_OBSERVER_WEIGHTS",
            "PREVIOUS_OBSERVER_WEIGHTS", "CONVENTIONAL_TARGET_FACTOR", "SECURITY_TARGET_FACTOR",
-           "CHECKED_GRADE_MISMATCH", "LMI_GRADE_MISMATCH", "tracking_weights"]
+           "CHECKED_GRADE_MISMATCH", "LMI_GRADE_MISMATCH", "LMI_RICCATI_TOL", "tracking_weights"]
 
 TRACKING_WEIGHTS = {"position": 10.2, "velocity": 326.0, "angle": 56.8, "rate": 0.807,
                     "yaw": 15.4, "thrust_input": 0.0811, "torque_input": 0.884}
@@ -76,6 +78,17 @@ LMI_GRADE_MISMATCH = (1.0, 0.09, 0.04, 0.08, 0.05)
 :func:`qsec.report.ablation.flown_grade_mismatch`: 0.0876, 0.0361, 0.0775, 0.0408 on phi,
 phi-dot, theta, theta-dot) rounded up to 0.01. Earlier samples exceed it (up to 0.45 within
 the first 5 s; REPRODUCTION.md, 'LMI design')."""
+
+LMI_RICCATI_TOL = 1e-10
+"""Relative step at which the certificates of the LMI designs (``ours_lmi``,
+``conventional_pdc``) stop the policy iteration of the vertex-averaged Riccati equation whose
+solution scales and starts their common-P search (ours; the Kalman designs keep
+:func:`~qsec.design.certificate.certify_design`'s 1e-11, from which their stored certificates
+were made). Measured on ``ours_lmi``: from iteration 5 on the relative steps wander between
+2e-11 and 1.2e-10, the rounding noise of the 91-state second-moment solves, so at 1e-11 all 80
+iterations ran (about 300 s of one core) without changing the start beyond that noise; at 1e-10
+the iteration stops after 5 (17 s). The start only scales the search: whatever P it ends at is
+judged by the proof at every rule (REPRODUCTION.md, 'LMI design', time)."""
 
 PREVIOUS_OBSERVER_WEIGHTS = {"disturbance_std": 0.05, "thrust_increment_std": 2.0,
                              "torque_increment_std": 0.1, "yaw_torque_increment_std": 0.1,

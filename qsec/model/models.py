@@ -11,8 +11,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
 from qsec.model import fuzzy
 from qsec.model.augmented import AugmentedModels, augmented_models
 from qsec.model.network import delay_modes

@@ -11,7 +11,9 @@ vertex of the design (``proven_all_vertices``).
 ``python -m qsec.report.brackets --force`` writes ``data/design/certificate_brackets.csv``,
 its manifest ``.json`` (with each design's history of levels) and the tighter P's in
 ``certificate_brackets.npz`` (plain arrays, loaded without pickle); about 15 minutes of one
-core per design.
+core per design. ``--update --designs NAME ...`` recomputes those rows only (after their
+certificates were regenerated) and keeps the others as stored; the manifest names the
+certificate (sha256) each row was continued from.
 """
 
 from __future__ import annotations
@@ -51,7 +53,7 @@ def design_loops(setup: Setup, design):
 
 
 def design_bracket(setup: Setup, name: str, gains_dir="data/gains",
-                   budget_seconds: float = 900.0, max_eval: int = 600,
+                   budget_seconds: float = 900.0, max_eval: int = 500,
                    progress=None) -> tuple:
     """The bracket of one stored design: (table row, best P, history).
 
@@ -99,41 +101,76 @@ def design_bracket(setup: Setup, name: str, gains_dir="data/gains",
 
 
 def regenerate_brackets(path=BRACKET_TABLE, gains_dir="data/gains", force: bool = False,
-                        designs=None, budget_seconds: float = 900.0, max_eval: int = 600,
-                        progress=None) -> Path:
+                        designs=None, budget_seconds: float = 900.0, max_eval: int = 500,
+                        update: bool = False, progress=None) -> Path:
     """Recompute the stored bracket table, its P's (.npz) and its manifest (about an hour).
+
+    Parameters
+    ----------
+    path : str or Path
+    gains_dir : str or Path
+    force : bool
+        Overwrite an existing table.
+    designs : sequence of str, optional
+        The designs to compute (default :data:`BRACKET_DESIGNS`, those stored in ``gains_dir``).
+    budget_seconds, max_eval : float, int
+        Of each design's continuation.
+    update : bool
+        Recompute only ``designs`` and keep the other rows, P's and histories of the stored
+        table (loaded and checked against its manifest), e.g. after one certificate was
+        regenerated; the budget must be the stored one.
+    progress : callable(str), optional
 
     Raises
     ------
     ValueError
-        ``force``: when ``path`` exists and ``force`` is False (nothing is computed).
+        ``force``: when ``path`` exists and ``force`` is False (nothing is computed);
+        ``update``: no stored table, or a budget other than the stored one.
     """
     import pandas as pd
     path = refuse_existing(path, force)
     refuse_existing(path.with_suffix(".npz"), force)
     setup = paper_setup()
-    designs = [d for d in (designs or BRACKET_DESIGNS)
-               if (Path(gains_dir) / f"{d}.json").exists()]
-    rows, Ps, histories = [], {}, {}
-    for name in designs:
+    rows, Ps, histories, npz_sha, cert_sha = {}, {}, {}, {}, {}
+    if update:
+        if not path.exists():
+            raise ValueError(f"update: {path} does not exist; regenerate it whole")
+        table, old, arrays = load_table_arrays(path)
+        if (old["budget_seconds"], old["max_eval_per_level"]) != (float(budget_seconds),
+                                                                  int(max_eval)):
+            raise ValueError(f"update: budget ({budget_seconds}, {max_eval}) differs from the "
+                             f"stored ({old['budget_seconds']}, {old['max_eval_per_level']})")
+        for rec in table.to_dict("records"):
+            name = rec["design"]
+            rows[name] = rec
+            Ps[f"P_{name}"], Ps[f"rho_{name}"] = arrays[f"P_{name}"], arrays[f"rho_{name}"]
+            histories[name] = old["histories"][name]
+            npz_sha[name] = old["design_npz_sha256"][name]
+            cert_sha[name] = old.get("certificate_sha256", {}).get(name)
+    todo = [d for d in (designs or BRACKET_DESIGNS) if (Path(gains_dir) / f"{d}.json").exists()]
+    for name in todo:
         if progress is not None:
             progress(f"brackets: {name}")
         row, P, hist = design_bracket(setup, name, gains_dir, budget_seconds, max_eval,
                                       progress)
-        rows.append(row)
+        manifest = read_manifest(Path(gains_dir) / f"{name}.json")
+        rows[name], histories[name] = row, hist
         Ps[f"P_{name}"], Ps[f"rho_{name}"] = P, np.array(row["best_proven_rho"])
-        histories[name] = hist
-    manifest = {"setup_hash": setup.hash(), "designs": designs,
-                "design_npz_sha256": {d: read_manifest(Path(gains_dir) / f"{d}.json")
-                                      ["npz_sha256"] for d in designs},
+        npz_sha[name], cert_sha[name] = manifest["npz_sha256"], manifest["certificate_sha256"]
+    order = [d for d in BRACKET_DESIGNS if d in rows] + [d for d in rows
+                                                          if d not in BRACKET_DESIGNS]
+    manifest = {"setup_hash": setup.hash(), "designs": order,
+                "design_npz_sha256": {d: npz_sha[d] for d in order},
+                "certificate_sha256": {d: cert_sha[d] for d in order},
                 "budget_seconds": float(budget_seconds), "max_eval_per_level": int(max_eval),
-                "target_factor": TARGET_FACTOR, "histories": histories,
+                "target_factor": TARGET_FACTOR, "histories": {d: histories[d] for d in order},
                 "method": "continuation from the shipped certificate: geometric steps on "
                           "rho / lower_bound (half the log gap, halved on failure), L-BFGS "
                           "warm-started at the last proven P, each level proven by "
                           "verify_certificate (extended precision) at the distinct vertices; "
                           "the best P proven again at every vertex"}
-    return save_table_arrays(pd.DataFrame(rows, columns=BRACKET_COLUMNS), path, manifest, Ps)
+    table = pd.DataFrame([rows[d] for d in order], columns=BRACKET_COLUMNS)
+    return save_table_arrays(table, path, manifest, Ps)
 
 
 def load_brackets(path=BRACKET_TABLE):
@@ -162,14 +199,19 @@ def main(argv=None) -> int:
     ap.add_argument("--gains-dir", default="data/gains")
     ap.add_argument("--designs", nargs="*", default=None)
     ap.add_argument("--budget-seconds", type=float, default=900.0)
-    ap.add_argument("--max-eval", type=int, default=600)
+    ap.add_argument("--max-eval", type=int, default=500,
+                    help="evaluations of the search per level (the stored table: 500)")
     ap.add_argument("--force", action="store_true", help="overwrite an existing table")
+    ap.add_argument("--update", action="store_true",
+                    help="recompute only --designs, keep the other stored rows")
     args = ap.parse_args(argv)
+    if args.update and not args.designs:
+        ap.error("argument --update: name the designs to recompute with --designs")
     try:
         manifest = regenerate_brackets(args.out, args.gains_dir, force=args.force,
                                        designs=args.designs,
                                        budget_seconds=args.budget_seconds,
-                                       max_eval=args.max_eval,
+                                       max_eval=args.max_eval, update=args.update,
                                        progress=lambda m: print(m, flush=True))
     except ValueError as exc:
         print(f"qsec brackets: error: {exc}", file=sys.stderr)
