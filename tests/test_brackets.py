@@ -119,3 +119,17 @@ def test_update_keeps_the_other_rows_and_checks_the_budget(tmp_path):
     assert all(np.array_equal(Ps[d][0], Ps2[d][0]) and Ps[d][1] == Ps2[d][1] for d in Ps)
     with pytest.raises(ValueError, match="update: .* does not exist"):
         regenerate_brackets(tmp_path / "none.csv", tmp_path, designs=["ours_lmi"], update=True)
+
+
+def test_rows_name_the_certificate_they_were_continued_from():
+    # a regenerated certificate makes its bracket row stale: the row's recorded certificate
+    # sha256 must be the stored one (rows made before the field was recorded carry None)
+    import json
+    from pathlib import Path
+    _, manifest, _ = load_brackets(BRACKET_TABLE)
+    recorded = {d: s for d, s in manifest["certificate_sha256"].items() if s is not None}
+    assert "ours_lmi" in recorded                   # its row was continued at this field's birth
+    for name, sha in recorded.items():
+        gains = json.loads((Path("data/gains") / f"{name}.json").read_text())
+        assert gains["certificate_sha256"] == sha, f"{name}: bracket row is stale"
+        assert gains["npz_sha256"] == manifest["design_npz_sha256"][name]
