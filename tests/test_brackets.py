@@ -99,26 +99,40 @@ def test_table_arrays_round_trip_and_tamper_check(tmp_path):
         load_table_arrays(path)
 
 
-def test_update_keeps_the_other_rows_and_checks_the_budget(tmp_path):
-    # --update with nothing to recompute (no design stored in the empty gains folder) must
-    # write back the stored rows, P's and histories unchanged; another budget is refused
+def test_update_keeps_the_other_rows_and_checks_the_budget(tmp_path, monkeypatch):
+    # --update recomputes the named row only (the continuation replaced by a stub that returns
+    # a marked copy of the stored row) and writes back the other rows, P's and histories as
+    # stored; another budget, or a design not stored, is refused
     import shutil
+    from qsec.report import brackets
     stored, manifest, Ps = load_brackets(BRACKET_TABLE)
     for suffix in (".csv", ".json", ".npz"):
         shutil.copy(BRACKET_TABLE.with_suffix(suffix), tmp_path)
     out = tmp_path / BRACKET_TABLE.name
+    row = stored.set_index("design").loc["ours_lmi"].to_dict()
+
+    def stub(setup, name, gains_dir, budget_seconds, max_eval, progress):
+        return dict(row, design=name, seconds=-1.0), 2 * Ps[name][0], [{"stub": True}]
+
+    monkeypatch.setattr(brackets, "design_bracket", stub)
+    budget = dict(budget_seconds=manifest["budget_seconds"], max_eval=manifest["max_eval_per_level"])
     with pytest.raises(ValueError, match="update: budget"):
-        regenerate_brackets(out, tmp_path, force=True, designs=["ours_lmi"], update=True,
+        regenerate_brackets(out, force=True, designs=["ours_lmi"], update=True,
                             budget_seconds=manifest["budget_seconds"] + 1)
-    regenerate_brackets(out, tmp_path, force=True, designs=["ours_lmi"], update=True,
-                        budget_seconds=manifest["budget_seconds"],
-                        max_eval=manifest["max_eval_per_level"])
+    with pytest.raises(ValueError, match="designs: .*ours_typo"):
+        regenerate_brackets(out, force=True, designs=["ours_typo"], update=True, **budget)
+    regenerate_brackets(out, force=True, designs=["ours_lmi"], update=True, **budget)
     table, again, Ps2 = load_brackets(out)
-    assert table.equals(stored) and again["histories"] == manifest["histories"]
-    assert again["design_npz_sha256"] == manifest["design_npz_sha256"]
-    assert all(np.array_equal(Ps[d][0], Ps2[d][0]) and Ps[d][1] == Ps2[d][1] for d in Ps)
+    assert list(table.design) == list(stored.design)
+    kept = table.design != "ours_lmi"
+    assert table[kept].equals(stored[kept]) and table.seconds[~kept].tolist() == [-1.0]
+    assert all(again["histories"][d] == manifest["histories"][d] for d in table.design[kept])
+    assert again["histories"]["ours_lmi"] == [{"stub": True}]
+    assert np.array_equal(Ps2["ours_lmi"][0], 2 * Ps["ours_lmi"][0])
+    assert all(np.array_equal(Ps[d][0], Ps2[d][0]) for d in table.design[kept])
+    assert again["certificate_sha256"]["conventional"] == manifest["certificate_sha256"]["conventional"]
     with pytest.raises(ValueError, match="update: .* does not exist"):
-        regenerate_brackets(tmp_path / "none.csv", tmp_path, designs=["ours_lmi"], update=True)
+        regenerate_brackets(tmp_path / "none.csv", designs=["ours_lmi"], update=True)
 
 
 def test_rows_name_the_certificate_they_were_continued_from():

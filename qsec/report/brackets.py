@@ -112,7 +112,8 @@ def regenerate_brackets(path=BRACKET_TABLE, gains_dir="data/gains", force: bool 
     force : bool
         Overwrite an existing table.
     designs : sequence of str, optional
-        The designs to compute (default :data:`BRACKET_DESIGNS`, those stored in ``gains_dir``).
+        The designs to compute, each stored in ``gains_dir`` (default: those of
+        :data:`BRACKET_DESIGNS` that are stored there).
     budget_seconds, max_eval : float, int
         Of each design's continuation.
     update : bool
@@ -125,7 +126,8 @@ def regenerate_brackets(path=BRACKET_TABLE, gains_dir="data/gains", force: bool 
     ------
     ValueError
         ``force``: when ``path`` exists and ``force`` is False (nothing is computed);
-        ``update``: no stored table, or a budget other than the stored one.
+        ``update``: no stored table, or a budget other than the stored one; ``designs``: a
+        named design not stored in ``gains_dir``.
     """
     import pandas as pd
     path = refuse_existing(path, force)
@@ -147,6 +149,9 @@ def regenerate_brackets(path=BRACKET_TABLE, gains_dir="data/gains", force: bool 
             histories[name] = old["histories"][name]
             npz_sha[name] = old["design_npz_sha256"][name]
             cert_sha[name] = old.get("certificate_sha256", {}).get(name)
+    missing = [d for d in designs or () if not (Path(gains_dir) / f"{d}.json").exists()]
+    if missing:
+        raise ValueError(f"designs: {missing} not stored in {gains_dir}")
     todo = [d for d in (designs or BRACKET_DESIGNS) if (Path(gains_dir) / f"{d}.json").exists()]
     for name in todo:
         if progress is not None:
