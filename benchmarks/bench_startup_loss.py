@@ -65,17 +65,15 @@ def startup_cause(rz, run: int) -> bool:
     return bool(on[0] and tau[0] >= 1 and on[1] and tau[1] >= 2)
 
 
-def lost_runs(setup, design, runs: int, seed: int, chunk: int, threads: int = 1,
-              model_setup=None):
+def lost_runs(setup, design, runs: int, seed: int, chunk: int, threads: int = 1):
     """(lost run indices, divergence times in s, start-up cause per lost run) of ``runs`` runs
-    (``model_setup``: the observer's and controller's models, as in ``qsec.simulate``)."""
+    (observer and controller on ``design.model_setup`` when it is set, as in ``qsec.simulate``)."""
     zero = setup.with_changes(network__pre_flight_history="zero")
     lost, when, cause = [], [], []
     for first in range(0, runs, chunk):
         count = min(chunk, runs - first)
         rz = draw_realization(setup, count, seed, first_run=first)
-        res = qsec.simulate(setup, design, realization=rz, trajectories=False, threads=threads,
-                            model_setup=model_setup)
+        res = qsec.simulate(setup, design, realization=rz, trajectories=False, threads=threads)
         raw = (rz if setup.network.pre_flight_history == "zero"
                else draw_realization(zero, count, seed, first_run=first))
         for r in np.flatnonzero(res.diverged):
@@ -97,28 +95,27 @@ def main(argv=None):
     ap.add_argument("--threads", type=int, default=1,
                     help="simulate(threads=...): changes no number")
     ap.add_argument("--yaw-scheduled", action="store_true",
-                    help="fly the stored ours_yaw on its yaw-aware models instead of --design (module doc)")
+                    help="fly the stored ours_yaw on its yaw-aware models instead of --design "
+                         "(module doc)")
     args = ap.parse_args(argv)
     if args.runs < 1 or args.chunk < 1:
         ap.error("--runs and --chunk must be >= 1")
     paper = qsec.paper_setup()
-    model_setup = None
-    if not args.yaw_scheduled:
-        design = load_design(ROOT / "data" / "gains" / args.design, paper)
-    else:
+    name, model_setup = args.design, paper
+    if args.yaw_scheduled:
         from qsec.design.yaw import YAW_POINTS
-        model_setup = paper.with_changes(fuzzy__yaw_points=YAW_POINTS)
-        args.design = "ours_yaw"
-        design = load_design(ROOT / "data" / "gains" / args.design, model_setup)
+        name, model_setup = "ours_yaw", paper.with_changes(fuzzy__yaw_points=YAW_POINTS)
+    # the loaded design carries the setup it was designed on: simulate builds its models there
+    design = load_design(ROOT / "data" / "gains" / name, model_setup)
     delta = paper.network.downlink_delay_probability
-    print(f"design {args.design}, {args.runs} runs of seed {args.seed}, psi(0) = "
+    print(f"design {name}, {args.runs} runs of seed {args.seed}, psi(0) = "
           f"{paper.initial.plant_state[10]}, start-up cause probability 2 delta^2/9 = "
           f"{2 * delta**2 / 9:.2e}")
     rate = None
     for history in args.history:
         setup = paper.with_changes(network__pre_flight_history=history)
         lost, when, cause = lost_runs(setup, design, args.runs, args.seed, args.chunk,
-                                      args.threads, model_setup)
+                                      args.threads)
         rate = len(lost) / args.runs
         lo, hi = clopper_pearson(len(lost), args.runs)
         print(f"pre_flight_history={history!r}: {len(lost)} / {args.runs} runs lost, rate "

@@ -64,7 +64,12 @@ from qsec.model import fuzzy
 from qsec.model.models import DesignModels, design_models
 from qsec.model.params import Setup, paper_setup
 
-__all__ = ["certify_design", "standin_certificate"]
+__all__ = ["certify_design", "standin_certificate", "RICCATI_TOL"]
+
+RICCATI_TOL = 1e-11
+"""Default of ``certify_design(riccati_tol=...)``: the tolerance the stored certificates of the
+Kalman designs were made with (the LMI designs pass
+:data:`~qsec.design.weights.LMI_RICCATI_TOL`)."""
 
 
 def certify_design(setup: Setup, design: ObserverBasedDesign, vertices=None,
@@ -73,7 +78,7 @@ def certify_design(setup: Setup, design: ObserverBasedDesign, vertices=None,
                    n_freq: int = 120, vertex_bisection: bool = False, mismatch=None,
                    mismatch_rounds: int = 1, mismatch_max_eval: int = 600,
                    progress=None, *, models: DesignModels | None = None,
-                   riccati_tol: float = 1e-11) -> dict:
+                   riccati_tol: float = RICCATI_TOL) -> dict:
     """Joint analysis (step 3): lower bounds, per-vertex optimum, one common P, re-checks.
 
     Steps 1-5 of the module docstring, each a helper of this module.
@@ -94,8 +99,9 @@ def certify_design(setup: Setup, design: ObserverBasedDesign, vertices=None,
         here. Every lifted loop is assembled from them.
     riccati_tol : float
         Relative step at which the policy iteration of the vertex-averaged Riccati (the start
-        of the common-P search) stops. The default 1e-11 gives the stored certificates of the
-        Kalman designs (``ours_security``, ``conventional``); the LMI designs pass
+        of the common-P search) stops. The default :data:`RICCATI_TOL` = 1e-11 gives the
+        stored certificates of the Kalman designs (``ours_security``, ``conventional``); the
+        LMI designs pass
         :data:`~qsec.design.weights.LMI_RICCATI_TOL` = 1e-10: for ``ours_lmi`` 1e-11 lies
         below the iteration's rounding noise (relative steps 2e-11 to 1.2e-10 from iteration 5
         on), so all 80 iterations ran (about 300 s at one core), while 1e-10 stops it after 5
@@ -141,7 +147,7 @@ def certify_design(setup: Setup, design: ObserverBasedDesign, vertices=None,
     out["common"] = {"history": _jsonable(history), "seconds": time.perf_counter() - t2,
                      "method": "L-BFGS on squared-hinge eigenvalue penalty, scaled by the "
                                "vertex-averaged Riccati P"}
-    if riccati_tol != 1e-11:
+    if riccati_tol != RICCATI_TOL:
         # recorded only when not the default, so that the stored manifests stay as they are
         out["common"]["riccati_tol"] = float(riccati_tol)
     if best is None:
@@ -223,7 +229,7 @@ def _mismatch_vertices(setup, design, am, mismatch, progress):
 
 
 def _common_P_search(full, loop, data, rho, lower_bound, steps, max_eval, margin,
-                     relative_margin, progress, riccati_tol=1e-11):
+                     relative_margin, progress, riccati_tol=RICCATI_TOL):
     """Step 4 over the rules: (best, history); best = (rho, P, check, verified, S, P0) or None."""
     A, B, Q, Ws, pr = data
     best = None

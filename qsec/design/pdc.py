@@ -63,8 +63,8 @@ from qsec.model import fuzzy
 from qsec.model.models import DesignModels
 
 __all__ = ["LmiSolve", "LmiSolveError", "GAIN_PREMISES", "GAIN_RULE_MASK", "gain_rule",
-           "gain_premises", "gain_rule_mask", "design_rules", "pdc_tracking_gains", "pdc_observer_gains", "RECHECK_TOLERANCE",
-           "CLARABEL_OPTIONS"]
+           "gain_premises", "gain_rule_mask", "design_rules", "pdc_tracking_gains",
+           "pdc_observer_gains", "RECHECK_TOLERANCE", "CLARABEL_OPTIONS"]
 
 GAIN_PREMISES = ("phi", "theta")
 """Premises the PDC gains are scheduled on (ours): roll and pitch, which move the local models

@@ -43,8 +43,7 @@ from qsec.design.pdc import (LmiSolveError, design_rules, pdc_observer_gains,
                              pdc_tracking_gains)
 from qsec.design.results import (DesignFailure, DesignResult, _certificate_report, _jsonable,
                                  _progress)
-from qsec.design.weights import SECURITY_TARGET_FACTOR
-from qsec.design.weights import tracking_weights
+from qsec.design.weights import LMI_RICCATI_TOL, SECURITY_TARGET_FACTOR, tracking_weights
 from qsec.gains import ObserverBasedDesign
 from qsec.model import fuzzy
 from qsec.model.models import DesignModels, design_models
@@ -295,14 +294,16 @@ def relaxed_yaw_loop(setup: Setup, design: ObserverBasedDesign, *,
         vertices=np.arange(3 * V))
 
 
-def certify_yaw_design(setup: Setup, design: ObserverBasedDesign, *, target_factor: float = 4.0,
+def certify_yaw_design(setup: Setup, design: ObserverBasedDesign, *,
+                       target_factor: float = SECURITY_TARGET_FACTOR,
                        max_eval: int = 3000, models: DesignModels | None = None,
                        progress=None) -> dict:
     """One common P over the vertices of :func:`relaxed_yaw_loop`, proven, or a failed record.
 
     The steps of :func:`qsec.design.certificate.certify_design` on that loop: rigorous
     delay-mean lower bounds at every vertex (``inf`` ends it), the first-order common-P search
-    at rho = ``target_factor`` x the largest bound, and the judge, a floating-point proof in
+    at rho = ``target_factor`` x the largest bound (started, like the other LMI designs, from the
+    averaged Riccati stopped at :data:`~qsec.design.weights.LMI_RICCATI_TOL`), and the judge, a floating-point proof in
     extended precision at every vertex (:func:`qsec.certify.verify_certificate`).
 
     Returns
@@ -325,7 +326,7 @@ def certify_yaw_design(setup: Setup, design: ObserverBasedDesign, *, target_fact
     data = certify._vertex_data(loop, None, 1e-6)
     rho = target_factor * float(lbs.max())
     best, history = _common_P_search(loop, loop, data, rho, float(lbs.max()), 1, max_eval,
-                                     1e-9, 1e-10, progress)
+                                     1e-9, 1e-10, progress, LMI_RICCATI_TOL)
     out["history"] = _jsonable(history)
     if best is None:
         out.update(reason=f"no common P passed the proof at rho = {rho:.5g}",

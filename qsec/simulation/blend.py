@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from qsec.simulation.kernel import blend_lanes
+from qsec.simulation.kernel import blend_lanes, full_mask
 from qsec.simulation.kernel import scratch_rows as kernel_scratch_rows
 
 __all__ = ["BlendedOperator"]
@@ -64,7 +64,7 @@ class BlendedOperator:
         self.rules, self.p, self.q = S.shape
         # premises behind the rules (5 for one rule: nothing is blended then)
         self.n_premises = self.rules.bit_length() - 1 if self.rules > 1 else 5
-        self.full_mask = (1 << self.n_premises) - 1
+        self.full_mask = int(full_mask(self.n_premises))
         base = S[0]
         # column by column; within a column ascending rows: each row adds its terms in
         # ascending column order (the order of the dense product it replaced)

@@ -48,7 +48,7 @@ from numba import njit
 
 from qsec.model.fuzzy import bases_at, premise_grade
 
-__all__ = ["LANES", "FULL_MASK", "full_mask", "plant_constants", "plant_step", "blend_lanes", "scratch_rows",
+__all__ = ["LANES", "full_mask", "plant_constants", "plant_step", "blend_lanes", "scratch_rows",
            "fuzzy_bases", "closed_loop"]
 
 LANES = 64
@@ -59,15 +59,11 @@ observer product costs per run 3.4 x less at 64 lanes than at 8."""
 SCALAR_LANES = 4
 """Fewer lanes than this run the blend lane by lane, scalar (see :func:`blend_lanes`)."""
 
-FULL_MASK = 31
-"""Premise mask of a blend group over all five premises of the paper's model: its weights are
-the bases h_i. With P premises (the yaw premise: 6) the full mask is ``2**P - 1``
-(:func:`full_mask`); the kernels take P from the rows of ``grades``."""
-
-
 @njit(cache=True)
 def full_mask(n_premises):
-    """The premise mask of a blend group over all ``n_premises`` premises (the bases h_i)."""
+    """The premise mask of a blend group over all ``n_premises`` premises, whose weights are the
+    bases h_i: 31 for the paper's five, 63 with the yaw premise (the kernels take P from the
+    rows of ``grades``)."""
     return (1 << n_premises) - 1
 
 
