@@ -1,12 +1,11 @@
-"""LMI plumbing shared by :mod:`qsec.ts`: solve with Clarabel, re-check, record; validation.
+"""LMI plumbing shared by :mod:`qsec.ts`: solve with Clarabel, re-check, record.
 
-Every LMI of :mod:`qsec.ts` goes through :func:`solve_lmi`: the cvxpy problem is solved by
-Clarabel, then the caller's ``recheck()`` assembles the LMI matrices at the returned point with
-numpy and the point is accepted only if the smallest eigenvalue of each, relative to its 2-norm,
-is at least ``-tol``. The solver status is recorded beside the margin but does not decide by
-itself: the same valid point can end 'optimal' in one set of coordinates and
-'optimal_inaccurate' in another (issue 23). A failed solve raises :class:`LmiError`, never a
-half-valid point. Imports nothing from ``qsec``.
+Every LMI goes through :func:`solve_lmi`: Clarabel solves the cvxpy problem, the caller's
+``recheck()`` assembles the LMI matrices at the returned point with numpy, and the point is
+accepted only if the smallest eigenvalue of each, relative to its 2-norm, is at least ``-tol``.
+The solver status is recorded but does not decide alone: the same valid point can end
+'optimal' in one set of coordinates and 'optimal_inaccurate' in another (issue 23). A failed
+solve raises :class:`LmiError`, never a half-valid point.
 """
 
 from __future__ import annotations
@@ -24,17 +23,12 @@ __all__ = ["LmiError", "LmiInfo", "solve_lmi", "sym_block", "as_square_psd", "as
 
 CLARABEL_OPTIONS = {"direct_solve_method": "faer", "static_regularization_constant": 1e-6,
                     "tol_gap_abs": 1e-9, "tol_gap_rel": 1e-9, "tol_feas": 1e-9}
-"""Clarabel settings: the factorization and regularization of ``qsec.design.pdc`` (there the
-default regularization 1e-8 ended multi-rule LMIs 'optimal_inaccurate', 1e-6 'optimal'), and
-gap/feasibility tolerances 10x tighter than the defaults (1e-8) so that one-rule answers meet
-python-control's to 1e-6 relative."""
+"""Clarabel settings: ``qsec.design.pdc``'s factorization and regularization, gap and
+feasibility tolerances 10x tighter than the defaults (reasons: ``docs/notes/ts.md``)."""
 
 TIGHT_OPTIONS = {"tol_gap_abs": 1e-12, "tol_gap_rel": 1e-12, "tol_feas": 1e-12}
-"""Tolerances for LMIs whose gains are flat at the optimum (a gain error dK changes the cost by
-O(dK^2), so gains need the objective to about their square): with 1e-9 the one-rule
-guaranteed-cost gain was 2e-6..9e-6 from ``control.dlqr``, with 1e-12 1e-10..4e-8 (three
-random systems, n = 2, 4, 6). Clarabel then usually ends 'optimal_inaccurate' (its reduced
-tolerances); the point is accepted through the re-check only, as always."""
+"""Tolerances for LMIs whose gains are flat at the optimum (gain errors are the square root of
+the cost's); accepted through the re-check, often as 'optimal_inaccurate'."""
 
 
 @dataclass(frozen=True)
@@ -44,7 +38,7 @@ class LmiInfo:
     Attributes
     ----------
     problem : str
-        Name of the LMI (used in error messages).
+        Name of the LMI.
     solver, status : str
         Solver and its status as cvxpy reports it.
     seconds : float
@@ -57,9 +51,9 @@ class LmiInfo:
     objective : float
         Optimal value (nan when not accepted).
     margin : float
-        Smallest eigenvalue over the re-checked LMI matrices, each relative to its 2-norm.
+        Smallest eigenvalue over the re-checked matrices, each relative to its 2-norm.
     ok : bool
-        The point was accepted (``margin >= -tol``, status optimal or accepted inaccurate).
+        The point was accepted.
 
     Examples
     --------
@@ -132,12 +126,9 @@ def solve_lmi(problem, name: str, recheck, *, cone_sides=(), variables: int = 0,
     name : str
         Name of the LMI, for the record and the error messages.
     recheck : callable
-        ``recheck() -> list of ndarray``: the LMI matrices that must be PSD, assembled with numpy
-        from the variables' values (strict LMIs posed with a margin: already shifted). An item
-        may be a pair ``(F, scale)``: the eigenvalue is then taken relative to
-        ``max(||F||, scale)``, for a matrix that is a small difference of large terms (a
-        Lyapunov condition A X + X A^T near zero: relative to its own norm, rounding alone
-        would fail it).
+        ``recheck() -> list``: the matrices that must be PSD, assembled with numpy from the
+        variables' values (strict LMIs already shifted). An item ``(F, scale)`` is judged relative
+        to ``max(||F||, scale)``, for a small difference of large terms.
     cone_sides : sequence of int
         Side of every PSD cone (recorded).
     variables : int
@@ -145,7 +136,7 @@ def solve_lmi(problem, name: str, recheck, *, cone_sides=(), variables: int = 0,
     tol : float
         Smallest relative eigenvalue accepted (``margin >= -tol``).
     accept_inaccurate : bool
-        Also re-check points of status 'optimal_inaccurate' (accepted only through the re-check).
+        Also re-check points of status 'optimal_inaccurate'.
     options : dict, optional
         Clarabel settings overriding :data:`CLARABEL_OPTIONS` (e.g. :data:`TIGHT_OPTIONS`).
 
@@ -156,9 +147,10 @@ def solve_lmi(problem, name: str, recheck, *, cone_sides=(), variables: int = 0,
 
     Raises
     ------
+    ValueError
+        A negative ``tol``.
     LmiError
-        If the status is not accepted (infeasible, unbounded, solver error) or the re-check
-        margin is below ``-tol``; ``.info`` records the solve.
+        If the status is not accepted or the re-check margin is below ``-tol``.
 
     Examples
     --------
@@ -209,8 +201,7 @@ def sym_block(upper: dict, sizes):
     Parameters
     ----------
     upper : dict
-        ``{(r, c): block}`` with ``r <= c``; missing blocks are zero. Diagonal blocks are
-        symmetrized, ``(B + B^T)/2``, so the result is symmetric by construction.
+        ``{(r, c): block}`` with ``r <= c``; missing blocks are zero, diagonal blocks symmetrized.
     sizes : sequence of int
         Side of each block row/column.
 
@@ -221,7 +212,7 @@ def sym_block(upper: dict, sizes):
     Raises
     ------
     ValueError
-        If a key has ``r > c`` or is out of range, or a block has the wrong shape.
+        A key with ``r > c`` or out of range, or a block of the wrong shape.
 
     Examples
     --------

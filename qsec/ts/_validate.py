@@ -1,5 +1,4 @@
-"""Argument checks of :mod:`qsec.ts` (numpy only: no SDP modeller, so that a model layer that
-builds a :class:`~qsec.ts.TSModel` never imports cvxpy)."""
+"""Argument checks of :mod:`qsec.ts` (numpy only, so that building a model never imports cvxpy)."""
 
 from __future__ import annotations
 
@@ -9,18 +8,24 @@ __all__ = ["as_matrix", "as_square_psd"]
 
 
 def as_matrix(M, name: str, shape) -> np.ndarray:
-    """``M`` as a finite float array of the given shape, else ValueError naming ``name``.
+    """``M`` as a finite float array of the given shape.
 
     Parameters
     ----------
     M : array_like
     name : str
+        Argument name, for the error message.
     shape : tuple of int
         Required shape (``None`` entries: any size).
 
     Returns
     -------
     ndarray
+
+    Raises
+    ------
+    ValueError
+        Not numeric, wrong shape or not finite, naming ``name``.
 
     Examples
     --------
@@ -39,12 +44,13 @@ def as_matrix(M, name: str, shape) -> np.ndarray:
 
 
 def as_square_psd(M, name: str, n: int, definite: bool = False) -> np.ndarray:
-    """``M`` as a symmetric PSD (or PD) float (n, n) array, else ValueError naming ``name``.
+    """``M`` as a symmetric positive semidefinite (or definite) float (n, n) array.
 
     Parameters
     ----------
     M : array_like
     name : str
+        Argument name, for the error message.
     n : int
     definite : bool
         Require positive definite.
@@ -52,6 +58,11 @@ def as_square_psd(M, name: str, n: int, definite: bool = False) -> np.ndarray:
     Returns
     -------
     ndarray
+
+    Raises
+    ------
+    ValueError
+        As :func:`as_matrix`, or not symmetric, PSD (PD), naming ``name``.
 
     Examples
     --------
@@ -73,3 +84,9 @@ def as_square_psd(M, name: str, n: int, definite: bool = False) -> np.ndarray:
     if lo < -1e-12 * scale:
         raise ValueError(f"{name}: must be positive semidefinite (smallest eigenvalue {lo:.3g})")
     return A
+
+
+def _sqrtm_psd(M):
+    """Symmetric square root of a PSD matrix (negative rounding eigenvalues clipped)."""
+    ev, V = np.linalg.eigh(0.5 * (M + M.T))
+    return (V * np.sqrt(np.clip(ev, 0.0, None))) @ V.T

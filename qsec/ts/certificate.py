@@ -1,17 +1,12 @@
 """The mean-square H-infinity level of a common P for a lifted loop, solved and proven.
 
-For a :class:`~qsec.ts.lifted.LiftedLoop` (e.g. of :func:`~qsec.ts.lifted.networked_loop`),
 :func:`networked_certificate` finds the smallest rho of (MS-BRL) with one P for every vertex
-(an SDP, cvxpy + Clarabel through :func:`~qsec.ts._lmi.solve_lmi`), re-solves at a level
-``PROOF_SLACK`` above the optimum for a P with a margin (then at the larger
-:data:`PROOF_SLACKS` in turn while the proof fails), and then *proves* the inequalities in
-floating point (:func:`~qsec.ts.proof.verify_certificate`): the level it returns is the proven
-one, never the solver's status. :func:`lower_bound` is the largest single-vertex optimum (any
-common P certifies each vertex on its own).
-
-A loop whose LMI is too large for an SDP (side above ``MAX_LMI_SIDE``) needs P from elsewhere
-(e.g. a first-order search); :func:`~qsec.ts.proof.verify_certificate` judges any P with the same
-proof.
+of a :class:`~qsec.ts.lifted.LiftedLoop` (cvxpy + Clarabel through
+:func:`~qsec.ts._lmi.solve_lmi`), re-solves slightly above the optimum for a P with a margin,
+and *proves* the inequalities in floating point (:func:`~qsec.ts.proof.verify_certificate`):
+the level returned is the proven one. :func:`lower_bound` is the largest single-vertex optimum.
+A loop too large for an SDP (side above ``MAX_LMI_SIDE``) needs P from elsewhere, judged by
+the same proof.
 """
 
 from __future__ import annotations
@@ -28,11 +23,9 @@ __all__ = ["NetworkedCertificate", "networked_certificate", "lower_bound", "PROO
            "PROOF_SLACKS", "MAX_LMI_SIDE"]
 
 PROOF_SLACK = 1e-5
-"""The level proven is the LMI optimum times 1 + PROOF_SLACK: at the optimum itself the
-inequalities are only semidefinite, and a proof needs a margin."""
+"""The level proven is the LMI optimum times 1 + PROOF_SLACK (the optimum has no margin)."""
 PROOF_SLACKS = (PROOF_SLACK, 1e-3, 1e-2, 1e-1)
-"""The slacks tried in turn (the first whose P is proven is returned): a near-degenerate loop can
-have too small a margin at 1 + PROOF_SLACK for the proof's rounding bound."""
+"""Slacks tried in turn until the proof holds (a near-degenerate loop needs more)."""
 MAX_LMI_SIDE = 200
 """Largest LMI side (N + nw) :func:`networked_certificate` poses as an SDP."""
 
@@ -52,15 +45,11 @@ class NetworkedCertificate:
     P : ndarray (N, N) or None
         The certificate (None when not proven).
     lower_bound : float
-        :func:`lower_bound`: no common P certifies a level below it (up to the solver's
-        accuracy).
+        :func:`lower_bound` (up to the solver's accuracy).
     vertex_levels : ndarray (V,)
         The single-vertex optima.
-    margins : ndarray (V,)
-        The proof's largest eigenvalue of each equilibrated vertex matrix relative to its norm
-        (negative: the margin; :class:`~qsec.ts.proof.VerifiedCheck`).
-    error_bounds : ndarray (V,)
-        The proof's bound on the assembly error, relative to the same norm.
+    margins, error_bounds : ndarray (V,)
+        The proof's relative eigenvalues and error bounds (:class:`~qsec.ts.proof.VerifiedCheck`).
     congruence : str
         Coordinates of the proof: 'none' or 'P' (P^(-1/2)).
     lmi : tuple of LmiInfo
@@ -95,20 +84,19 @@ def _checked_loop(loop: LiftedLoop) -> LiftedLoop:
 
 
 def _sym_basis(N: int):
-    """Columns vec(E_k) (column-major) of the basis E_k of symmetric N x N matrices, and its
-    index pairs (a <= b): P = sum_k x_k E_k with x_k = P_ab."""
+    """Columns vec(E_k) (column-major) of the symmetric basis E_k: P = sum_k P_ab E_k, a <= b."""
     a, b = np.triu_indices(N)
     D = np.zeros((N * N, a.size))
     D[a + N * b, np.arange(a.size)] = 1.0
     D[b + N * a, np.arange(a.size)] = 1.0
-    return D, (a, b)
+    return D
 
 
 def _phi(loop: LiftedLoop, v: int, x, rho, D):
-    """Phi_v(P(x), rho) of (MS-BRL) as an affine cvxpy expression of the entries x of P.
+    """Phi_v(P(x), rho) as an affine cvxpy expression of the entries x of P.
 
-    vec(M^T P M) = (M^T kron M^T) vec(P): the map is assembled in numpy (cvxpy would
-    canonicalize the products M_t^T P M_t one by one, about 30 x slower here).
+    vec(M^T P M) = (M^T kron M^T) vec(P), assembled in numpy (about 30 x faster than cvxpy's
+    canonicalization of M_t^T P M_t).
     """
     import cvxpy as cp
     N, nw = loop.n_states, loop.n_inputs
@@ -133,7 +121,7 @@ def _level(loop: LiftedLoop, vertices, name: str):
     """min rho s.t. Phi_v(P, rho) <= 0 at ``vertices``, P >= 0: (rho, P, info)."""
     import cvxpy as cp
     N, side = loop.n_states, loop.n_states + loop.n_inputs
-    D, _ = _sym_basis(N)
+    D = _sym_basis(N)
     x, rho = cp.Variable(D.shape[1]), cp.Variable()
     P = cp.reshape(D @ x, (N, N), order="F")
     cons = [_phi(loop, v, x, rho, D) << 0 for v in vertices] + [0.5 * (P + P.T) >> 0]
@@ -149,7 +137,7 @@ def _with_margin(loop: LiftedLoop, rho: float):
     """At the level rho: P maximizing t with Phi_v(P, rho) <= -t I, P >= t I: (P, info)."""
     import cvxpy as cp
     N, side = loop.n_states, loop.n_states + loop.n_inputs
-    D, _ = _sym_basis(N)
+    D = _sym_basis(N)
     x, t = cp.Variable(D.shape[1]), cp.Variable()
     P = cp.reshape(D @ x, (N, N), order="F")
     cons = [_phi(loop, v, x, rho, D) + t * np.eye(side) << 0 for v in range(loop.n_vertices)]
@@ -173,10 +161,8 @@ def _with_margin(loop: LiftedLoop, rho: float):
 def lower_bound(loop: LiftedLoop) -> tuple:
     """The largest single-vertex optimal level: a lower bound on any common-P level.
 
-    A common P satisfies (MS-BRL) at each vertex on its own, so the common-P level is at least
-    the optimum of every single vertex. Each optimum is an SDP solution (Clarabel, gap
-    tolerance 1e-9): the bound holds up to that accuracy, it is not a floating-point proof
-    (that would need a verified dual certificate).
+    A common P satisfies (MS-BRL) at each vertex on its own. Each optimum is an SDP solution
+    (gap tolerance 1e-9): the bound holds to that accuracy, it is not a floating-point proof.
 
     Parameters
     ----------
@@ -213,13 +199,11 @@ def networked_certificate(loop: LiftedLoop, *, rho: float | None = None,
                           relative_margin: float = 1e-10) -> NetworkedCertificate:
     """The mean-square H-infinity level of a common P, proven in floating point.
 
-    1. Unless ``rho`` is given: the SDP min rho s.t. Phi_v(P, rho) <= 0 at every vertex,
-       P >= 0 (its optimum ``rho_lmi``), and the proof level rho = rho_lmi (1 + PROOF_SLACK).
-    2. At that level: the P with the largest margin t, Phi_v(P, rho) <= -t I, P >= t I.
-    3. The proof (:func:`~qsec.ts.proof.verify_certificate`, double precision, in the
-       original coordinates and, if that fails, in the coordinates P^(-1/2)).
-    Only a passed proof makes a certificate; otherwise the result says ``proven=False`` and
-    why.
+    1. Unless ``rho`` is given: min rho s.t. Phi_v(P, rho) <= 0 at every vertex, P >= 0
+       (``rho_lmi``), and rho = rho_lmi (1 + s) for s in :data:`PROOF_SLACKS` in turn.
+    2. At that level, the P of largest margin t: Phi_v(P, rho) <= -t I, P >= t I.
+    3. The proof (:func:`~qsec.ts.proof.verify_certificate`), in the original coordinates, then
+       in the coordinates P^(-1/2). Only a passed proof makes a certificate.
 
     Parameters
     ----------
@@ -227,7 +211,7 @@ def networked_certificate(loop: LiftedLoop, *, rho: float | None = None,
     rho : float, optional
         Prove this level instead of the optimum.
     relative_margin : float
-        Margin of the proof (relative to the norm of each equilibrated vertex matrix).
+        Margin of the proof (relative to each equilibrated vertex matrix).
 
     Returns
     -------
@@ -238,8 +222,7 @@ def networked_certificate(loop: LiftedLoop, *, rho: float | None = None,
     ValueError
         A bad loop or level, or an LMI side above ``MAX_LMI_SIDE``.
     LmiError
-        An infeasible or inaccurate LMI (named): e.g. a loop that is not mean-square stable,
-        or a given ``rho`` below the optimum.
+        An infeasible or inaccurate LMI (named), e.g. a loop that is not mean-square stable.
 
     Examples
     --------

@@ -1,14 +1,10 @@
 """The independent eigenvalue re-check of a certificate and how far it survives perturbation.
 
-* :func:`check_certificate`: assembles Phi_i of (MS-BRL) (:func:`qsec.ts.lifted.vertex_matrix`)
-  at the given P and rho and takes its largest eigenvalue (and a Cholesky factorization of
-  -Phi_i), at every vertex; its margin is relative to ||Phi_i||, which rho and ||P|| dominate
-  (so an ill-conditioned P cannot pass it with a meaningful margin: the floating-point proof
-  is :func:`qsec.ts.proof.verify_certificate`).
-* :func:`perturbation_radius`, :func:`relative_perturbation_radius`: perturbations of P
-  (normwise, and relative to P) that a certificate provably (resp. up to rounding) survives.
-* :func:`distinct_rules`: the vertices whose lifted matrices are bitwise distinct (the others
-  need no separate check).
+:func:`check_certificate` takes the largest eigenvalue (and a Cholesky factorization) of every
+vertex matrix of (MS-BRL); its margin is relative to ||Phi_v||, which rho and ||P|| dominate
+(the floating-point proof is :func:`qsec.ts.proof.verify_certificate`).
+:func:`perturbation_radius` and :func:`relative_perturbation_radius` bound the perturbations
+of P a certificate survives; :func:`distinct_rules` finds the bitwise distinct vertices.
 """
 
 from __future__ import annotations
@@ -26,7 +22,7 @@ __all__ = ["CertificateCheck", "check_certificate", "perturbation_radius",
 
 @dataclass
 class CertificateCheck:
-    """Result of the independent eigenvalue re-check of (MS-BRL) at every vertex.
+    """Result of :func:`check_certificate`.
 
     Attributes
     ----------
@@ -34,14 +30,16 @@ class CertificateCheck:
         Largest eigenvalue of Phi_v at the given P, rho.
     relative : ndarray (V,)
         The same divided by max(||P||_2, rho).
-    relative_to_norm : ndarray (V,)
-        The same divided by ||Phi_v||_2 (the margin relative to the assembled matrix).
     cholesky_ok : ndarray of bool (V,)
         Whether -Phi_v - margin I has a Cholesky factor.
     min_eig_P : float
     margin : float
         Required margin: passed iff max_eigenvalues <= -margin everywhere and P > 0.
     passed : bool
+    rho : float
+    relative_to_norm : ndarray (V,)
+        max_eigenvalues divided by ||Phi_v||_2.
+    relative_margin : float
     """
 
     max_eigenvalues: np.ndarray
@@ -53,9 +51,6 @@ class CertificateCheck:
     rho: float
     relative_to_norm: np.ndarray | None = None
     relative_margin: float = 0.0
-
-    def worst(self) -> float:
-        return float(np.max(self.max_eigenvalues))
 
 
 def check_certificate(loop: LiftedLoop, P, rho: float, margin: float = 0.0,
@@ -70,12 +65,16 @@ def check_certificate(loop: LiftedLoop, P, rho: float, margin: float = 0.0,
     margin : float
         Absolute margin demanded of the eigenvalues (>= 0).
     relative_margin : float
-        Margin relative to the assembled matrix: margin_v = max(margin,
-        relative_margin * ||Phi_v||_2).
+        margin_v = max(margin, relative_margin * ||Phi_v||_2).
 
     Returns
     -------
     CertificateCheck
+
+    Raises
+    ------
+    ValueError
+        A P of the wrong shape or not finite.
 
     Examples
     --------
@@ -110,7 +109,7 @@ def check_certificate(loop: LiftedLoop, P, rho: float, margin: float = 0.0,
             np.linalg.cholesky(-Phi - need[v] * np.eye(Phi.shape[0]))
             chol[v] = True
         except np.linalg.LinAlgError:
-            chol[v] = False
+            pass
     passed = bool(eP[0] > 0 and np.all(lam <= -need) and np.all(chol))
     return CertificateCheck(max_eigenvalues=lam, relative=lam / scale, cholesky_ok=chol,
                             min_eig_P=float(eP[0]), margin=float(margin), passed=passed,
@@ -121,17 +120,16 @@ def check_certificate(loop: LiftedLoop, P, rho: float, margin: float = 0.0,
 def perturbation_radius(loop: LiftedLoop, P, rho: float) -> dict:
     """Largest normwise perturbation of P that a certificate provably survives.
 
-    Phi_v is affine in P: Phi_v(P + D) = Phi_v(P) + L_v(D) with
-    ||L_v(D)||_2 <= c_v ||D||_2, c_v = sum_t p_t ||[A_t B_t]||_2^2 + h ||W||_2^2 + 1. So every
-    symmetric D with ||D||_2 < r = min(min_v (-lambda_max(Phi_v)) / c_v, lambda_min(P)) keeps
-    P + D > 0 and every Phi_v(P + D) < 0 (a sufficient, rigorous bound: r is not the largest
-    such radius, only one that is guaranteed).
+    Phi_v(P + D) = Phi_v(P) + L_v(D), ||L_v(D)||_2 <= c_v ||D||_2 with
+    c_v = sum_t p_t ||[A_t B_t]||_2^2 + h ||W||_2^2 + 1, so every symmetric D with
+    ||D||_2 < r = min(min_v -lambda_max(Phi_v) / c_v, lambda_min(P)) keeps the certificate (a
+    guaranteed radius, not the largest).
 
     Returns
     -------
     dict
-        'radius' (absolute, spectral norm), 'relative' (radius / ||P||_2), 'limited_by'
-        ('vertex v' or 'P > 0'), 'cond_P'.
+        'radius' (spectral norm), 'relative' (radius / ||P||_2), 'limited_by' ('vertex v' or
+        'P > 0'), 'cond_P'.
 
     Examples
     --------
@@ -161,15 +159,11 @@ def perturbation_radius(loop: LiftedLoop, P, rho: float) -> dict:
 def relative_perturbation_radius(loop: LiftedLoop, P, rho: float) -> dict:
     """Largest perturbation of P, relative to P itself, that the certificate survives.
 
-    In the coordinates xi = P^{-1/2} xi~, w = sqrt(rho) w~ the certificate is P~ = I and
-    Phi~_v(I + D) = Phi~_v(I) + L~_v(D) with ||L~_v(D)|| <= c_v ||D||,
-    c_v = sum_t p_t ||P^{1/2} [A_t T, B_t / sqrt(rho)]||^2 + h ||P^{1/2} W T||^2 + 1. Every
-    symmetric Delta-P with -r P <= Delta-P <= r P keeps every Phi_v negative definite for
-    r = min(1, min_v (-lambda_max(Phi~_v) - e_v) / c_v), with e_v = 2 (N + nw) u ||Phi~_v||
-    allowing for the rounding of the assembly and the eigensolver (an estimate, not a proof:
-    the proof of the certificate itself is :func:`qsec.ts.proof.verify_certificate`). The
-    normwise radius in the original coordinates, :func:`perturbation_radius`, is tiny when P
-    is ill-conditioned.
+    In coordinates xi = P^{-1/2} xi~, w = sqrt(rho) w~ (P~ = I), every symmetric -r P <= Delta-P
+    <= r P keeps every Phi_v < 0 for r = min(1, min_v (-lambda_max(Phi~_v) - e_v) / c_v),
+    c_v = sum_t p_t ||P^{1/2} [A_t T, B_t / sqrt(rho)]||^2 + h ||P^{1/2} W T||^2 + 1,
+    e_v = 2 (N + nw) u ||Phi~_v|| for rounding (an estimate, not a proof). Unlike
+    :func:`perturbation_radius` it is not tiny when P is ill-conditioned.
 
     Returns
     -------
@@ -211,10 +205,7 @@ def relative_perturbation_radius(loop: LiftedLoop, P, rho: float) -> dict:
 
 
 def distinct_rules(loop: LiftedLoop) -> tuple:
-    """Indices (into loop.vertices) of the distinct vertex matrices, and the map rule -> index.
-
-    Vertices whose lifted matrices are bitwise equal (e.g. rules that differ only in a premise
-    the loop does not see) need to be certified once.
+    """Indices of the bitwise distinct vertices (certified once each), and the map vertex -> index.
 
     Examples
     --------

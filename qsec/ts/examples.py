@@ -1,26 +1,18 @@
-"""Textbook T-S systems for anchors, tests and the toolbox notebook (each sized by its own matrices).
+"""Textbook T-S systems for anchors, tests and the toolbox notebook.
 
-* :func:`tanaka_wang_two_rule`: the two-rule example of Tanaka & Wang, *Fuzzy Control Systems
-  Design and Analysis* (2001), ch. 3 ("stable fuzzy controller design", pp. 58-60), continuous
-  time, as published in CVX form in github.com/S4JJ4D/MATLAB, files
-  ``.Misc/LMI/Stable_Fuzzy_Controller_Design_CFS.m`` (basic conditions, p. 58) and
-  ``.Misc/LMI/Fuzzy_Controller_Design_Using_Relaxed_Stability_Conditions_CFS.m`` (p. 60),
-  with their parameters a = 2.5, b = 25.
-* :func:`kim_lee_three_rule`: the three-rule example of the relaxed-condition literature
-  attributed to Kim & Lee (IEEE TFS 8(5), 2000). No published script with these matrices was
-  found: they are the ones ``tests/test_ts_statefbk.py`` states, not checked against the paper.
-  Searched on 2026-12-22 (the stored code, pages and docs corpora; exact strings of the
-  matrices in MATLAB and Python spellings): the only hit sharing their entries is a two-rule
-  ROLMIP script (A1 = [1.59 -7.29+a; 1 0], A2 = [-6 -4.33; 0 5], B2 = [-2.06+b; -1]), another
-  example, which neither confirms nor corrects these.
-* :func:`feasibility_map`: which pair relaxations of :func:`~qsec.ts.statefbk.pdc_stabilizing_gains`
+* :func:`tanaka_wang_two_rule`: Tanaka & Wang, *Fuzzy Control Systems Design and Analysis*
+  (2001), ch. 3, pp. 58-60, continuous time, as published in CVX form in github.com/S4JJ4D/MATLAB
+  (``.Misc/LMI/Stable_Fuzzy_Controller_Design_CFS.m``, p. 58, and
+  ``.Misc/LMI/Fuzzy_Controller_Design_Using_Relaxed_Stability_Conditions_CFS.m``, p. 60),
+  a = 2.5, b = 25.
+* :func:`kim_lee_three_rule`: the three-rule example attributed to Kim & Lee (IEEE TFS 8(5),
+  2000); the matrices are those ``tests/test_ts_statefbk.py`` states, not checked against the
+  paper (the search: ``docs/notes/ts.md``).
+* :func:`feasibility_map`: which relaxations of :func:`~qsec.ts.statefbk.pdc_stabilizing_gains`
   are feasible over an (a, b) grid.
 * :func:`pendulum`, :func:`pendulum_ts`, :func:`pdc_controller`, :func:`fly`: an inverted
-  pendulum as a ``control.NonlinearIOSystem``, its exact two-rule sector model of sin(theta),
-  the PDC law as a static ``control.NonlinearIOSystem`` and the closed-loop flight.
+  pendulum, its exact two-rule sector model, the PDC law and the closed-loop flight.
 * :func:`seeded_five_state`: a seeded discrete 5-state, 2-input, 2-output, 4-rule system.
-
-Imports only :mod:`qsec.ts`, numpy, scipy and control.
 """
 
 from __future__ import annotations
@@ -36,8 +28,7 @@ __all__ = ["tanaka_wang_two_rule", "kim_lee_three_rule", "feasibility_map", "pen
            "pendulum_ts", "pdc_controller", "fly", "seeded_five_state"]
 
 PENDULUM_BOUND = np.deg2rad(88.0)
-"""|theta| covered by :func:`pendulum_ts` (its sector holds there): above the 80 degrees the
-flights start from, so that an overshoot of a few degrees stays inside the exact model."""
+"""|theta| covered by :func:`pendulum_ts`: above the 80 degrees the flights start from."""
 
 
 def _polytopic(A, B):
@@ -48,7 +39,7 @@ def _polytopic(A, B):
 def tanaka_wang_two_rule(a: float = 2.5, b: float = 25.0) -> TSModel:
     """Tanaka & Wang's two-rule example (module doc).
 
-    A1 = [2 -10; 1 0], A2 = [a -10; 1 0], B1 = [1; 0], B2 = [b; 0]; continuous time, C = I, polytopic (the rule weights are the premises).
+    A1 = [2 -10; 1 0], A2 = [a -10; 1 0], B1 = [1; 0], B2 = [b; 0]; continuous, C = I, polytopic.
 
     Examples
     --------
@@ -91,16 +82,15 @@ def feasibility_map(family, a_values, b_values, relaxations=("tanaka-wang", "tua
     Returns
     -------
     dict
-        ``{relaxation: bool array (len(a), len(b))}``: True where the LMI solved and passed
-        its re-check, False where Clarabel proved it infeasible.
+        ``{relaxation: bool array (len(a), len(b))}``: True where the LMI passed its re-check,
+        False where Clarabel proved it infeasible.
 
     Raises
     ------
     ValueError
         An unknown relaxation or an empty grid.
     LmiError
-        A solve that is neither accepted nor proven infeasible (e.g. inaccurate): no verdict
-        is guessed for it.
+        A solve neither accepted nor proven infeasible (no verdict is guessed).
 
     Examples
     --------
@@ -131,9 +121,7 @@ def feasibility_map(family, a_values, b_values, relaxations=("tanaka-wang", "tua
 
 def pendulum(g_over_l: float = 9.8, damping: float = 0.1, gain: float = 1.0
              ) -> control.NonlinearIOSystem:
-    """Inverted pendulum theta'' = g/l sin(theta) - damping theta' + gain u, states (theta, theta').
-
-    Outputs are both states; names 'theta', 'omega' (states and outputs) and 'u' (input).
+    """Inverted pendulum theta'' = g/l sin(theta) - damping theta' + gain u; outputs both states.
 
     Examples
     --------
@@ -151,10 +139,9 @@ def pendulum(g_over_l: float = 9.8, damping: float = 0.1, gain: float = 1.0
 
 def pendulum_ts(g_over_l: float = 9.8, damping: float = 0.1, gain: float = 1.0,
                 bound: float = PENDULUM_BOUND) -> TSModel:
-    """Exact two-rule sector model of :func:`pendulum` on |theta| <= bound.
+    """Exact two-rule sector model of :func:`pendulum` on |theta| <= bound (premise 'theta').
 
-    sin(theta) = s theta with s = sin(theta)/theta in [sin(bound)/bound, 1]
-    (:meth:`TSModel.from_sector`); premise 'theta'.
+    sin(theta) = s theta, s = sin(theta)/theta in [sin(bound)/bound, 1].
 
     Examples
     --------
@@ -210,12 +197,10 @@ def pdc_controller(model: TSModel, K, premise=None, name: str = "pdc"
 
 def fly(plant: control.NonlinearIOSystem, controller: control.NonlinearIOSystem, x0, T
         ) -> control.TimeResponseData:
-    """Closed-loop flight of ``plant`` under a static state-feedback ``controller``.
+    """Closed-loop flight of ``plant`` under a static state-feedback ``controller`` from x0 on T.
 
-    ``control.interconnect`` joins plant output k (state k) to controller input k and
-    controller output k to plant input k; ``control.input_output_response`` flies the loop
-    from x0 on the time grid T (solve_ivp rtol 1e-9, atol 1e-12). Returns its
-    ``TimeResponseData`` (``states`` rows: the plant's states).
+    Joins plant output k to controller input k and back (``control.interconnect``); solve_ivp
+    rtol 1e-9, atol 1e-12. Returns the ``TimeResponseData`` (``states``: the plant's).
 
     Examples
     --------
@@ -240,10 +225,9 @@ def fly(plant: control.NonlinearIOSystem, controller: control.NonlinearIOSystem,
 def seeded_five_state(seed: int = 2026, dt: float = 0.1, spread: float = 0.05) -> TSModel:
     """A seeded discrete T-S system: 5 states, 2 inputs, 2 outputs, 4 rules, one output matrix.
 
-    Rules A0 + spread E_i, B0 + spread F_i around a model A0 of spectral radius 1.02 (unstable),
-    all draws from ``numpy.random.default_rng(seed)``; C common (so that
-    :func:`~qsec.ts.stochsys.pdc_dlqe` takes a gain per rule), D = 0. Two premises 'z0', 'z1'
-    in [-1, 1], grades [(1 - z)/2, (1 + z)/2].
+    Rules A0 + spread E_i, B0 + spread F_i around an unstable A0 (spectral radius 1.02), all from
+    ``numpy.random.default_rng(seed)``; C common, D = 0; premises 'z0', 'z1' in [-1, 1] with
+    grades [(1 - z)/2, (1 + z)/2].
 
     Examples
     --------

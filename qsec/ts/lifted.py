@@ -1,31 +1,20 @@
-"""The lifted networked loop: an observer-based T-S loop with Bernoulli delays as one stochastic system.
+"""The lifted networked loop: an observer-based T-S loop with Bernoulli delays as one system.
 
-What is lifted
---------------
 A discrete T-S plant x(k+1) = A_i x + B_i u_a(k) + B_w w, y = C_i x + D_w w, an observer
-x-hat(k+1) = A_i x-hat + B_i u(k) + L_i (y_r(k) - C_i x-hat) and the PDC controller
-u(k) = -K_j x-hat (python-control's sign) talk over two networks with Bernoulli delays: the
-plant applies u_a(k) = u(k - tau_1(k)) (downlink), the observer receives y_r(k) = y(k - tau_2(k))
-(uplink), with the i.i.d. delay law of :func:`bernoulli_delay_modes` (zero history). In the
-coordinates::
-
-    xi = [x, e = x - x-hat, u(k-1..k-d1M), y(k-1..k-d2M)]
-
-the loop at a vertex is the Markov-jump-free stochastic system::
+x-hat(k+1) = A_i x-hat + B_i u(k) + L_i (y_r(k) - C_i x-hat) and the PDC law u(k) = -K_j x-hat
+talk over two links with i.i.d. Bernoulli delays (:func:`bernoulli_delay_modes`):
+u_a(k) = u(k - tau_1(k)) (downlink), y_r(k) = y(k - tau_2(k)) (uplink). In the coordinates
+xi = [x, e = x - x-hat, u(k-1..k-d1M), y(k-1..k-d2M)] the loop at a vertex is ::
 
     xi(k+1) = A_theta xi + B_theta w + W xi dW(k),    E dW^2 = h,    z = C_z xi,
 
 one (A_theta, B_theta) per delay mode theta = (tau_1, tau_2) of probability p_theta
-(:func:`networked_loop` assembles it). A certificate is a P > 0 and a level rho with, at every
-vertex v,
+(:func:`networked_loop`). A certificate is a P > 0 and a level rho with, at every vertex v, ::
 
     Phi_v(P, rho) = sum_theta p_theta [A_theta B_theta]^T P [A_theta B_theta]
                     + diag(h W^T P W + C_z^T C_z - P, -rho I)  <=  0,          (MS-BRL)
 
-which gives mean-square stability and E sum_k |z(k)|^2 <= rho sum_k |w(k)|^2 from xi(0) = 0
-(V = xi^T P xi, E[V(k+1) - V(k)] + |z|^2 - rho |w|^2 <= 0). :func:`vertex_matrix` assembles
-Phi_v explicitly; :class:`LiftedLoop` holds the matrices (any lifting, that of
-:func:`networked_loop` or another, fills the same container).
+which gives mean-square stability and E sum_k |z(k)|^2 <= rho sum_k |w(k)|^2 from xi(0) = 0.
 """
 
 from __future__ import annotations
@@ -41,7 +30,7 @@ __all__ = ["LiftedLoop", "vertex_matrix", "bernoulli_delay_modes", "networked_lo
 
 @dataclass(frozen=True, eq=False)
 class LiftedLoop:
-    """The lifted linear closed loop at a set of vertices.
+    """The lifted linear closed loop at a set of vertices (any lifting fills it).
 
     Attributes
     ----------
@@ -62,7 +51,7 @@ class LiftedLoop:
         Index ranges of the blocks of xi.
     input_names : tuple
     attack_states : bool
-        A label of the lifting that made the loop (True: attack increments are states of xi).
+        True: attack increments are states of xi.
 
     Examples
     --------
@@ -85,26 +74,17 @@ class LiftedLoop:
     input_names: tuple = ()
     attack_states: bool = False
 
-    @property
-    def n_states(self) -> int:
-        return self.A.shape[-1]
-
-    @property
-    def n_inputs(self) -> int:
-        return self.B.shape[-1]
-
-    @property
-    def n_outputs(self) -> int:
-        return self.Cz.shape[0]
-
-    @property
-    def n_vertices(self) -> int:
-        return self.A.shape[0]
+    n_states = property(lambda self: self.A.shape[-1], doc="Side N of xi.")
+    n_inputs = property(lambda self: self.B.shape[-1], doc="Number nw of inputs w.")
+    n_outputs = property(lambda self: self.Cz.shape[0], doc="Number nz of outputs z.")
+    n_vertices = property(lambda self: self.A.shape[0], doc="Number V of vertices.")
 
     def mean_A(self, v: int) -> np.ndarray:
+        """sum_theta p_theta A_theta at vertex v."""
         return np.einsum("t,tij->ij", self.probabilities, self.A[v])
 
     def mean_B(self, v: int) -> np.ndarray:
+        """sum_theta p_theta B_theta at vertex v."""
         return np.einsum("t,tij->ij", self.probabilities, self.B[v])
 
     def size(self) -> dict:
@@ -117,6 +97,18 @@ class LiftedLoop:
 
 def vertex_matrix(loop: LiftedLoop, v: int, P, rho: float) -> np.ndarray:
     """Phi_v(P, rho) of (MS-BRL), side N + nw, assembled explicitly.
+
+    Parameters
+    ----------
+    loop : LiftedLoop
+    v : int
+        Vertex index.
+    P : array_like (N, N)
+    rho : float
+
+    Returns
+    -------
+    ndarray (N + nw, N + nw)
 
     Examples
     --------
@@ -157,11 +149,9 @@ def _channel_law(law, name):
 def bernoulli_delay_modes(p, d_min, d_max) -> list:
     """The delay law of one Bernoulli network link: [(tau, probability), ...].
 
-    With probability 1 - p the sample arrives at once (tau = 0); with probability p it is
-    delayed by tau uniform in [d_min, d_max] (the paper's eqs. (4)-(5) with Assumption 1).
-    So tau = 0 has probability 1 - p (+ p / (d_max - d_min + 1) when d_min = 0) and each
-    tau in [d_min, d_max] p / (d_max - d_min + 1); taus of probability 0 are dropped,
-    sorted by tau.
+    With probability 1 - p the sample arrives at once (tau = 0), with probability p it is delayed
+    by tau uniform in [d_min, d_max] (the paper's eqs. (4)-(5), Assumption 1); taus of
+    probability 0 are dropped, sorted by tau.
 
     Parameters
     ----------
@@ -173,6 +163,11 @@ def bernoulli_delay_modes(p, d_min, d_max) -> list:
     Returns
     -------
     list of (int, float)
+
+    Raises
+    ------
+    ValueError
+        A bad probability or bounds.
 
     Examples
     --------
@@ -219,11 +214,7 @@ def _block(sl, name, j, width):
 
 
 def _vertex(mats, sl, N, modes, Bw, Dw, Czx, Dz):
-    """(A_theta, B_theta) of every mode at one frozen vertex.
-
-    ``mats`` = (A_p, B_p, C_p, A_o, B_o, C_o, L, K): plant, observer, observer gain and
-    controller gain of this vertex.
-    """
+    """(A_theta, B_theta) of every mode at one vertex, mats = (Ap, Bp, Cp, Ao, Bo, Co, L, K)."""
     Ap, Bp, Cp, Ao, Bo, Co, L, K = mats
     n, m, p, nw = Ap.shape[0], Bp.shape[1], Cp.shape[0], Bw.shape[1]
     x, e = sl["x"], sl["e"]
@@ -273,15 +264,11 @@ def networked_loop(model, K, L, *, Bw, Dw, Cz, Dz=None, downlink=(0.0, 0, 0),
                    uplink=(0.0, 0, 0), noise=None, h=None, observer_rules=None) -> LiftedLoop:
     """Lift an observer-based PDC loop of a discrete T-S model with Bernoulli delays (module doc).
 
-    Vertices. With the plant, the observer and the controller on the same grades h, the loop is
-    sum_i sum_j h_i h_j M_ij, where M_ij is the frozen loop with (A_i, B_i, L_i) and (K_j, C_j)
-    (each product in the loop, B K and L C, pairs a matrix of the first kind with one of the
-    second; linear terms do not care, sum h = 1). The vertices are the Tanaka-Wang pair
-    averages M_ii and (M_ij + M_ji) / 2, i < j: with weights h_i^2 and 2 h_i h_j (>= 0, sum 1)
-    every blended loop is a convex combination of them, and (MS-BRL) is convex in the loop
-    matrices (M -> M^T P M is matrix convex), so a P that holds at every vertex holds at every
-    (also time-varying) h: this cover is rigorous, and no more conservative than the r^2
-    pairs M_ij themselves. When K is common and the C_i are equal, M_ij = M_ii: r vertices.
+    With plant, observer and controller on the same grades the loop is sum_ij h_i h_j M_ij, M_ij
+    the frozen loop with (A_i, B_i, L_i) and (K_j, C_j). The vertices are the Tanaka-Wang pair
+    averages M_ii and (M_ij + M_ji) / 2, i < j: every blended loop is a convex combination of them
+    and (MS-BRL) is convex in the loop matrices, so a P that holds at every vertex holds at every
+    (also time-varying) h. With K common and the C_i equal, M_ij = M_ii: r vertices.
 
     Parameters
     ----------
@@ -298,19 +285,16 @@ def networked_loop(model, K, L, *, Bw, Dw, Cz, Dz=None, downlink=(0.0, 0, 0),
     Cz : array_like (nz, n) or (nz, 2 n)
         Performance output z = Cz x, or Cz [x; e] (e = x - x-hat).
     Dz : array_like (nz, nw), optional
-        Feedthrough z += Dz w: realized as a state z(k - 1) (xi gains nz entries, z = its
-        value; the energy sum of z is unchanged).
+        Feedthrough z += Dz w, realized as a state z(k - 1) (same energy sum).
     downlink, uplink : (p, d_min, d_max)
-        The Bernoulli delay law of each link (:func:`bernoulli_delay_modes`); the lag buffers
-        hold d_max samples.
+        Delay law of each link (:func:`bernoulli_delay_modes`).
     noise : array_like (n, n), optional
         Multiplicative (Wiener) noise: x(k+1) gets noise x dW, E dW^2 = h; default none.
     h : float, optional
         Variance of dW (default the model's dt).
     observer_rules : array_like (V, 2) of int, optional
-        Frozen rule pairs (plant rule i, observer rule o) instead of the cover above: at each
-        pair the plant runs on rule i and the observer and controller (which run on the
-        estimate) on rule o. A check of frozen mismatches, not a cover of blended grades.
+        Frozen pairs (plant rule i, observer and controller rule o) instead of the cover above:
+        a check of frozen mismatches, not a cover of blended grades.
 
     Returns
     -------

@@ -1,14 +1,11 @@
 """Mean-square stability of the lifted loop: the second-moment operator and its Lyapunov equation.
 
-The second-moment operator of the lifted loop xi(k+1) = A_theta xi + W xi dW
-(:mod:`qsec.ts.lifted`) is L(P) = sum_t p_t A_t^T P A_t + sum_W W^T P W; the loop is
-mean-square stable iff the stochastic Lyapunov equation P = L(P) + Q has a solution P > 0 for
-Q > 0. :class:`SecondMomentOperator` splits L around the mean mode A-mean = sum_t p_t A_t
-(a Stein map, solved by :class:`_Stein` with one real Schur factorization, and a positive
-remainder: a regular splitting) and decides mean-square stability;
-:func:`stochastic_lyapunov` solves the equation by the splitting's fixed point, with a Krylov
-solve for slow modes. Each policy-evaluation step of the H-infinity Riccati iteration
-(``qsec.certify.bounds.riccati_policy_iteration``) is one such solve.
+For xi(k+1) = A_theta xi + W xi dW (:mod:`qsec.ts.lifted`) the second-moment operator is
+L(P) = sum_t p_t A_t^T P A_t + sum_W W^T P W; the loop is mean-square stable iff
+P = L(P) + Q has a solution P > 0 for Q > 0. :class:`SecondMomentOperator` splits L around
+the mean mode (a Stein map, one real Schur factorization, plus a positive remainder: a regular
+splitting); :func:`stochastic_lyapunov` solves the equation by the splitting's fixed point,
+with a Krylov solve for slow modes.
 """
 
 from __future__ import annotations
@@ -47,11 +44,9 @@ class _Stein:
 class SecondMomentOperator:
     """The second-moment operator of the lifted loop and its regular splitting.
 
-    L(P) = sum_t p_t A_t^T P A_t + sum_W W^T P W is split around the mean mode A-mean:
-    P - L(P) = S(P) - T'(P) with the Stein map S(P) = P - A-mean^T P A-mean and the positive
-    map T'(P) = sum_t p_t D_t^T P D_t + sum_W W^T P W (D_t = A_t - A-mean, exact since
-    sum_t p_t D_t = 0). With A-mean Schur, T = S^{-1} T' is a positive operator and the loop is
-    mean-square stable iff its spectral radius is below 1 (regular splitting).
+    P - L(P) = S(P) - T'(P) with the Stein map S(P) = P - A-mean^T P A-mean and the positive map
+    T'(P) = sum_t p_t D_t^T P D_t + sum_W W^T P W, D_t = A_t - A-mean (exact: sum_t p_t D_t = 0).
+    With A-mean Schur the loop is mean-square stable iff rho(S^{-1} T') < 1.
 
     Examples
     --------
@@ -88,14 +83,7 @@ class SecondMomentOperator:
                 self.stein = None
 
     def positive_part(self, P):
-        """T'(P) = sum_t p_t D_t^T P D_t + sum_W W^T P W.
-
-        The mode terms (p_t G_t^T P_RR) G_t are summed in the order of the modes, bitwise the
-        serial loop ``out += p * G.T @ Pr @ G``: the first chunk of modes is added as it goes
-        (with one thread that is the serial loop, no stack in memory), the other chunks (on
-        :func:`qsec.ts.parallel.threads` threads) are computed as stacks and added after
-        it, in order.
-        """
+        """T'(P), the mode terms summed in the serial order (bitwise, on any thread count)."""
         out = np.zeros((self.N, self.N))
         Pr = P[np.ix_(self.rows, self.rows)]
         pGT = np.swapaxes(self._pG, 1, 2)       # bitwise p_t * G_t^T, with its strides
@@ -117,17 +105,10 @@ class SecondMomentOperator:
         return out
 
     def solve(self, Q, tol: float = 1e-12, max_iter: int = 400):
-        """P with P = L(P) + Q by a Krylov solve on the rows the modes and W touch.
+        """Solve P = L(P) + Q: (P, relative residual), or (None, inf) if that fails.
 
-        T'(P) depends on P only through its block on the rows R that vary between modes or
-        carry W (self.rows and the W rows), so with X = P[R, R] the equation reduces to
-        X - [S^{-1} T'(X)]_RR = [S^{-1} Q]_RR (|R|^2 unknowns instead of N^2), solved by
-        restarted GMRES; then P = S^{-1}(Q + T'(X)).
-
-        Returns
-        -------
-        (P, relative_residual) or (None, inf) when the mean mode is not Schur or GMRES fails.
-        The residual is that of the original equation, |P - L(P) - Q| / |P|.
+        T' sees P only on the rows R the modes and W touch, so GMRES solves for X = P[R, R] in
+        X - [S^{-1} T'(X)]_RR = [S^{-1} Q]_RR, then P = S^{-1}(Q + T'(X)).
         """
         if self.stein is None:
             return None, np.inf
@@ -164,7 +145,7 @@ class SecondMomentOperator:
         return P, res
 
     def residual(self, P, Q):
-        """|P - L(P) - Q|_F / |P|_F, with L assembled directly from the modes (not the splitting)."""
+        """|P - L(P) - Q|_F / |P|_F, with L assembled from the modes directly."""
         LP = np.zeros_like(P)
         for p, A in zip(self.probs, self.As):
             LP += p * A.T @ P @ A
@@ -174,15 +155,10 @@ class SecondMomentOperator:
         return float(np.linalg.norm(R) / max(np.linalg.norm(P), 1e-300))
 
     def is_mean_square_stable(self, tol: float = 1e-10):
-        """Decide mean-square stability: solve P = L(P) + I and test P > 0 (Cholesky).
+        """(stable, P or None, residual): solve P = L(P) + I and test P > 0 (Cholesky).
 
-        For the positive operator T, (I - T)^{-1} S^{-1}(I) is positive definite iff the
-        spectral radius of T is below 1 (if it is >= 1, the Perron eigenvector Y >= 0 of the
-        adjoint gives <Y, (I - T) P> <= 0 < <Y, S^{-1}(I)>, so P cannot be >= 0).
-
-        Returns
-        -------
-        (bool, P or None, relative residual)
+        For the positive operator T, (I - T)^{-1} S^{-1}(I) > 0 iff rho(T) < 1 (else the Perron
+        eigenvector of the adjoint shows P cannot be >= 0).
         """
         if self.stein is None:
             return False, None, np.inf
@@ -199,18 +175,24 @@ class SecondMomentOperator:
 def stochastic_lyapunov(As, probs, Q, Ws=(), tol=1e-13, max_iter=300, krylov=True):
     """Solve P = sum_t p_t A_t^T P A_t + sum_W W^T P W + Q (mean-square stable modes).
 
-    First the fixed point of the regular splitting around the mean mode (P_{j+1} =
-    S^{-1}(Q + T'(P_j)), see :class:`SecondMomentOperator`): cheap, and its convergence
-    proves mean-square stability. When it has neither converged nor blown up after
-    ``max_iter`` steps (a slow mode: spectral radius of T near 1), a Krylov solve (GMRES)
-    and the positive-definiteness test of :meth:`SecondMomentOperator.is_mean_square_stable`
-    decide (``krylov=True``); before, such loops were reported 'not stable' wrongly.
+    The fixed point P_{j+1} = S^{-1}(Q + T'(P_j)) of :class:`SecondMomentOperator`'s splitting;
+    if it neither converges nor blows up in ``max_iter`` steps (a slow mode), a Krylov solve and
+    :meth:`SecondMomentOperator.is_mean_square_stable` decide (``krylov=True``).
+
+    Parameters
+    ----------
+    As : ndarray (T, N, N)
+    probs : ndarray (T,)
+    Q : ndarray (N, N)
+    Ws : sequence of ndarray (N, N)
+    tol : float
+    max_iter : int
+    krylov : bool
 
     Returns
     -------
     P : ndarray or None
-        None when the loop is not mean-square stable (the iterate blows up, or the decision
-        says so) or the solve does not reach ``tol``.
+        None when the loop is not mean-square stable or the solve does not reach ``tol``.
 
     Examples
     --------

@@ -1,13 +1,11 @@
 """Takagi-Sugeno fuzzy models on python-control state-space systems.
 
-A T-S model (Tanaka & Wang, *Fuzzy Control Systems Design and Analysis*, 2001, ch. 2) is
-r local linear models (A_i, B_i, C_i, D_i) blended by normalized rule weights h_i(z) of the
-premise vector z: x' = sum_i h_i(z) (A_i x + B_i u). Each premise z_k has two membership
-grades [M_low, M_high]; rule i uses grade ``rule_table[i, k]`` of premise k and its weight is
-the product over the premises, normalized to sum 1. :class:`TSModel` is built from local
-``control.StateSpace`` models, by linearization of a ``control.NonlinearIOSystem`` at
-operating points (the paper's eq. (23) in general form) or by sector nonlinearity.
-Imports nothing from ``qsec``.
+A T-S model (Tanaka & Wang, *Fuzzy Control Systems Design and Analysis*, 2001, ch. 2) blends
+r local linear models (A_i, B_i, C_i, D_i) by normalized rule weights h_i(z) of the premises z:
+x' = sum_i h_i(z) (A_i x + B_i u). Each premise z_k has grades [M_low, M_high]; rule i uses
+grade ``rule_table[i, k]`` of premise k and its weight is the normalized product over the
+premises. :class:`TSModel` is built from local models, by linearization at operating points
+(the paper's eq. (23) in general form) or by sector nonlinearity.
 """
 
 from __future__ import annotations
@@ -38,25 +36,21 @@ class TSModel:
     Parameters
     ----------
     local : sequence of control.StateSpace
-        The r local models, all with the same shapes and the same ``dt`` (0 continuous,
-        > 0 discrete).
+        The r local models, same shapes and ``dt`` (0 continuous, > 0 discrete).
     premises : sequence of str, optional
-        Names of the P premise variables z_1..z_P. ``None``: a polytopic model, whose
-        :meth:`weights` takes the rule weights themselves.
+        Names of the P premises; ``None``: polytopic, :meth:`weights` takes the rule weights.
     grades : callable or sequence of callables, optional
-        ``grades(z) -> (P, 2)`` array of [M_low, M_high] of each premise at z, or P callables,
-        the k-th taking z_k and returning its two grades.
+        ``grades(z) -> (P, 2)`` [M_low, M_high] of each premise, or P callables z_k -> (2,).
     rule_table : array_like of int, shape (r, P), optional
-        Entry (i, k) in {0, 1}: which grade of premise k rule i uses. Default: the binary table
-        (rule i uses bit P-1-k of i for premise k, ``itertools.product`` order; needs r = 2**P).
+        Entry (i, k) in {0, 1}: the grade of premise k rule i uses. Default: binary
+        (``itertools.product`` order; needs r = 2**P).
     names : sequence of str, optional
         Rule names (default 'rule 0', 'rule 1', ...).
 
     Raises
     ------
     ValueError
-        Mixed dt or shapes, non-finite matrices (naming ``local``), or inconsistent premises,
-        grades or rule table.
+        Mixed dt or shapes, non-finite matrices, or inconsistent premises, grades or rule table.
 
     Examples
     --------
@@ -188,8 +182,7 @@ class TSModel:
         Parameters
         ----------
         z : array_like
-            The P premise values; for a polytopic model (no premises) the r rule weights
-            themselves (in [0, 1], summing to 1).
+            The P premise values; for a polytopic model the r rule weights themselves.
 
         Examples
         --------
@@ -275,7 +268,7 @@ class TSModel:
         """Local models by linearizing a nonlinear system at operating points (paper eq. (23)).
 
         Rule i is the Jacobian of ``sys`` at (x_i, u_i) (``control.linearize``); the affine
-        offset of a non-equilibrium point is not kept (as in eq. (23)).
+        offset of a non-equilibrium point is dropped, as in eq. (23).
 
         Parameters
         ----------
@@ -321,12 +314,10 @@ class TSModel:
                     ) -> "TSModel":
         """Exact T-S model by sector nonlinearity of bounded terms (Tanaka & Wang 2001, ch. 2).
 
-        The nonlinear system is x' = A(theta) x + B(theta) u, y = C x + D u, with P bounded
-        scalar terms theta_k = term_k(z) in [lo_k, hi_k]. Each term is written
-        theta_k = M_k^1 hi_k + M_k^2 lo_k with M_k^1 = (theta_k - lo_k)/(hi_k - lo_k) (the high
-        grade) and M_k^2 = 1 - M_k^1, so rule i, which takes hi_k where bit P-1-k of i is 1 and
-        lo_k otherwise, has A_i = A(theta_i), and ``blend(z)`` equals the nonlinear system
-        exactly wherever every term lies in its bounds, if A and B are affine in theta.
+        For x' = A(theta) x + B(theta) u, y = C x + D u with terms theta_k = term_k(z) in
+        [lo_k, hi_k]: theta_k = M_k hi_k + (1 - M_k) lo_k, M_k = (theta_k - lo_k)/(hi_k - lo_k) the
+        high grade; rule i takes hi_k where bit P-1-k of i is 1. If A, B are affine in theta,
+        ``blend(z)`` is the nonlinear system wherever every term lies in its bounds.
 
         Parameters
         ----------
@@ -337,16 +328,14 @@ class TSModel:
         bounds : sequence of (lo_k, hi_k)
             Sector of each term, lo_k < hi_k.
         premises : sequence of str
-            Names of the premise variables z_k.
         terms : sequence of callable
-            ``terms[k](z) -> float``: term k from the premise vector z.
+            ``terms[k](z) -> float``.
         dt : float
             0 (continuous) or the sampling time.
 
         Examples
         --------
-        The pendulum x1' = x2, x2' = a sin(x1) + b u with theta = sin(x1)/x1 in
-        [sin(80 deg)/(80 deg), 1] on |x1| <= 80 deg:
+        The pendulum x1' = x2, x2' = a sin(x1) + b u, theta = sin(x1)/x1 on |x1| <= 80 deg:
 
         >>> import numpy as np
         >>> a, b, x1max = 9.8, 1.0, np.deg2rad(80)

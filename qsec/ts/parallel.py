@@ -1,18 +1,12 @@
 """Threads for the independent pieces of the certificate's loops, with no number changes.
 
-The expensive loops of the certificate (the terms of the second-moment operator of
-:mod:`qsec.ts.lyapunov`, the vertex matrices and eigendecompositions of the common-P
-search of ``qsec.certify.search``, the vertices of :func:`qsec.ts.proof.verify_certificate`)
-are sums or lists of independent BLAS/LAPACK calls on small matrices. :func:`run_chunks`
-computes such pieces on a few threads (numpy releases the GIL inside BLAS, LAPACK and its
-own loops); the caller then combines them in the serial order, so every number is bitwise
-the one of the serial loop: each piece is the same call on the same operands, and sums are
-accumulated in the same order (``tests/test_parallel.py`` checks this).
-
-The thread count is :func:`threads`: :func:`set_threads` (or the context manager
-:func:`using_threads`), else the environment variable ``QSEC_THREADS``, else 1. Set it to
-the number of cores when BLAS runs on one thread (``OMP_NUM_THREADS=1``), the setting of
-every timing in the ledger.
+The expensive loops of the certificate (the second-moment operator of :mod:`qsec.ts.lyapunov`,
+the common-P search of ``qsec.certify.search``, the vertices of
+:func:`qsec.ts.proof.verify_certificate`) are independent BLAS/LAPACK calls on small matrices.
+:func:`run_chunks` computes them on a few threads (numpy releases the GIL) and the caller
+combines them in the serial order, so every number is bitwise the serial one
+(``tests/test_parallel.py``). The thread count is :func:`set_threads`, else ``QSEC_THREADS``,
+else 1.
 """
 
 from __future__ import annotations
@@ -115,11 +109,10 @@ def _mark_worker():
 def run_chunks(func, n: int, min_chunk: int = 1) -> None:
     """Call ``func(lo, hi)`` on contiguous chunks covering range(n), on :func:`threads` threads.
 
-    ``func`` must write its results into places of its own (e.g. rows lo:hi of a
-    preallocated array); the caller combines them afterwards in the serial order. With one
-    thread, fewer than ``2 * min_chunk`` items, or when called from inside a chunk (nested
-    loops run serially there, so the pool cannot deadlock), it is ``func(0, n)``.
-    The first exception of a chunk is raised after all chunks have finished.
+    ``func`` writes its results into places of its own, combined by the caller in serial order.
+    With one thread, fewer than ``2 * min_chunk`` items, or inside a chunk (nested loops run
+    serially, so the pool cannot deadlock) it is ``func(0, n)``. The first exception of a chunk
+    is raised after all chunks have finished.
 
     Examples
     --------

@@ -1,14 +1,11 @@
 """The judge: a floating-point proof that every vertex matrix of (MS-BRL) is negative definite.
 
-:func:`verify_certificate` proves Phi_i < 0 with a margin relative to the norm of the
-assembled matrix in well-scaled coordinates (a congruence T, e.g. T = P^{-1/2}
-(:func:`inverse_sqrt`), and an exact power-of-two equilibration (:func:`equilibrator`);
-Sylvester's law of inertia keeps the signs): the rounding of the assembly and of the
-transformation is bounded entrywise (:func:`assembly_error_bound`) and Rump's Cholesky test
-(:func:`verified_positive_definite`) proves the shifted matrix positive definite for every
-perturbation of that size. The assembly can run in numpy's longdouble
-(:func:`_vertex_matrix_ld`), which shrinks the bounds by about 2^11. (MS-BRL) and Phi_i are
-defined in :mod:`qsec.ts.lifted`.
+:func:`verify_certificate` proves Phi_v < 0 (defined in :mod:`qsec.ts.lifted`) with a margin
+relative to the norm of the assembled matrix in well-scaled coordinates: a congruence T (e.g.
+P^{-1/2}) and an exact power-of-two equilibration keep the signs (Sylvester's law of inertia),
+the rounding of assembly and transformation is bounded entrywise, and Rump's Cholesky test
+proves the shifted matrix positive definite for every perturbation of that size. The assembly
+can run in numpy's longdouble, which shrinks the bounds by about 2^11.
 """
 
 from __future__ import annotations
@@ -26,10 +23,7 @@ __all__ = ["equilibrator", "verified_positive_definite", "assembly_error_bound",
 
 
 def equilibrator(A) -> np.ndarray:
-    """Power-of-two diagonal d with d_k^2 |A_kk| in [1/4, 1) (van der Sluis scaling).
-
-    Scaling by powers of two is exact in binary floating point, so diag(d) A diag(d) is
-    the same matrix up to a congruence (Sylvester: the same inertia) with no rounding.
+    """Power-of-two diagonal d with d_k^2 |A_kk| in [1/4, 1) (van der Sluis scaling, exact).
 
     Examples
     --------
@@ -47,26 +41,28 @@ def equilibrator(A) -> np.ndarray:
 def verified_positive_definite(A, radius: float = 0.0) -> bool:
     """Proof that every symmetric A + E with ||E||_2 <= radius is positive definite.
 
-    The fast floating-point test of Rump ('Verification of positive definiteness', BIT 46
-    (2006) 433-452; INTLAB's ``isspd``): after the exact power-of-two scaling of
-    :func:`equilibrator`, a floating-point Cholesky factorization of A - c I that runs to
-    completion proves A + E > 0 when c >= sum_i (t_i + 3) u a_ii + radius (t_i: entries left of
-    the diagonal in row i, dense here). The shift is computed in round-to-nearest, so it is
-    enlarged by a relative 1e-6 and by 4 u max a_ii (the rounding of the shifted diagonal).
+    Rump's fast test ('Verification of positive definiteness', BIT 46 (2006) 433-452; INTLAB's
+    ``isspd``): after the exact scaling of :func:`equilibrator`, a floating-point Cholesky
+    factorization of A - c I that completes proves A + E > 0 when
+    c >= sum_i (t_i + 3) u a_ii + radius (t_i: entries left of the diagonal in row i); c is
+    enlarged by a relative 1e-6 and by 4 u max a_ii for its own rounding.
 
     Parameters
     ----------
     A : ndarray (n, n)
-        Symmetric (checked exactly).
+        Exactly symmetric.
     radius : float
-        Spectral-norm bound of the uncertainty E, in the *scaled* coordinates when A was
-        scaled by the caller (this function scales A itself, so pass the bound for A and
-        it is scaled by max d_k^2 here, a valid bound for the scaled E).
+        Spectral-norm bound of E for A as given (scaled here by max d_k^2).
 
     Returns
     -------
     bool
         True: proven positive definite. False: not proven (it may still be).
+
+    Raises
+    ------
+    ValueError
+        If A is not square and exactly symmetric.
 
     Examples
     --------
@@ -99,16 +95,11 @@ def assembly_error_bound(loop: LiftedLoop, v: int, P, rho: float, dA=None, dB=No
                          extended: bool = False):
     """Entrywise bound on |fl(Phi_v) - Phi_v| for :func:`vertex_matrix`'s assembly.
 
-    Phi_v = sum_t p_t M_t^T P M_t + diag(h W^T P W + C_z^T C_z - P, -rho I), M_t = [A_t B_t]:
-    each entry is a sum of products of length at most 2 (N + nw) plus the sums over modes
-    and terms, so |error| <= gamma_k S with S = sum_t p_t |M_t|^T |P| |M_t| + h |W|^T |P| |W|
-    + |C_z|^T |C_z| + |P| + rho I and k = 2 (N + nw) + T + 8 (Higham, Sec. 3.5). With ``dA``,
-    ``dB`` (entrywise bounds on the error of the vertex data themselves, e.g. from blending
-    vertex matrices) the first-order and second-order terms sum_t p_t (|dM|^T |P| |M| +
-    |M|^T |P| |dM| + |dM|^T |P| |dM|) are added. S is computed in floating point with
-    nonnegative terms and is enlarged by a relative 1e-10 for its own rounding. ``extended``:
-    the bound of an assembly in numpy's longdouble (gamma_k with u = 2^-64; the terms of
-    ``dA``, ``dB`` are not rounding of the assembly and stay whole).
+    |error| <= gamma_k S, S = sum_t p_t |M_t|^T |P| |M_t| + h |W|^T |P| |W| + |C_z|^T |C_z|
+    + |P| + rho I, M_t = [A_t B_t], k = 2 (N + nw) + T + 8 (Higham, Sec. 3.5), enlarged by a
+    relative 1e-10. ``dA``, ``dB`` (entrywise error bounds of the vertex data, e.g. from blending)
+    add sum_t p_t (|dM|^T |P| |M| + |M|^T |P| |dM| + |dM|^T |P| |dM|). ``extended``: gamma_k of
+    numpy's longdouble (u = 2^-64) for an assembly in longdouble.
 
     Returns
     -------
@@ -150,20 +141,19 @@ class VerifiedCheck:
     Attributes
     ----------
     passed : bool
-        P > 0 proven and Phi_v(P, rho) <= -relative_margin ||D Phi_v D||_2 D^-2 proven at every
-        vertex (D: the power-of-two equilibrator of Phi_v; the signs of Phi_v are those of
-        D Phi_v D).
+        P > 0 and Phi_v <= -relative_margin ||D Phi_v D||_2 D^-2 proven at every vertex
+        (D: the power-of-two equilibrator of Phi_v).
     verified : ndarray of bool (V,)
     equilibrated_max_eigenvalue : ndarray (V,)
         lambda_max(D Phi_v D), informative (the proof is the Cholesky test).
     equilibrated_relative : ndarray (V,)
-        The same divided by ||D Phi_v D||_2: the margin relative to the norm of the
-        equilibrated assembled matrix.
+        The same divided by ||D Phi_v D||_2.
     error_bound_relative : ndarray (V,)
-        ||D E_v D||_F / ||D Phi_v D||_2, E_v the assembly error bound; NaN where the computed
-        eigenvalue already exceeds the margin (no proof possible, bound not computed).
+        ||D E_v D||_F / ||D Phi_v D||_2 (E_v the assembly error bound); NaN where no proof was
+        possible.
     P_verified : bool
     relative_margin : float
+    rho : float
     """
 
     passed: bool
@@ -180,9 +170,7 @@ class VerifiedCheck:
 
 
 def inverse_sqrt(P) -> np.ndarray:
-    """P^{-1/2} of a symmetric positive definite P (eigendecomposition), as a float matrix.
-
-    Used as a congruence: any nonsingular T serves, so its own rounding needs no bound.
+    """P^{-1/2} of a symmetric positive definite P, as a congruence (its rounding needs no bound).
 
     Examples
     --------
@@ -198,7 +186,7 @@ def inverse_sqrt(P) -> np.ndarray:
 
 
 def _vertex_matrix_ld(loop: LiftedLoop, v: int, Pl, rho: float):
-    """Phi_v assembled in numpy's extended precision (same formula as :func:`vertex_matrix`)."""
+    """Phi_v assembled in numpy's longdouble (the formula of :func:`vertex_matrix`)."""
     N, nw = loop.n_states, loop.n_inputs
     Phi = np.zeros((N + nw, N + nw), dtype=_LD)
     for t, p in enumerate(loop.probabilities):
@@ -210,12 +198,8 @@ def _vertex_matrix_ld(loop: LiftedLoop, v: int, Pl, rho: float):
     return (Phi + Phi.T) / 2
 
 
-
-
-# ----------------------------------------------------------------------------- verify_certificate
-
 def _checked_P(loop: LiftedLoop, P, rho: float, relative_margin: float) -> np.ndarray:
-    """Step 1 of :func:`verify_certificate`: check the arguments; return P symmetrized."""
+    """Check the arguments of :func:`verify_certificate`; return P symmetrized."""
     P = np.asarray(P, dtype=float)
     if P.shape != (loop.n_states, loop.n_states) or not np.all(np.isfinite(P)):
         raise ValueError(f"P: must be a finite {loop.n_states}x{loop.n_states} matrix")
@@ -227,7 +211,7 @@ def _checked_P(loop: LiftedLoop, P, rho: float, relative_margin: float) -> np.nd
 
 
 def _congruence_matrix(loop: LiftedLoop, P, congruence):
-    """Step 2: T-hat = diag(T, I) of the congruence (T = P^{-1/2} for 'P'), or None."""
+    """T-hat = diag(T, I) of the congruence (T = P^{-1/2} for 'P'), or None."""
     if isinstance(congruence, str):
         if congruence != "P":
             raise ValueError(f"congruence: a matrix or 'P' (for P^(-1/2)), got {congruence!r}")
@@ -245,14 +229,7 @@ def _congruence_matrix(loop: LiftedLoop, P, congruence):
 
 
 def _transformed_vertex_matrix(loop: LiftedLoop, v: int, P, rho: float, That, Pl, Tl):
-    """Step 3: assemble Phi_v and apply the congruence, in double or (``Pl`` given) longdouble.
-
-    Returns
-    -------
-    (Phi0, Phi)
-        The assembled matrix (float or longdouble) and the transformed, symmetrized one as
-        a float matrix.
-    """
+    """(assembled Phi_v, transformed symmetrized float Phi), in double or (``Pl``) longdouble."""
     if Pl is None:
         Phi0 = vertex_matrix(loop, v, P, rho)
         Phi = Phi0
@@ -270,7 +247,7 @@ def _transformed_vertex_matrix(loop: LiftedLoop, v: int, P, rho: float, That, Pl
 
 def _error_bound(loop: LiftedLoop, v: int, P, rho: float, dA, dB, That, Phi0, Phi,
                  ext: bool) -> np.ndarray:
-    """Step 4: entrywise bound on the error of Phi (assembly, congruence, final rounding)."""
+    """Entrywise bound on the error of Phi (assembly, congruence, final rounding)."""
     if That is not None:
         n = loop.n_states + loop.n_inputs
         aT = np.abs(That)
@@ -290,10 +267,7 @@ def _error_bound(loop: LiftedLoop, v: int, P, rho: float, dA, dB, That, Phi0, Ph
 
 
 def _proven_with_margin(Ps, E, d, nrm: float, relative_margin: float) -> tuple:
-    """Step 5: Rump's test of -Ps - m I (m = relative_margin nrm) for every error of size E.
-
-    Returns (relative error bound ||D E D||_F / nrm, proven).
-    """
+    """Rump's test of -Ps - m I (m = relative_margin nrm) at error E: (relative error, proven)."""
     eb = float(np.linalg.norm(E * d[:, None] * d[None, :]))
     rel_err = eb / nrm
     # the scaled matrix is passed unscaled to the prover: -Ps - m I, radius eb
@@ -309,14 +283,12 @@ def verify_certificate(loop: LiftedLoop, P, rho: float, relative_margin: float =
                        precision: str = "double") -> VerifiedCheck:
     """Floating-point proof of (MS-BRL) at every vertex, with a margin relative to the norm.
 
-    For each vertex: assemble Phi_v (:func:`vertex_matrix`), bound its assembly error E_v
-    entrywise (:func:`assembly_error_bound`), scale by the exact power-of-two equilibrator D
-    of Phi_v, and prove -D Phi_v D - m I > 0 for every perturbation of norm ||D E_v D||_F with
-    m = relative_margin ||D Phi_v D||_2 (:func:`verified_positive_definite`). P > 0 is proven
-    the same way. Unlike :func:`qsec.ts.check.check_certificate`, whose margin is relative
-    to ||Phi_v|| (dominated by rho and ||P||, so an ill-conditioned P can never pass it), the
-    margin here is relative to the equilibrated matrix, where the eigensolver's backward error
-    (about n u ||D Phi_v D||) is meaningful.
+    For each vertex: assemble Phi_v, bound its error E_v entrywise (:func:`assembly_error_bound`),
+    scale by the power-of-two equilibrator D of Phi_v and prove -D Phi_v D - m I > 0 for every
+    perturbation of norm ||D E_v D||_F, m = relative_margin ||D Phi_v D||_2
+    (:func:`verified_positive_definite`); P > 0 likewise. Unlike
+    :func:`qsec.ts.check.check_certificate` (margin relative to ||Phi_v||, dominated by rho and
+    ||P||) the margin is relative to the equilibrated matrix.
 
     Parameters
     ----------
@@ -327,22 +299,19 @@ def verify_certificate(loop: LiftedLoop, P, rho: float, relative_margin: float =
     dA, dB : ndarray, optional
         Entrywise error bounds of loop.A, loop.B (same shapes), e.g. of blended vertices.
     congruence : ndarray (N, N) or 'P', optional
-        A state transformation T applied before the test ('P': T = P^{-1/2},
-        :func:`inverse_sqrt`, recomputable from P alone): the proof is then about
-        T-hat^T Phi_v T-hat with T-hat = diag(T, I) (its rounding bounded by
-        gamma_2n |T-hat|^T |Phi_v| |T-hat|, the assembly error by |T-hat|^T E_v |T-hat|). A
-        negative definite T-hat^T Phi_v T-hat proves T-hat nonsingular and hence Phi_v < 0
-        (Sylvester). A good T (e.g. P^{-1/2}) makes the margin meaningful where a diagonal
-        scaling cannot; the equilibration by powers of two follows as without T.
+        State transformation T applied first ('P': T = P^{-1/2}): the proof is about
+        T-hat^T Phi_v T-hat, T-hat = diag(T, I), which proves Phi_v < 0 (Sylvester).
     precision : {'double', 'extended'}
-        'extended': assemble and transform Phi_v in numpy's longdouble (64-bit significand on
-        x86) and round the result to double for the test; the error bounds then shrink by
-        about 2^11 (u = 2^-64 in place of 2^-53), plus the final rounding u_double |Phi|. About
-        0.1 s per vertex.
+        'extended': assemble and transform in numpy's longdouble, then round to double.
 
     Returns
     -------
     VerifiedCheck
+
+    Raises
+    ------
+    ValueError
+        Bad P, rho, margin, congruence or precision.
 
     Examples
     --------
@@ -375,16 +344,13 @@ def verify_certificate(loop: LiftedLoop, P, rho: float, relative_margin: float =
         ev = np.linalg.eigvalsh(Ps)
         nrm = max(abs(ev[0]), abs(ev[-1]))
         lam[v], rel[v] = ev[-1], ev[-1] / nrm
-        if ev[-1] >= -relative_margin * nrm:
-            # a computed eigenvalue above the required margin: no proof can succeed, so the
-            # error bound is not computed (reported as NaN)
+        if ev[-1] >= -relative_margin * nrm:       # no proof can succeed: no bound (NaN)
             err[v] = np.nan
             return
         E = _error_bound(loop, v, P, rho, dA, dB, That, Phi0, Phi, ext)
         err[v], ok[v] = _proven_with_margin(Ps, E, d, nrm, relative_margin)
 
-    # every vertex is proven on its own: chunks of vertices on qsec.ts.parallel's
-    # threads give the serial numbers
+    # every vertex on its own: chunks on qsec.ts.parallel's threads give the serial numbers
     run_chunks(lambda lo, hi: [one(v) for v in range(lo, hi)], V)
     Pok = verified_positive_definite(P, 0.0)
     return VerifiedCheck(passed=bool(Pok and ok.all()), verified=ok,

@@ -1,10 +1,9 @@
 """PDC state feedback over the rules of a T-S model from LMIs (like ``control/statefbk.py``).
 
 Parallel distributed compensation (Tanaka & Wang, *Fuzzy Control Systems Design and
-Analysis*, 2001, ch. 2): u = -sum_j h_j(z) K_j x (python-control's sign), so the closed loop
-is x+ = sum_ij h_i h_j (A_i - B_i K_j) x. With X = P^{-1} and Y_j = K_j X every condition
-below is a pair matrix M_ij, affine in (X, Y_j), with sum_ij h_i h_j M_ij >= 0 the condition
-on the blended loop. Three ways to make that double sum PSD for all weights (``relaxation``):
+Analysis*, 2001, ch. 2): u = -sum_j h_j(z) K_j x, so x+ = sum_ij h_i h_j (A_i - B_i K_j) x.
+With X = P^{-1}, Y_j = K_j X each condition is a pair matrix M_ij affine in (X, Y_j), and
+sum_ij h_i h_j M_ij >= 0 is made PSD for all weights by one of three ``relaxation`` s:
 
 ``'none'``
     M_ij >= 0 for every ordered pair (Wang, Tanaka & Griffin, IEEE TFS 1996).
@@ -15,8 +14,6 @@ on the blended loop. Three ways to make that double sum PSD for all weights (``r
     Yamamoto, IEEE TFS 9(2), 2001, Theorem 2.2).
 
 ``common=True`` takes one gain (Y_j = Y): the loop is then affine in h and M_ii >= 0 suffices.
-Each LMI is solved by Clarabel and accepted by :func:`~qsec.ts._lmi.solve_lmi`'s re-check;
-imports nothing from ``qsec`` outside :mod:`qsec.ts`.
 """
 
 from __future__ import annotations
@@ -25,6 +22,7 @@ import control
 import numpy as np
 
 from ._lmi import TIGHT_OPTIONS, as_matrix, as_square_psd, solve_lmi, sym_block
+from ._validate import _sqrtm_psd
 from .model import TSModel
 
 __all__ = ["pdc_dlqr", "pdc_lqr", "pdc_hinf_statefbk", "pdc_stabilizing_gains", "RELAXATIONS"]
@@ -33,17 +31,11 @@ RELAXATIONS = ("none", "tanaka-wang", "tuan")
 """Names of the pair relaxations (module docstring)."""
 
 DLQR_REGULARIZATION = 1e-3
-"""Weight w of r sum_j ||Y~_j - mean Y~||_F^2 (= sum_{i<j} ||Y~_i - Y~_j||_F^2) beside
-trace(P~) in :func:`pdc_dlqr`: it pins the gain spread the trace leaves free. Measured on a
-seeded 4-rule, 4-state model, gains in two state coordinates: 1.8 % apart without it (issue 23
-saw 1.4 %), 3.5 % at w = 1e-6, 6e-6 at 1e-4, 2.4e-7 at 1e-3, the trace then within 3e-10
-relative of the unregularized optimum. The term vanishes at one rule (dlqr's answer stays)."""
-
+"""Weight w of r sum_j ||Y~_j - mean Y~||_F^2 beside trace(P~) in :func:`pdc_dlqr`: it pins
+the gain spread the trace leaves free (measurements: ``docs/notes/ts.md``)."""
 
 LQR_OPTIONS = {"tol_gap_abs": 1e-14, "tol_gap_rel": 1e-14, "tol_feas": 1e-14}
-"""Clarabel tolerances of :func:`pdc_lqr`: with :data:`~qsec.ts._lmi.TIGHT_OPTIONS` the
-one-rule gain was 1.0e-6 from ``control.lqr`` (seeded n = 4, m = 2), with these 2e-8 (4e-9..2e-8
-on four seeded systems, n = 2..6); accepted through the re-check as always."""
+"""Clarabel tolerances of :func:`pdc_lqr` (one-rule gain 2e-8 from ``control.lqr``)."""
 
 
 def _checked_model(model, discrete: bool | None):
@@ -59,9 +51,9 @@ def _conditions(r: int, relaxation: str, common: bool):
     """Each condition as a list of (i, j, weight): sum weight * M_ij >= 0."""
     if relaxation not in RELAXATIONS:
         raise ValueError(f"relaxation: one of {RELAXATIONS}, got {relaxation!r}")
-    if common or r == 1:
-        return [[(i, i, 1.0)] for i in range(r)]
     diag = [[(i, i, 1.0)] for i in range(r)]
+    if common or r == 1:
+        return diag
     if relaxation == "none":
         return diag + [[(i, j, 1.0)] for i in range(r) for j in range(r) if i != j]
     if relaxation == "tanaka-wang":
@@ -77,11 +69,6 @@ def _combine(pair, cond):
         term = w * pair(i, j)
         out = term if out is None else out + term
     return out
-
-
-def _sqrtm_psd(M):
-    ev, V = np.linalg.eigh(0.5 * (M + M.T))
-    return (V * np.sqrt(np.clip(ev, 0.0, None))) @ V.T
 
 
 def _gain_vars(cp, r, m, n, common):
@@ -112,19 +99,12 @@ def pdc_dlqr(model: TSModel, Q, R, *, common: bool = False, relaxation: str = "t
              objective: str = "trace", scaling=None):
     """Guaranteed-cost PDC state feedback of a discrete T-S model (like ``control.dlqr``).
 
-    For u = -sum_j h_j K_j x, finds a common P with A_cl^T P A_cl - P + Q + K^T R K <= 0 for
-    every blend of the rules (through the pair conditions of ``relaxation``), so that
-    x0^T P x0 bounds sum_k x^T Q x + u^T R u. The LMI, in X = P^{-1} and Y_j = K_j X, is posed
-    in the delta form of ``qsec.design.pdc`` (a fixed congruence, exact for any h; h = dt),
-    in coordinates x = Ps^{-1/2} x~, u = R^{-1/2} u~.
-
-    Objective (``'trace'``): minimize trace(Ps^{-1} P) + 1e-3 sum_{i<j} ||Y~_i - Y~_j||_F^2
-    (:data:`DLQR_REGULARIZATION`), Ps the ``scaling`` (default: the ``control.dlqr`` solution
-    of the mean of the rules), Y~ the gains in the scaled coordinates. At one rule the feasible
-    P satisfy P >= P_dlqr and equality forces K = K_dlqr, so the optimum is the dlqr solution
-    (the spread term is zero there); with many rules the spread term pins the gains the trace
-    leaves free. The gains are flat at the optimum (second order in the cost), so the LMI is
-    solved to :data:`~qsec.ts._lmi.TIGHT_OPTIONS`.
+    Finds a common P with A_cl^T P A_cl - P + Q + K^T R K <= 0 for every blend of the rules
+    (pair conditions of ``relaxation``), so that x0^T P x0 bounds sum_k x^T Q x + u^T R u. The
+    LMI in X = P^{-1}, Y_j = K_j X is posed in delta form (an exact congruence, h = dt) in
+    coordinates x = Ps^{-1/2} x~, u = R^{-1/2} u~, and minimizes trace(Ps^{-1} P) plus
+    :data:`DLQR_REGULARIZATION` times the gain spread. At one rule the optimum is the dlqr
+    solution; the gains are flat at the optimum, so it is solved to ``TIGHT_OPTIONS``.
 
     Parameters
     ----------
@@ -140,7 +120,7 @@ def pdc_dlqr(model: TSModel, Q, R, *, common: bool = False, relaxation: str = "t
         Pair conditions (module docstring).
     objective : {'trace'}
     scaling : array_like (n, n), optional
-        Positive definite Ps of the coordinates and the objective.
+        Positive definite Ps (default: ``control.dlqr``'s P of the mean rule).
 
     Returns
     -------
@@ -174,19 +154,17 @@ def pdc_lqr(model: TSModel, Q, R, *, common: bool = False, relaxation: str = "ta
             scaling=None):
     """Guaranteed-cost PDC state feedback of a continuous T-S model (like ``control.lqr``).
 
-    For u = -sum_j h_j K_j x, finds a common P with A_cl^T P + P A_cl + Q + K^T R K <= 0 for
-    every blend (the pair conditions of ``relaxation`` on
-    [[-(H_ij + H_ij^T), X Q^1/2, Y_j^T R^1/2], [., I, 0], [., ., I]] >= 0, H_ij = A_i X - B_i Y_j,
-    X = P^{-1}, Y_j = K_j X), so that x0^T P x0 bounds int x^T Q x + u^T R u dt; coordinates
-    and objective as :func:`pdc_dlqr` (default ``scaling``: the ``control.lqr`` solution of
-    the mean rule). At one rule the optimum is the ``control.lqr`` answer.
+    Finds a common P with A_cl^T P + P A_cl + Q + K^T R K <= 0 for every blend (the pair
+    conditions on [[-(H_ij + H_ij^T), X Q^1/2, Y_j^T R^1/2], [., I, 0], [., ., I]] >= 0,
+    H_ij = A_i X - B_i Y_j), so that x0^T P x0 bounds int x^T Q x + u^T R u dt; coordinates and
+    objective as :func:`pdc_dlqr`. At one rule the optimum is the ``control.lqr`` answer.
 
     Parameters
     ----------
     model : TSModel
         Continuous-time (dt = 0).
     Q, R, common, relaxation, scaling
-        As :func:`pdc_dlqr`.
+        As :func:`pdc_dlqr` (default ``scaling``: ``control.lqr``'s P of the mean rule).
 
     Returns
     -------
@@ -280,20 +258,16 @@ def pdc_hinf_statefbk(model: TSModel, Bw, Cz, Dzu=None, Dzw=None, *, common: boo
                       relaxation: str = "tanaka-wang"):
     """PDC state feedback minimizing the H-infinity level from w to z over the rules.
 
-    The plant is x+ = A_i x + B_i u + Bw w, z = Cz x + Dzu u + Dzw w blended by the rules, with
-    u = -sum_j h_j K_j x. The discrete bounded-real lemma for the transposed closed loop, in
-    X = P^{-1} and Y_j = K_j X, gives the pair matrix ::
+    Plant x+ = A_i x + B_i u + Bw w, z = Cz x + Dzu u + Dzw w, u = -sum_j h_j K_j x. The
+    discrete bounded-real lemma of the transposed loop gives the pair matrix ::
 
         [ X   0     (A_i X - B_i Y_j)^T   (Cz X - Dzu Y_j)^T ]
         [ .   g I   Bw^T                  Dzw^T              ]  >= 0
         [ .   .     X                     0                  ]
         [ .   .     .                     g I                ]
 
-    combined by ``relaxation`` and posed in the delta form (block row 0 minus block row 2,
-    then divided by sqrt(dt): an exact congruence that keeps the LMI well posed when
-    A_i is near I at small dt); minimize g. At one rule g is the optimal state-feedback
-    H-infinity level (the Riccati answer); the gains are those at the optimum (they may be
-    large where the optimal level needs high gain).
+    posed in delta form (block row 0 minus row 2, divided by sqrt(dt): exact, and well posed when
+    A_i is near I); minimize g. At one rule g is the optimal state-feedback H-infinity level.
 
     Parameters
     ----------
@@ -379,15 +353,11 @@ def pdc_stabilizing_gains(model: TSModel, *, relaxation: str = "tanaka-wang",
                           decay: float = 0.0, common: bool = False):
     """PDC gains with a common quadratic Lyapunov function, continuous or discrete.
 
-    Continuous time (Tanaka & Wang 2001, Theorem 2.2 in LMI form): with H_ij = A_i X - B_i Y_j,
-    M_ij = -(H_ij + H_ij^T) - 2 decay X, so that every blend has Re(lambda) <= -decay for
-    V = x^T X^{-1} x. Discrete time (Schur form): M_ij = [[rho X, H_ij^T], [H_ij, rho X]] with
-    rho = 1 - decay, so that V(x+) <= rho^2 V(x), posed in the delta form of
-    :func:`pdc_hinf_statefbk` (an exact congruence). The conditions, combined by ``relaxation``,
-    are posed strictly with a margin (each >= 1e-6 max(1, max_i ||A_i||) I, with
-    (A_i - I)/dt in discrete time) and X >= I;
-    among the feasible points the one of least ||X||_F^2 + sum_j ||Y_j||_F^2 is returned (a
-    strictly convex objective: the gains are unique).
+    Continuous (Tanaka & Wang 2001, Theorem 2.2): M_ij = -(H_ij + H_ij^T) - 2 decay X,
+    H_ij = A_i X - B_i Y_j, so every blend has Re(lambda) <= -decay. Discrete (Schur form, in
+    delta form): M_ij = [[rho X, H_ij^T], [H_ij, rho X]], rho = 1 - decay, so V(x+) <= rho^2 V(x).
+    Posed strictly (margin 1e-6 max(1, max_i ||A_i||), (A_i - I)/dt in discrete time) with X >= I;
+    returns the point of least ||X||_F^2 + sum_j ||Y_j||_F^2 (unique gains).
 
     Parameters
     ----------

@@ -1,59 +1,34 @@
 """Observers of a discrete T-S fuzzy model from LMIs, like :mod:`control.stochsys`.
 
-* :func:`pdc_dlqe`: the covariance-bound (H2, Kalman-type) observer over the rules, like
-  :func:`control.dlqe`;
-* :func:`pdc_hinf_filter`: the H-infinity filter over the rules (minimum level gamma from a
-  disturbance to an error output);
-* :func:`pdc_mixed_filter`: minimum covariance bound subject to an H-infinity level.
-
-The observer is python-control's (and :func:`control.dlqe`'s) one-step predictor with the
-premises measured, ``xhat(k+1) = sum_i h_i [A_i xhat + B_i u + L_i (y - C_i xhat - D_i u)]``.
-For the plant ``x(k+1) = sum_i h_i (A_i x + B_i u) + G w``, ``y = C x + D u + v`` the error
-``e = x - xhat`` obeys, at every rule, ::
-
-    e(k+1) = (A_i - L_i C) e + G w - L_i v,        cov w = QN, cov v = RN,
-
-and for ``x(k+1) = ... + Bw w``, ``y = C x + D u + Dw w`` it obeys
-``e(k+1) = (A_i - L_i C) e + (Bw - L_i Dw) w`` with the estimation error ``z = Cz e``. The
-blended error system is then affine in the grades h_i, so one LMI per rule with one common P
-covers every blend (no pair conditions). That needs one output matrix C for all rules; with
-rule-dependent C_i only a common gain (``common=True``) keeps it affine and is offered.
-
-LMIs (P and Z_i = P L_i the variables, cvxpy, Clarabel through :func:`qsec.ts._lmi.solve_lmi`).
-H2, information form (P = Sigma^-1: the congruence diag(P, P, I, I) of the Schur form of
-``Sigma >= A_L Sigma A_L^T + G QN G^T + L RN L^T``, A_L = A_i - L_i C) ::
+:func:`pdc_dlqe` (covariance bound, H2, like :func:`control.dlqe`), :func:`pdc_hinf_filter`
+(minimum H-infinity level from a disturbance to an error output) and :func:`pdc_mixed_filter`
+(minimum covariance bound at an H-infinity level) design python-control's one-step predictor
+``xhat(k+1) = sum_i h_i [A_i xhat + B_i u + L_i (y - C xhat - D u)]``. Its error obeys, at
+every rule, ``e(k+1) = (A_i - L_i C) e + G w - L_i v`` (cov w = QN, cov v = RN), or
+``e(k+1) = (A_i - L_i C) e + (Bw - L_i Dw) w`` with error output ``z = Cz e``: affine in the
+grades, so one LMI per rule with a common P covers every blend (with rule-dependent C_i only
+a common gain keeps it affine). In P and Z_i = P L_i, H2 in information form (P = Sigma^-1) ::
 
     [ P   P A_i - Z_i C   P G QN^1/2   -Z_i RN^1/2 ]
     [ .   P               0            0           ]  >= 0,    [ W  I ]
     [ .   .               I            0           ]           [ I  P ]  >= 0,
     [ .   .               .            I           ]
 
-minimize trace(W) >= trace(Sigma), the bound on the steady mean-square error E|e|^2.
-H-infinity, the discrete bounded real lemma (de Souza & Xie 1992) in the same variables ::
+minimize trace(W) >= trace(Sigma); H-infinity, the discrete bounded real lemma (de Souza & Xie
+1992) ::
 
     [ P   P A_i - Z_i C   P Bw - Z_i Dw   0         ]
-    [ .   P               0               Cz^T      ]  >= 0,    minimize gamma^2.
+    [ .   P               0               Cz^T      ]  >= 0,    minimize gamma^2,
     [ .   .               I               0         ]
     [ .   .               .               gamma^2 I ]
 
-Its Schur complement on the first block is the dissipation inequality
-``V(k+1) - V(k) <= |w|^2 - |z|^2 / gamma^2`` of V = e^T P e (so ``||z|| <= gamma ||w||``); on
-the middle blocks it implies ``P^-1 >= A_L P^-1 A_L^T + B_L B_L^T``, B_L = Bw - L Dw: P^-1 is
-also a covariance bound, for unit white w. The mixed design shares P (and Z_i) between the two
-LMIs at a fixed gamma: the common Sigma = P^-1 bounds the noise covariance and, in the same
-units, the covariance of unit white w (the usual, conservative, one-Lyapunov-matrix design).
-
-Every LMI is posed in scaled coordinates: states e = S e~ with S S^T the Kalman covariance
-(``control.dlqe``) of the rule-average model for all the noise of the design (G QN G^T and/or
-Bw Bw^T; RN and/or Dw Dw^T =: R), outputs y~ = R^-1/2 y, the error output divided by its
-norm, so that the variables are O(1) (as given, the problem can be too badly conditioned for
-Clarabel: ``scaling='identity'`` poses it so). At one rule this makes
-the H2 optimum P~ = I, which is the answer (the Kalman predictor); at two or more rules the
-answer is the LMI's. The returned point is re-checked after the congruence diag(P^-1/2,
-P^-1/2, I, gamma^-1 I), which keeps the inertia and makes the relative margin meaningful when
-P spans decades; a point that fails it is re-solved once in the coordinates of its own answer
-(P~ = I; ``info.problem`` then says "re-scaled by a first solve"), then an
-:class:`~qsec.ts._lmi.LmiError` is raised.
+i.e. ``V(k+1) - V(k) <= |w|^2 - |z|^2 / gamma^2`` for V = e^T P e; P^-1 then also bounds the
+covariance of unit white w, which the mixed design uses, sharing P and Z_i at a fixed gamma.
+The LMIs are posed in coordinates e = S e~ (S S^T the Kalman covariance of the rule-average
+model for all the design's noise), y~ = R^-1/2 y and Cz / ||Cz S||, so the variables are O(1);
+the point is re-checked after the congruence diag(P^-1/2, P^-1/2, I, gamma^-1 I) and, if it
+fails, re-solved once in the coordinates of its own answer (``info.problem`` says
+"re-scaled by a first solve").
 """
 
 from __future__ import annotations
@@ -63,6 +38,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from ._lmi import LmiError, as_matrix, as_square_psd, solve_lmi, sym_block
+from ._validate import _sqrtm_psd
 from .model import TSModel
 
 __all__ = ["pdc_dlqe", "pdc_hinf_filter", "pdc_mixed_filter"]
@@ -80,12 +56,6 @@ def _discrete_model(model, common):
         raise ValueError("model: rule-dependent gains need one output matrix C for all rules "
                          "(the C_i differ); use common=True")
     return A, C
-
-
-def _sqrtm(M):
-    """Symmetric square root of a PSD matrix (negative rounding eigenvalues clipped)."""
-    ev, V = np.linalg.eigh(0.5 * (M + M.T))
-    return (V * np.sqrt(np.clip(ev, 0.0, None))) @ V.T
 
 
 def _coordinates(A, C, Gq, R, scaling):
@@ -109,16 +79,15 @@ def _coordinates(A, C, Gq, R, scaling):
             continue               # no Kalman filter of the average model: try, then identity
         ev = np.linalg.eigvalsh(np.asarray(Sig))
         if np.all(np.isfinite(ev)) and ev[0] > 1e-12 * ev[-1]:
-            return _sqrtm(np.asarray(Sig))
+            return _sqrtm_psd(np.asarray(Sig))
     return np.eye(n)
 
 
 def _design(A, C, common, name, *, h2=None, hinf=None, gamma=None, scaling=None):
-    """Pose, solve and re-check the filter LMIs of the module doc.
+    """Pose, solve and re-check the LMIs: (L, P, gamma or None, info).
 
     ``h2 = (Gq, RN)`` with Gq = G QN^1/2; ``hinf = (Bw, Dw, Cz)``; both: the mixed design at
-    the level ``gamma``. Returns (L (r|1, n, p), P, gamma or None, info): P the covariance
-    bound Sigma (H2, mixed) or the storage matrix (H-infinity).
+    ``gamma``. P is the covariance bound (H2, mixed) or the storage matrix (H-infinity).
     """
     import cvxpy as cp
     r, n, p = A.shape[0], A.shape[1], C.shape[1]
@@ -139,7 +108,7 @@ def _design(A, C, common, name, *, h2=None, hinf=None, gamma=None, scaling=None)
         nvar = n * (n + 1) // 2 + n * p * (1 if common else r)
         cons, sides, blocks = [], [], []
         if h2 is not None:
-            Gt, Rt = Si @ h2[0], T @ _sqrtm(h2[1])                     # Rt = I without w
+            Gt, Rt = Si @ h2[0], T @ _sqrtm_psd(h2[1])                     # Rt = I without w
             nq = Gt.shape[1]
             blocks.append(lambda i, Pv, Zi, _: sym_block(
                 {(0, 0): Pv, (0, 1): Pv @ At[i] - Zi @ Ct[i], (0, 2): Pv @ Gt, (0, 3): -Zi @ Rt,
@@ -181,7 +150,7 @@ def _design(A, C, common, name, *, h2=None, hinf=None, gamma=None, scaling=None)
             out["Lt"] = Lt
             out["t"] = None if t is None else float(t.value) if gamma is None else t
             # congruence by diag(P^-1/2, P^-1/2, I, I) (same inertia): the relative margin of the
-            # raw blocks is blind when P spans many decades (an unstable A_L passed at 2e-16)
+            # raw blocks is blind when P spans many decades
             ev, V = np.linalg.eigh(Pv)
             if not ev[0] > 0:
                 raise ValueError("P is not positive definite")
@@ -214,10 +183,8 @@ def _design(A, C, common, name, *, h2=None, hinf=None, gamma=None, scaling=None)
     try:
         return attempt(S, "")
     except LmiError as exc:
-        # Clarabel is accurate to about 1e-9 in its own scaling, which the P-normalized
-        # re-check amplifies by 1 / lambda_min(P~): re-solve once in the coordinates in which
-        # the first answer is P~ = I (measured: a 3-rule common-gain H-infinity filter with
-        # cond(P~) = 39 failed at -1.9e-7, re-scaled it passes)
+        # the P-normalized re-check amplifies Clarabel's error by 1 / lambda_min(P~): re-solve
+        # once in the coordinates in which the first answer is P~ = I
         Pt = getattr(exc, "scaled_P", None)
         if Pt is None or not np.all(np.isfinite(Pt)) or np.linalg.eigvalsh(Pt)[0] <= 0:
             raise
@@ -229,7 +196,7 @@ def _noise(n, p, G, QN, RN):
     G = as_matrix(G, "G", (n, None))
     QN = as_square_psd(QN, "QN", G.shape[1])
     RN = as_square_psd(RN, "RN", p, definite=True)
-    return G @ _sqrtm(QN), RN
+    return G @ _sqrtm_psd(QN), RN
 
 
 def _disturbance(n, p, Bw, Dw, Cz):
@@ -245,25 +212,16 @@ def pdc_dlqe(model, G, QN, RN, *, common=False, scaling=None):
     """Covariance-bound (H2, Kalman-type) observer over the rules of a discrete T-S model.
 
     Like :func:`control.dlqe`: for ``x(k+1) = sum_i h_i (A_i x + B_i u) + G w``,
-    ``y = C x + D u + v`` (cov w = QN, cov v = RN) the gains L_i of the predictor
-    ``xhat(k+1) = sum_i h_i [A_i xhat + B_i u + L_i (y - C xhat - D u)]`` and one common
-    covariance bound ``P >= (A_i - L_i C) P (A_i - L_i C)^T + G QN G^T + L_i RN L_i^T`` at
-    every rule, minimizing trace(P) (the LMI of the module doc). As in :func:`control.dlqe`
-    (python-control 0.10 solves ``dare(A^T, C^T, G QN G^T, RN)`` and returns the transposed
-    DARE gain), L is the predictor gain ``A P C^T (C P C^T + RN)^-1`` of
-    ``xhat(k+1) = A xhat + B u + L (y - C xhat)``, not the filter gain ``P C^T (...)^-1``,
-    and P the a priori covariance: at one rule both equal ``control.dlqe``'s.
-
-    The objective pins the answer: trace(X^-1) is strictly convex in the LMI's X = P^-1, so
-    the common P is unique; the rule gains are returned as ``L_i = A_i P C^T (C P C^T +
-    RN)^-1``, the unique gain minimizing rule i's covariance at that P (some gain satisfies
-    the rule's inequality at P iff this one does). A common gain is unique at the optimum too
-    (the midpoint of two would leave slack at every rule and lower trace(P)).
+    ``y = C x + D u + v`` the predictor gains L_i and one covariance bound
+    ``P >= (A_i - L_i C) P (A_i - L_i C)^T + G QN G^T + L_i RN L_i^T`` at every rule, minimizing
+    trace(P) (strictly convex in P^-1, so P is unique). L_i = A_i P C^T (C P C^T + RN)^-1, the
+    gain minimizing rule i's covariance at P; at one rule L and P equal ``control.dlqe``'s
+    (the predictor gain and the a priori covariance).
 
     Parameters
     ----------
     model : TSModel
-        Discrete-time, r rules; with ``common=False`` one output matrix C for all rules.
+        Discrete-time; with ``common=False`` one output matrix C for all rules.
     G : array_like, (n, nw)
         Process noise input matrix.
     QN : array_like, (nw, nw)
@@ -280,9 +238,8 @@ def pdc_dlqe(model, G, QN, RN, *, common=False, scaling=None):
     L : ndarray, (r, n, p) or (1, n, p)
         Observer gains.
     P : ndarray, (n, n)
-        Common covariance bound; trace(P) bounds the mean-square error of every blend.
+        Common covariance bound of every blend.
     info : LmiInfo
-        Solve record and re-check margin.
 
     Raises
     ------
@@ -315,28 +272,24 @@ def pdc_dlqe(model, G, QN, RN, *, common=False, scaling=None):
 def pdc_hinf_filter(model, Bw, Dw, Cz, *, common=False, scaling=None):
     """H-infinity filter over the rules of a discrete T-S model: minimum level gamma.
 
-    For ``x(k+1) = sum_i h_i (A_i x + B_i u) + Bw w``, ``y = C x + D u + Dw w`` and the
-    predictor of :func:`pdc_dlqe`, the gains L_i and the smallest gamma of the bounded real
-    lemma LMI of the module doc with one common P: the estimation error ``z = Cz e`` obeys
-    ``sum |z|^2 <= gamma^2 sum |w|^2`` (e(0) = 0) for every blend and every grade sequence.
-    At one rule gamma is the optimal H-infinity level of the a priori (one-step predictor)
-    filter. Only gamma is pinned: a rule whose inequality is not active at the optimum may
-    take any gain that keeps it.
+    For ``x(k+1) = sum_i h_i (A_i x + B_i u) + Bw w``, ``y = C x + D u + Dw w`` and the predictor
+    of :func:`pdc_dlqe`: gains L_i and the least gamma with ``sum |z|^2 <= gamma^2 sum |w|^2``
+    (z = Cz e, e(0) = 0) for every grade sequence, one common P. Only gamma is pinned.
 
     Parameters
     ----------
     model : TSModel
-        Discrete-time, r rules; with ``common=False`` one output matrix C for all rules.
+        Discrete-time; with ``common=False`` one output matrix C for all rules.
     Bw : array_like, (n, nw)
         Disturbance input to the plant.
     Dw : array_like, (p, nw)
-        Disturbance input to the measurement (e.g. a sensor noise block).
+        Disturbance input to the measurement.
     Cz : array_like, (nz, n)
-        Error output z = Cz e to be kept small.
+        Error output z = Cz e.
     common : bool, optional
         One gain for all rules (returned with shape (1, n, p)).
     scaling : {None, 'kalman', 'identity'} or array_like (n, n), optional
-        As :func:`pdc_dlqe` (the Kalman covariance for Bw w, Dw w).
+        As :func:`pdc_dlqe`.
 
     Returns
     -------
@@ -345,10 +298,8 @@ def pdc_hinf_filter(model, Bw, Dw, Cz, *, common=False, scaling=None):
     gamma : float
         H-infinity level from w to z (not squared).
     P : ndarray, (n, n)
-        Common storage matrix: V = e^T P e satisfies
-        ``V(k+1) - V(k) <= |w|^2 - |z|^2 / gamma^2`` at every rule (module doc).
+        Storage matrix: ``V(k+1) - V(k) <= |w|^2 - |z|^2 / gamma^2`` for V = e^T P e.
     info : LmiInfo
-        Solve record and re-check margin.
 
     Raises
     ------
@@ -379,19 +330,15 @@ def pdc_hinf_filter(model, Bw, Dw, Cz, *, common=False, scaling=None):
 def pdc_mixed_filter(model, G, QN, RN, Bw, Dw, Cz, gamma, *, common=False, scaling=None):
     """Mixed H2/H-infinity observer: minimum covariance bound with an H-infinity level.
 
-    The LMIs of :func:`pdc_dlqe` and :func:`pdc_hinf_filter` with one common variable
-    P^-1 and gains Z_i = P^-1 L_i for both (the usual, conservative, mixed design; P the
-    returned covariance bound, P^-1 the H-infinity storage): minimize the covariance bound
-    trace(P) of the noise (G, QN, RN) subject to the level ``gamma`` from w to z = Cz e. The
-    shared P also bounds the covariance of unit white w (module doc), so as ``gamma`` grows the
-    answer tends to the H2 design for both noises, not to :func:`pdc_dlqe`'s. Below the level
-    of :func:`pdc_hinf_filter` it is infeasible, and the shared P costs more: on the tests'
-    examples it became feasible only from 1.1 to 1.9 times that level (measured).
+    The LMIs of :func:`pdc_dlqe` and :func:`pdc_hinf_filter` sharing P^-1 and Z_i = P^-1 L_i
+    (the usual, conservative, one-Lyapunov-matrix design): minimize trace(P) for the noise
+    (G, QN, RN) at the level ``gamma`` from w to z = Cz e. As ``gamma`` grows the answer tends to
+    the H2 design for both noises; below :func:`pdc_hinf_filter`'s level it is infeasible.
 
     Parameters
     ----------
     model : TSModel
-        Discrete-time, r rules; with ``common=False`` one output matrix C for all rules.
+        Discrete-time; with ``common=False`` one output matrix C for all rules.
     G, QN, RN : array_like
         Noise model, as :func:`pdc_dlqe`.
     Bw, Dw, Cz : array_like
@@ -408,10 +355,8 @@ def pdc_mixed_filter(model, G, QN, RN, Bw, Dw, Cz, gamma, *, common=False, scali
     L : ndarray, (r, n, p) or (1, n, p)
         Observer gains.
     P : ndarray, (n, n)
-        Common covariance bound of the noise (G, QN, RN); V = e^T P^-1 e is the storage of
-        the level: ``V(k+1) - V(k) <= |w|^2 - |z|^2 / gamma^2`` at every rule.
+        Covariance bound of the noise (G, QN, RN); e^T P^-1 e is the storage of the level.
     info : LmiInfo
-        Solve record and re-check margin.
 
     Raises
     ------
