@@ -1,4 +1,9 @@
-"""PDC state feedback that carries a Bernoulli input delay in mean square (issue 23).
+"""Designs that carry Bernoulli network delays in mean square (issue 23).
+
+* :func:`pdc_delayed_dlqr`: PDC state feedback under a Bernoulli input (downlink) delay, an
+  LMI (below);
+* :func:`pdc_delayed_filter`: observer gains of the whole networked loop (both links) at a
+  given controller, by descent on the certificate's level (its docstring).
 
 The plant x+ = sum_i h_i (A_i x + B_i u_a) applies u_a(k) = u(k - tau(k)), tau i.i.d. over k,
 independent of the state, with the law of :func:`~qsec.ts.lifted.bernoulli_delay_modes`
@@ -38,12 +43,12 @@ import control
 import numpy as np
 
 from ._lmi import LmiError, TIGHT_OPTIONS, as_square_psd, solve_lmi, sym_block
-from .lifted import _channel_law, bernoulli_delay_modes
+from .lifted import _channel_law, bernoulli_delay_modes, vertex_matrix
 from .model import TSModel
 from .statefbk import (DLQR_REGULARIZATION, _checked_model, _combine, _conditions, _gain_vars,
                        _scaling, _sqrtm_psd)
 
-__all__ = ["pdc_delayed_dlqr", "delayed_feedback_modes"]
+__all__ = ["pdc_delayed_dlqr", "delayed_feedback_modes", "pdc_delayed_filter"]
 
 
 def _law(delay):
@@ -247,3 +252,239 @@ def pdc_delayed_dlqr(model: TSModel, Q, R, delay, *, common: bool = False,
         Dz[n + k * m:n + (k + 1) * m, n + k * m:n + (k + 1) * m] = Rs
     P = Dz.T @ np.linalg.inv(Xv) @ Dz
     return K, 0.5 * (P + P.T), info
+
+
+# ----------------------------------------------------------------------------- observer
+
+def _innovation(sl, N, nw, C, Dw, tau2):
+    """(Ix, Yw) with innovation y_r - C x-hat = Ix xi + Yw w in uplink mode tau2 (common C)."""
+    p, n = C.shape
+    Ix, Yw = np.zeros((p, N)), np.zeros((p, nw))
+    Ix[:, sl["e"]] = C                      # -C x-hat = C e - C x
+    if tau2 == 0:
+        Yw[:] = Dw                          # y(k) - C x-hat = C e + Dw w
+    else:
+        Ix[:, sl["x"]] = -C
+        Ix[:, sl["by"].start + (tau2 - 1) * p:sl["by"].start + tau2 * p] = np.eye(p)
+    return Ix, Yw
+
+
+def _innovations(loop, C, Dw):
+    """Vertex labels (i, j) of ``loop`` and [Ix_theta, Yw_theta] of every delay mode."""
+    labels = [tuple(int(a) for a in np.atleast_1d(v)) for v in loop.vertices]
+    IW = [np.hstack(_innovation(loop.slices, loop.n_states, loop.n_inputs, C, Dw, t2))
+          for _, t2 in loop.modes]
+    return [(v[0], v[-1]) for v in labels], IW
+
+
+def _level_and_gradient(loop, IW, labels, common, r, name):
+    """The common-P level LMI of ``loop`` and the gradient of its optimum in the gains.
+
+    The optimum rho*(L) of min rho s.t. Phi_v(P, rho; L) <= 0 has, where it is
+    differentiable, d rho* = sum_v <Lambda_v, d Phi_v> at the optimal duals Lambda_v
+    (sensitivity of a convex program); with M_theta = M0_theta - E_e L-bar_v IW_theta,
+    d <Lambda, M^T P M> = -2 <E_e^T P M Lambda IW^T, d L-bar>.
+    """
+    import cvxpy as cp
+    from .certificate import _P_of, _phi, _sym_basis
+    N, nw = loop.n_states, loop.n_inputs
+    D = _sym_basis(N)
+    x, rho = cp.Variable(D.shape[1]), cp.Variable()
+    P = cp.reshape(D @ x, (N, N), order="F")
+    cons = [_phi(loop, v, x, rho, D) << 0 for v in range(loop.n_vertices)]
+    prob = cp.Problem(cp.Minimize(rho), cons + [0.5 * (P + P.T) >> 0])
+
+    def recheck():
+        Pv = _P_of(x.value, N, D)
+        return [-vertex_matrix(loop, v, Pv, float(rho.value))
+                for v in range(loop.n_vertices)] + [Pv]
+
+    info = solve_lmi(prob, name, recheck, cone_sides=(N + nw,) * loop.n_vertices + (N,),
+                     variables=D.shape[1] + 1)
+    Pv = _P_of(x.value, N, D)
+    e = loop.slices["e"]
+    grad = np.zeros((1 if common else r,) + (e.stop - e.start, IW[0].shape[0]))
+    for v, (i, j) in enumerate(labels):
+        Lam = 0.5 * (cons[v].dual_value + cons[v].dual_value.T)
+        g = np.zeros(grad.shape[1:])
+        for k, q in enumerate(loop.probabilities):
+            M = np.hstack([loop.A[v, k], loop.B[v, k]])
+            g -= 2 * q * (Pv @ M @ Lam @ IW[k].T)[e]
+        for o in ((0,) if common else (i, j)):
+            grad[o] += g if common or i == j else 0.5 * g
+    return float(rho.value), Pv, grad, info
+
+
+def _scaled(law, s):
+    p, lo, hi = _channel_law(law, "law")
+    return (s * p, lo, hi)
+
+
+def pdc_delayed_filter(model: TSModel, K, *, Bw, Dw, Cz, downlink=(0.0, 0, 0),
+                       uplink=(0.0, 0, 0), noise=None, h=None, common: bool = False, L0=None,
+                       max_steps: int = 20, rtol: float = 1e-4):
+    """Observer gains for the networked loop with Bernoulli delays on both links (mean square).
+
+    For the observer-based loop of :func:`~qsec.ts.lifted.networked_loop` (plant, predictor
+    ``x-hat(k+1) = sum_i h_i [A_i x-hat + B_i u + L_i (y_r - C x-hat)]`` on the received,
+    possibly stale, measurement y_r, PDC controller ``u = -sum_j h_j K_j x-hat`` with ``K``
+    given, delays on the downlink and the uplink) the gains L_i that lower the mean-square
+    H-infinity level rho of (MS-BRL) from w to z with one P for every vertex and delay mode:
+    the level :func:`~qsec.ts.certificate.networked_certificate` certifies. With a stale
+    measurement the innovation ``y(k - tau) - C x-hat`` is driven by the state increments, so
+    the estimation error is not closed in itself: a delay-free filter does not see what its
+    gain does to the loop, and can make it mean-square unstable (example below).
+
+    The lifted loop ``xi(k+1) = A_theta(L) xi + B_theta(L) w`` is affine in L (L enters the
+    rows of e through the innovation ``Ix_theta xi + Yw_theta w``), so (MS-BRL) is bilinear
+    in (P, L). Its optimum rho*(L) (the certificate's common-P level LMI at fixed L, an SDP)
+    is lowered by gradient descent with Armijo backtracking; the gradient comes from the
+    SDP's optimal duals Lambda_v (the sensitivity of a convex program's optimum,
+    d rho* = sum_v <Lambda_v, d Phi_v>), so each step costs one SDP of the certificate's
+    size. (Alternating P- and L-steps, each an LMI, stalls here: at the P of a P-step no gain
+    lowers rho; a block-diagonal P, which makes the problem convex, was infeasible on the
+    examples of the tests where a stabilizing gain exists.) It stops when a step lowers rho
+    by less than ``rtol`` (relative) or after ``max_steps`` steps. The start is ``L0``
+    (default: the delay-free H-infinity filter :func:`~qsec.ts.stochsys.pdc_hinf_filter`
+    from w to e). Where the loop with the start is not mean-square stable at the given laws,
+    both delay probabilities are scaled by s, raised from 0 to 1 (continuation: at each s
+    the gains of the last s are the start, three steps; s halved toward the last good one
+    where they do not stabilize). A local method: a lower level may exist; the answer is a
+    gain and the LMI level of its loop, not a proof (``networked_certificate`` proves one).
+
+    Parameters
+    ----------
+    model : TSModel
+        Discrete-time, D = 0, one output matrix C for all rules.
+    K : array_like (r, m, n) or (1, m, n)
+        Controller gains (u = -sum_j h_j K_j x-hat), e.g. of :func:`pdc_delayed_dlqr`.
+    Bw, Dw, Cz : array_like
+        Disturbance input (n, nw), its feedthrough to y (p, nw), and the performance output
+        (nz, n) or (nz, 2 n), as :func:`~qsec.ts.lifted.networked_loop`.
+    downlink, uplink : (p, d_min, d_max)
+        Delay laws of the two links.
+    noise, h : optional
+        Multiplicative noise of the plant and its variance, as ``networked_loop``.
+    common : bool
+        One gain for all rules (returned with shape (1, n, p)).
+    L0 : array_like (r, n, p) or (1, n, p), optional
+        The start (default the delay-free H-infinity filter).
+    max_steps : int
+        Largest number of descent steps at the given laws.
+    rtol : float
+        Stop when a step lowers rho by less than this fraction.
+
+    Returns
+    -------
+    L : ndarray (r, n, p) or (1, n, p)
+        Observer gains.
+    gamma : float
+        sqrt(rho*(L)): the common-P LMI level of the loop with L at the given laws
+        (``networked_certificate`` proves a level).
+    P : ndarray (N, N)
+        Its Lyapunov matrix of the lifted state xi (``networked_loop``'s layout).
+    info : tuple of LmiInfo
+        Every level SDP solved, in order (line-search trials included; names say s and the
+        step).
+
+    Raises
+    ------
+    ValueError
+        Bad arguments (naming the argument), rule-dependent C.
+    LmiError
+        If the continuation stalls (no gain found that keeps the loop mean-square stable
+        as the delay probabilities grow), naming the LMI, both laws and the last s.
+
+    Examples
+    --------
+    x+ = 1.5 x + u + w, y = x + v with half the measurements 1 or 2 samples late: the
+    Kalman predictor gain (1.49) leaves the loop mean-square unstable, the delay-aware gain
+    does not:
+
+    >>> import control, numpy as np
+    >>> from qsec.ts import TSModel, networked_loop
+    >>> m = TSModel([control.ss([[1.5]], [[1.0]], [[1.0]], [[0.0]], 1.0)])
+    >>> K = control.dlqr(1.5, 1.0, 1.0, 1.0)[0][None]
+    >>> L0 = control.dlqe(1.5, 1.0, 1.0, 1.0, 0.01)[0][None]
+    >>> net = dict(Bw=[[1.0, 0.0]], Dw=[[0.0, 0.1]], Cz=[[1.0]], uplink=(0.5, 1, 2))
+    >>> def radius(L):
+    ...     lp = networked_loop(m, K, L, **net)
+    ...     S = sum(q * np.kron(a, a) for q, a in zip(lp.probabilities, lp.A[0]))
+    ...     return round(float(max(abs(np.linalg.eigvals(S)))), 3)
+    >>> radius(L0)
+    1.196
+    >>> L, gamma, P, info = pdc_delayed_filter(m, K, **net)
+    >>> bool(radius(L) < 1), all(i.ok for i in info)
+    (True, True)
+    """
+    from .lifted import _stack, networked_loop
+    from .stochsys import pdc_hinf_filter
+    _checked_model(model, discrete=True)
+    n, p, r = model.n_states, model.n_outputs, model.n_rules
+    if np.any(model.C != model.C[:1]):
+        raise ValueError("model: the delay-aware observer LMI needs one output matrix C for "
+                         "all rules (the C_i differ)")
+    if not (isinstance(max_steps, (int, np.integer)) and max_steps >= 1):
+        raise ValueError(f"max_steps: an integer >= 1, got {max_steps!r}")
+    if not (np.isfinite(rtol) and rtol >= 0):
+        raise ValueError(f"rtol: finite and >= 0, got {rtol!r}")
+    net = dict(Bw=Bw, Dw=Dw, Cz=Cz, downlink=downlink, uplink=uplink, noise=noise, h=h)
+    loop0 = networked_loop(model, K, np.zeros((1, n, p)), **net)     # validates every argument
+    C, Dw = np.asarray(model.C[0], dtype=float), np.asarray(Dw, dtype=float).reshape(p, -1)
+    name = (f"delay-aware observer LMI ({r} rule{'s' if r > 1 else ''}, "
+            f"{'common gain' if common else 'PDC'}, downlink {tuple(downlink)}, uplink "
+            f"{tuple(uplink)}: {len(loop0.modes)} modes, lifted side {loop0.n_states})")
+    if L0 is None:
+        L = pdc_hinf_filter(model, Bw, Dw, np.eye(n), common=common)[0]
+    else:
+        L = np.array(_stack(L0, "L0", 1 if common else r, n, p))
+    infos = []
+
+    def descend(L, s, steps):
+        """Gradient descent on rho*(L) at the laws scaled by s: (L, rho, P) of the best."""
+        law = dict(net, downlink=_scaled(downlink, s), uplink=_scaled(uplink, s))
+        labels, IW = _innovations(networked_loop(model, K, L, **law), C, Dw)
+        label = f"{name}, s = {s:g}"
+
+        def level(Lt, k):
+            out = _level_and_gradient(networked_loop(model, K, Lt, **law), IW, labels,
+                                      common, r, f"{label}, step {k}")
+            infos.append(out[3])
+            return out
+
+        rho, P, g, _ = level(L, 0)               # raises when L does not stabilize at s
+        step = 0.1 * max(np.linalg.norm(L), 1.0) / max(np.linalg.norm(g), 1e-300)
+        for k in range(1, steps + 1):
+            for _ in range(12):                  # backtracking (Armijo) along -g
+                Lt = L - step * g
+                try:
+                    rt, Pt, gt, _ = level(Lt, k)
+                except LmiError:
+                    rt = np.inf
+                if rt <= rho - 1e-4 * step * float(np.sum(g * g)):
+                    break
+                step *= 0.5
+            else:
+                break
+            done = rt >= rho * (1 - rtol)
+            L, rho, P, g, step = Lt, rt, Pt, gt, 2 * step
+            if done:
+                break
+        return L, rho, P
+
+    s_ok, s = 0.0, 1.0
+    while True:
+        try:
+            best = descend(L, s, max_steps if s == 1.0 else 3)
+        except LmiError as exc:             # not mean-square stable at s: a smaller step
+            if s - s_ok < 1.0 / 256:
+                raise LmiError(f"{name}: continuation stalled at s = {s_ok:g} (no gain that "
+                               f"keeps the loop mean-square stable beyond it)", exc.info)
+            s = 0.5 * (s_ok + s)
+            continue
+        L = best[0]
+        if s == 1.0:
+            break
+        s_ok, s = s, 1.0
+    L, rho, P = best
+    return L, float(np.sqrt(rho)), P, tuple(infos)
