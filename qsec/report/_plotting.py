@@ -21,16 +21,10 @@ from qsec.simulation import SimulationResult
 MAX_LEGEND_CHARS = 60       # one short line; the design detail goes to the captions
 
 PAPER_STYLE = {"figsize": (8.0, 7.5), "fontsize": 9}
-"""The one size (inches) and font size (points) of every paper figure (Figs. 3-13).
-
-8 x 7.5 in (800 x 750 px at 100 dpi) keeps the six panels of Figs. 5-8 readable at 9 pt;
-every text of a paper figure (titles, axis labels, ticks, legends) is set to this font
-size. The notebook-only figures (sweep maps, robustness maps) keep their own size but use
-the same font size.
-"""
+"""The one size (inches) and font size (points) of every paper figure (Figs. 3-13); the
+notebook-only figures keep their own size but use the same font size."""
 PAPER_FIGSIZE = PAPER_STYLE["figsize"]
 PAPER_FONTSIZE = PAPER_STYLE["fontsize"]
-FONT_SIZE = PAPER_FONTSIZE  # former name
 
 _STYLE = {  # reference on top, then the security design over the conventional one
     "reference": dict(color="black", linestyle="--", linewidth=1.2, zorder=4),
@@ -40,8 +34,6 @@ _STYLE = {  # reference on top, then the security design over the conventional o
     "estimate": dict(color="tab:blue", linewidth=0.9, alpha=0.9),
 }
 
-
-# ----------------------------------------------------------------------------- data checks
 
 def _run_index(result: SimulationResult, run: int, field: str) -> int:
     if int(run) != run or not 0 <= run < result.runs:
@@ -75,6 +67,19 @@ def _columns(frame: pd.DataFrame, columns, field: str, signal: bool = False) -> 
         raise ValueError(f"{field}: non-finite samples in {names}; refusing to draw NaN curves "
                          "(did the run diverge?)")
     return values
+
+
+def _frame(data, field: str, to_frame, source: str) -> tuple[pd.DataFrame, str]:
+    """(frame, default label) of a result (``to_frame(result)``) or of a DataFrame of ``source``."""
+    if isinstance(data, SimulationResult):
+        return to_frame(data), data.design_name
+    if isinstance(data, pd.DataFrame):
+        if "t" not in data.columns:
+            raise ValueError(f"{field}: a DataFrame must have the columns of {source} "
+                             "(no 't' column found)")
+        return data, "design"
+    raise ValueError(f"{field}: must be a SimulationResult or a DataFrame from {source}, "
+                     f"got {type(data).__name__}")
 
 
 def _time(frame: pd.DataFrame, field: str, signal: bool = False) -> np.ndarray:
@@ -153,8 +158,7 @@ def _paper_figure() -> Figure:
     return Figure(figsize=PAPER_FIGSIZE, layout="constrained")
 
 
-def _grid(nrows, ncols, sharex=True):
+def _grid(nrows, ncols):
     """A paper figure of :data:`PAPER_FIGSIZE` with an ``nrows`` x ``ncols`` grid of axes."""
     fig = _paper_figure()
-    axes = fig.subplots(nrows, ncols, sharex=sharex, squeeze=False)
-    return fig, axes
+    return fig, fig.subplots(nrows, ncols, sharex=True, squeeze=False)

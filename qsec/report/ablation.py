@@ -1,19 +1,15 @@
 """The design ablation and the rho-versus-flight frontier (ours, beyond the paper).
 
 Each row of :func:`ablation_table` changes one thing on the way from the first shipped design
-to the present one and measures what Section V shows (:func:`qsec.scorecard.scenario_scorecard`
-over a Monte Carlo of the paper's scenario) beside a rigorous lower bound on the certified rho
-(the mean-system bound of :func:`qsec.certify.mean_system_hinf` at the four corner rules
-of :func:`qsec.design.design_vertices`: any certificate over all rules is at least this).
-Full certification (minutes) is done only for the shipped designs, by ``qsec design``.
-
-The models of the setup (:class:`~qsec.model.models.DesignModels`) are built once per call of
-:func:`design_tables` (or of any entry point given no ``models``) and passed down.
+to the present one and measures what Section V shows (the scorecard over a Monte Carlo of the
+paper's scenario) beside a rigorous lower bound on the certified rho (the mean-system bound at
+the four corner rules: any certificate over all rules is at least this). :func:`design_tables`
+stores the design-level tables of ``data/design`` and :func:`design_markdown` prints them for
+the ledger. The setup's models are built once per call and passed down.
 """
 
 from __future__ import annotations
 
-import hashlib
 import json
 from pathlib import Path
 
@@ -28,6 +24,7 @@ from qsec.model.models import DesignModels, design_models
 from qsec.model.params import FuzzyParams, Setup
 from qsec.report.scorecard import (SCORECARD_TARGETS, grade_mismatch, premise_coverage,
                                    scenario_scorecard)
+from qsec.report.sweeps import _sha256
 from qsec.simulation import simulate
 
 __all__ = ["ablation_designs", "corner_lower_bound", "ablation_table", "design_tables",
@@ -36,6 +33,7 @@ __all__ = ["ablation_designs", "corner_lower_bound", "ablation_table", "design_t
 
 SHIPPED_DESIGNS = ("ours_security", "conventional")
 """Stems of the shipped designs in ``<data_dir>/gains/`` that the design tables measure."""
+_NAN = float("nan")
 
 
 def _models(setup: Setup, models: DesignModels | None) -> DesignModels:
@@ -118,12 +116,10 @@ DESIGN_TABLES = ("ablation", "scorecard", "frozen_stability")
 
 def frozen_stability(setup: Setup, gains, pairs: bool = True, *,
                      models: DesignModels | None = None):
-    """Mean-square stability of every frozen loop: each distinct rule, and each (plant i, observer j).
+    """Mean-square stability of every frozen loop: each distinct rule and (plant, observer) pair.
 
-    Decided per loop by :meth:`qsec.certify.SecondMomentOperator.is_mean_square_stable` (the
-    solution of P = L(P) + I is positive definite iff the spectral radius of the second-moment
-    operator is below 1). Necessary for a certificate, not sufficient: the blended, switching
-    loop needs one P for all of them. ``models``: the setup's models (default built here).
+    Decided by :meth:`qsec.certify.SecondMomentOperator.is_mean_square_stable`; necessary for a
+    certificate, not sufficient (the switching loop needs one P for all of them).
 
     Returns
     -------
@@ -143,9 +139,10 @@ def frozen_stability(setup: Setup, gains, pairs: bool = True, *,
     for v, (i, j) in enumerate(combos):
         ok, P, res = certify.SecondMomentOperator(loop.A[v], loop.probabilities,
                                                   Ws).is_mean_square_stable()
-        rows.append({"design": gains.name, "plant_rule": i, "observer_rule": j, "ms_stable": bool(ok),
-                     "residual": float(res),
-                     "min_eig_P": float(np.linalg.eigvalsh(P)[0]) if P is not None else float("nan")})
+        rows.append({"design": gains.name, "plant_rule": i, "observer_rule": j,
+                     "ms_stable": bool(ok), "residual": float(res),
+                     "min_eig_P": (float(np.linalg.eigvalsh(P)[0]) if P is not None
+                                   else float("nan"))})
     return pd.DataFrame(rows)
 
 
@@ -154,12 +151,10 @@ def design_tables(setup: Setup, runs: int = 100, seed: int = 0, data_dir="data",
                   models: DesignModels | None = None) -> dict:
     """The design-level tables behind REPRODUCTION.md 'Design' and notebook 03.
 
-    'ablation' (:func:`ablation_table`), 'scorecard' (the shipped designs' Section V
-    scorecard against :data:`qsec.scorecard.SCORECARD_TARGETS`, with the measured fuzzy
-    approximation errors along the flights), 'frozen_stability' (:func:`frozen_stability`
-    of both shipped designs) and 'architecture_bound'
-    (:func:`qsec.design.architecture_lower_bound`, a dict). The models of ``setup``
-    (``models``, default built here) are built once and passed to every step.
+    'ablation' (:func:`ablation_table`), 'scorecard' (the shipped designs against
+    :data:`SCORECARD_TARGETS`, with the fuzzy approximation errors along the flights),
+    'frozen_stability' (:func:`frozen_stability`) and 'architecture_bound'
+    (:func:`qsec.design.architecture_lower_bound`, a dict).
     """
     models = _models(setup, models)
     say = progress or (lambda msg: None)
@@ -176,7 +171,7 @@ def design_tables(setup: Setup, runs: int = 100, seed: int = 0, data_dir="data",
     tables["frozen_stability"] = pd.concat(
         [frozen_stability(setup, shipped[n], models=models) for n in SHIPPED_DESIGNS],
         ignore_index=True)
-    targets = {"design": "target", **{k: v for k, v in SCORECARD_TARGETS.items()}}
+    targets = {"design": "target", **SCORECARD_TARGETS}
     tables["scorecard"] = pd.DataFrame(rows + [targets])
     say("design tables: architecture lower bound")
     tables["architecture_bound"] = design.architecture_lower_bound(setup, models=models)
@@ -206,10 +201,8 @@ def flown_grade_mismatch(setup: Setup, gains, runs: int = 100, seed: int = 0,
                          after=(1.0, 5.0, 10.0)) -> dict:
     """The plant/observer premise-grade mismatch along a Monte Carlo of the scenario.
 
-    The measurement behind a certificate's ``mismatch`` bound: :func:`qsec.simulate` of
-    ``gains`` (``runs`` runs, ``seed``, the scorecard's draws), then
-    :func:`qsec.report.scorecard.grade_mismatch` over the flying runs, after each time of
-    ``after`` and over the whole flight.
+    The measurement behind a certificate's ``mismatch`` bound:
+    :func:`qsec.report.scorecard.grade_mismatch` over the flying runs of the scorecard's draws.
 
     Returns
     -------
@@ -230,14 +223,14 @@ def save_design_tables(tables: dict, setup: Setup, out_dir="data/design") -> dic
     """Write the tables as CSV/JSON with a manifest of sha256 digests (no pickle)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    texts = {f"{name}.csv": tables[name].to_csv(index=False, float_format="%.12g")
+             for name in DESIGN_TABLES}
+    texts["architecture_bound.json"] = json.dumps(tables["architecture_bound"], indent=2,
+                                                  sort_keys=True) + "\n"
     digests = {}
-    for name in DESIGN_TABLES:
-        path = out / f"{name}.csv"
-        path.write_text(tables[name].to_csv(index=False, float_format="%.12g"))
-        digests[path.name] = hashlib.sha256(path.read_bytes()).hexdigest()
-    path = out / "architecture_bound.json"
-    path.write_text(json.dumps(tables["architecture_bound"], indent=2, sort_keys=True) + "\n")
-    digests[path.name] = hashlib.sha256(path.read_bytes()).hexdigest()
+    for fname, text in texts.items():
+        (out / fname).write_text(text)
+        digests[fname] = _sha256(out / fname)
     manifest = {"setup_hash": setup.hash(), "sha256": digests}
     (out / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
     return manifest
@@ -256,7 +249,7 @@ def load_design_tables(setup: Setup, out_dir="data/design") -> dict:
     if manifest.get("setup_hash") != setup.hash():
         raise ValueError(f"{out}: stored for another setup; regenerate with qsec design")
     for fname, digest in manifest["sha256"].items():
-        if hashlib.sha256((out / fname).read_bytes()).hexdigest() != digest:
+        if _sha256(out / fname) != digest:
             raise ValueError(f"{out / fname}: sha256 does not match the manifest")
     tables = {name: pd.read_csv(out / f"{name}.csv") for name in DESIGN_TABLES}
     bound = json.loads((out / "architecture_bound.json").read_text())
@@ -308,30 +301,32 @@ def design_markdown(setup: Setup, data_dir="data") -> str:
     return "\n".join(lines)
 
 
+def _md_row(cells) -> str:
+    """One markdown table row of ``cells``."""
+    return "| " + " | ".join(str(c) for c in cells) + " |"
+
+
 def _scorecard_lines(sc) -> list:
     """The scorecard against the targets, the measured epsilons and the grade mismatch."""
-    lines = ["| quantity (flight target) | target | `ours_security` | `conventional` | met (ours) |",
-             "|---|---|---|---|---|"]
+    lines = [_md_row(["quantity (flight target)", "target", "`ours_security`", "`conventional`",
+                      "met (ours)"]), "|---|---|---|---|---|"]
     for key, text, sense in SCORECARD_ROWS:
         tgt = float(sc.loc["target", key])
         ours = float(sc.loc["ours_security", key])
         conv = float(sc.loc["conventional", key])
         met = ours <= tgt if sense == "≤" else ours >= tgt
-        lines.append(f"| {text} | {sense} {ledger_number(tgt)} | {ledger_number(ours)} | {ledger_number(conv)} | "
-                     f"{'yes' if met else '**no**'} |")
-    for key, text in (("eps1_box", "ε1 over the box (paper 0.05)"),
-                      ("eps1_flown", "ε1 along the 100 flights"),
-                      ("eps2_box", "ε2 over the box (paper 0.08)"),
-                      ("eps2_flown", "ε2 along the 100 flights")):
-        lines.append(f"| {text} | — | {ledger_number(sc.loc['ours_security', key])} | "
-                     f"{ledger_number(sc.loc['conventional', key])} | — |")
-    for after in ("1s", "5s", "10s"):
-        key = f"grade_mismatch_within_after_{after}"
-        if key in sc.columns:
-            lines.append(f"| samples after {after[:-1]} s with plant/observer grade mismatch within the "
-                         f"checked δ = {list(design.CHECKED_GRADE_MISMATCH)} | — | "
-                         f"{ledger_number(sc.loc['ours_security', key])} | "
-                         f"{ledger_number(sc.loc['conventional', key])} | — |")
+        lines.append(_md_row([text, f"{sense} {ledger_number(tgt)}", ledger_number(ours),
+                              ledger_number(conv), "yes" if met else "**no**"]))
+    rows = [("eps1_box", "ε1 over the box (paper 0.05)"),
+            ("eps1_flown", "ε1 along the 100 flights"),
+            ("eps2_box", "ε2 over the box (paper 0.08)"),
+            ("eps2_flown", "ε2 along the 100 flights")]
+    rows += [(f"grade_mismatch_within_after_{a}s", f"samples after {a} s with plant/observer "
+              f"grade mismatch within the checked δ = {list(design.CHECKED_GRADE_MISMATCH)}")
+             for a in ("1", "5", "10") if f"grade_mismatch_within_after_{a}s" in sc.columns]
+    for key, text in rows:
+        lines.append(_md_row([text, "—", ledger_number(sc.loc["ours_security", key]),
+                              ledger_number(sc.loc["conventional", key]), "—"]))
     return lines
 
 
@@ -349,9 +344,9 @@ def _certificate_lines(setup: Setup, data_dir) -> list:
             mm = c.get("mismatch")
             mtxt = (f"δ = {mm['delta']}: {mm['proven_vertices']} of {mm['vertices']} vertices "
                     "proven" if mm and mm.get("proven_vertices") is not None else "—")
-            lines.append(f"| `{name}` | not certified: {c.get('reason', '?')} | "
-                         f"{ledger_number(c.get('lower_bound', float('nan')))} | — | 10 | — | {mtxt} | "
-                         "— | — | — |")
+            lines.append(_md_row([f"`{name}`", f"not certified: {c.get('reason', '?')}",
+                                  ledger_number(c.get("lower_bound", _NAN)), "—", 10, "—", mtxt,
+                                  "—", "—", "—"]))
             continue
         lines.append(_certified_line(name, c))
     return lines
@@ -365,17 +360,18 @@ def _certified_line(name: str, c: dict) -> str:
     pert = c.get("perturbation", {})
     ver = c.get("verified", {})
     vtxt = (f"{'proven' if ver.get('passed') else 'NOT proven'}: "
-            f"{ledger_number(ver.get('worst_equilibrated_relative', float('nan')))} "
-            f"({ledger_number(ver.get('max_error_bound_relative', float('nan')))})" if ver else "—")
+            f"{ledger_number(ver.get('worst_equilibrated_relative', _NAN))} "
+            f"({ledger_number(ver.get('max_error_bound_relative', _NAN))})" if ver else "—")
     mm = c.get("mismatch")
-    mtxt = (f"δ = {mm['delta'][1:]} (φ, φ̇, θ, θ̇): {'covered' if mm['passed'] else '**not covered**'}"
-            f", {mm['proven_vertices']} of {mm['vertices']} vertices proven" if mm else
+    mtxt = (f"δ = {mm['delta'][1:]} (φ, φ̇, θ, θ̇): "
+            f"{'covered' if mm['passed'] else '**not covered**'}, "
+            f"{mm['proven_vertices']} of {mm['vertices']} vertices proven" if mm else
             "not checked (plant and observer on the same rule only)")
-    return (f"| `{name}` | {ledger_number(c['rho'])} | {ledger_number(c['lower_bound'])} | "
-            f"{c['rho'] / c['lower_bound']:.3f} | 10 | {vtxt} | {mtxt} | {ptxt} | "
-            f"{ledger_number(c.get('max_eigenvalue_relative_to_norm', float('nan')))} | "
-            f"{ledger_number(pert.get('relative', float('nan')))} normwise; "
-            f"−r P ⪯ ΔP ⪯ r P for r = {ledger_number(pert.get('relative_to_P', float('nan')))} |")
+    return _md_row([f"`{name}`", ledger_number(c["rho"]), ledger_number(c["lower_bound"]),
+                    f"{c['rho'] / c['lower_bound']:.3f}", 10, vtxt, mtxt, ptxt,
+                    ledger_number(c.get("max_eigenvalue_relative_to_norm", _NAN)),
+                    f"{ledger_number(pert.get('relative', _NAN))} normwise; −r P ⪯ ΔP ⪯ r P for "
+                    f"r = {ledger_number(pert.get('relative_to_P', _NAN))}"])
 
 
 def _frozen_lines(fz) -> list:
@@ -385,8 +381,9 @@ def _frozen_lines(fz) -> list:
         same = grp[grp.plant_rule == grp.observer_rule]
         mixed = grp[grp.plant_rule != grp.observer_rule]
         lines.append(f"- `{name}`: frozen loops mean-square stable (decided, residual ≤ "
-                     f"{ledger_number(grp.residual.max())}) at {int(same.ms_stable.sum())}/{len(same)} distinct "
-                     f"rules and {int(mixed.ms_stable.sum())}/{len(mixed)} plant/observer pairs "
+                     f"{ledger_number(grp.residual.max())}) at "
+                     f"{int(same.ms_stable.sum())}/{len(same)} distinct rules and "
+                     f"{int(mixed.ms_stable.sum())}/{len(mixed)} plant/observer pairs "
                      "(necessary for a certificate, not sufficient).")
     return lines
 
@@ -405,10 +402,11 @@ def _ablation_lines(abl) -> list:
              "MISE_a 60/50 | coverage (shipped box / printed box) |",
              "|---|---|---|---|---|---|---|---|---|"]
     for r in abl.itertuples():
-        lines.append(f"| {r.step} | {ledger_number(r.rho_lower_bound_corners)} | {int(r.diverged)} | "
-                     f"{ledger_number(r.tracking_rms_after_10s_x)} / {ledger_number(r.tracking_rms_after_10s_y)} / "
-                     f"{ledger_number(r.tracking_rms_after_10s_z)} | {ledger_number(r.fs_error_ratio_after_10s)} | "
-                     f"{ledger_number(r.fa1_error_rms_after_10s)} | {ledger_number(r.mise_t_ratio_60_10)} | "
-                     f"{ledger_number(r.mise_a_ratio_60_50)} | {ledger_number(r.premise_coverage_after_1s)} / "
-                     f"{ledger_number(r.premise_coverage_printed_box)} |")
+        rms = (r.tracking_rms_after_10s_x, r.tracking_rms_after_10s_y, r.tracking_rms_after_10s_z)
+        lines.append(_md_row([
+            r.step, ledger_number(r.rho_lower_bound_corners), int(r.diverged),
+            " / ".join(ledger_number(v) for v in rms), ledger_number(r.fs_error_ratio_after_10s),
+            ledger_number(r.fa1_error_rms_after_10s), ledger_number(r.mise_t_ratio_60_10),
+            ledger_number(r.mise_a_ratio_60_50), f"{ledger_number(r.premise_coverage_after_1s)} / "
+            f"{ledger_number(r.premise_coverage_printed_box)}"]))
     return lines

@@ -1,14 +1,12 @@
-"""Actuators a reader believes (issue 15, item 8): the Section V Monte Carlo with and without
-thrust and torque limits, and where a flight leaves the physical range (below the ground).
+"""Actuators a reader believes: the Section V Monte Carlo with and without thrust and torque
+limits, and where a flight leaves the physical range (below the ground).
 
-The paper's actuators are unlimited (and so are ours by default: deviation D20 of
-REPRODUCTION.md is a switch, :attr:`qsec.model.params.QuadrotorParams.thrust_limits` and
-``torque_limit``). :func:`vehicle_limits` derives a physical pair from the vehicle:
-thrust in (0, 2 m g) (:meth:`~qsec.model.params.QuadrotorParams.physical_thrust_limits`) and
-a torque limit from an arm length read off the printed inertia (:func:`vehicle_torque_limit`).
-:func:`actuator_comparison` flies given designs over the same realizations with the limits off
-and on and returns one row per (design, limits); :func:`below_ground` and
-:func:`ground_verdict` say whether and when a flight goes below z = 0.
+The paper's actuators are unlimited, and so are ours by default (deviation D20 is a switch,
+``QuadrotorParams.thrust_limits`` and ``torque_limit``). :func:`vehicle_limits` derives a
+physical pair from the vehicle: thrust in (0, 2 m g) and a torque limit from an arm length read
+off the printed inertia. :func:`actuator_comparison` flies designs over the same realizations
+with the limits off and on; :func:`below_ground` and :func:`ground_verdict` say whether and
+when a flight goes below z = 0.
 """
 
 from __future__ import annotations
@@ -22,7 +20,7 @@ import pandas as pd
 from qsec.gains import ObserverBasedDesign, load_design
 from qsec.model.params import QuadrotorParams, Setup, paper_setup
 from qsec.report.ablation import ledger_number
-from qsec.report.flight import DESIGN_FILES, SETTLING_TIME_S, _check_int, _realization
+from qsec.report.flight import DESIGN_FILES, SETTLING_TIME_S, _check_int, _quiet, _realization
 from qsec.simulation import SimulationResult, simulate
 
 __all__ = ["vehicle_arm_length", "vehicle_torque_limit", "vehicle_limits", "limited_setup",
@@ -59,11 +57,8 @@ ACTUATOR_COLUMNS = {
 def vehicle_arm_length(quad: QuadrotorParams) -> float:
     """Arm length l = sqrt(2 J_phi / m) of a quadrotor with the printed mass and inertia.
 
-    The paper prints no arm length. Four rotors of mass m/4 each at distance l from the
-    centre on the body axes ('+' frame) give J_phi = J_theta = m l^2 / 2 and J_psi = m l^2;
-    with J_phi = 1.25 and m = 2 that is l = 1.118 m, and it predicts J_psi = 2.5 against the
-    printed 2.2 (a hub and arms of their own mass account for the rest), so the reading is
-    consistent. Any mass nearer the centre would need longer arms: l is a lower bound.
+    Four rotors of mass m/4 at distance l on the body axes give J_phi = m l^2 / 2 (the paper
+    prints no arm length; 1.118 m for its vehicle, a lower bound).
 
     Parameters
     ----------
@@ -80,12 +75,8 @@ def vehicle_arm_length(quad: QuadrotorParams) -> float:
 def vehicle_torque_limit(quad: QuadrotorParams, thrust_to_weight: float = 2.0) -> float:
     """tau_max = l F_max / 4: the largest roll/pitch torque of four rotors of F_max / 4 each.
 
-    Opposite rotors push between 0 and F_max / 4 each, so the largest roll (pitch) torque is
-    l (F_max / 4 - 0). With F_max = 2 m g this is l m g / 2, which is also the torque that
-    can be had while keeping the hover thrust m g (one rotor at m g / 2, its opposite at 0).
-    Used as the one bound of :attr:`~qsec.model.params.QuadrotorParams.torque_limit` on all
-    three torques: generous for yaw (rotor drag torques are smaller, but the paper prints no
-    rotor constant), and a box, not the coupled four-rotor allocation.
+    Used as the one bound ``QuadrotorParams.torque_limit`` on all three torques (a box,
+    generous for yaw).
 
     Parameters
     ----------
@@ -171,9 +162,7 @@ def below_ground(result: SimulationResult, floor: float = 0.0) -> pd.DataFrame:
 
 
 def ground_verdict(result: SimulationResult, label: str, floor: float = 0.0) -> str:
-    """One line per run: whether and when the vehicle goes below z = ``floor``.
-
-    Times to 0.1 s, depths to 0.1 m (what a reader can check on a figure).
+    """One line per run: whether and when the vehicle goes below z = ``floor`` (to 0.1 s, 0.1 m).
 
     Parameters
     ----------
@@ -199,19 +188,16 @@ def ground_verdict(result: SimulationResult, label: str, floor: float = 0.0) -> 
     return "\n".join(lines)
 
 
-def _actuator_input(res: SimulationResult) -> np.ndarray:
-    """U_p + f_a: what reaches the actuators before any clipping (runs, steps, 4)."""
-    return res.up + res.fa
-
-
 def _row(parts: list, lim: dict) -> dict:
     """Statistics of one (design, limits) Monte Carlo from its chunks."""
     diverged = np.concatenate([p.diverged for p in parts])
-    ok_parts = [(p, ~p.diverged) for p in parts]
-    t = parts[0].t
-    late = t >= SETTLING_TIME_S
+    out = {"runs": int(diverged.size), "lost_runs": int(diverged.sum())}
+    if diverged.all():                  # no flying run: no statistic
+        return {**out, **dict.fromkeys(list(ACTUATOR_COLUMNS)[4:], np.nan)}
+    late = parts[0].t >= SETTLING_TIME_S
     rms, ground, cmd, u_in = [], [], [], []
-    for p, ok in ok_parts:
+    for p in parts:
+        ok = ~p.diverged
         if late.any():
             err = p.x[ok][:, late][..., list(_AXES)] - p.xr[late][:, list(_AXES)]
             rms.append(np.sqrt(np.mean(err ** 2, axis=1)))
@@ -219,32 +205,27 @@ def _row(parts: list, lim: dict) -> dict:
             rms.append(np.full((int(ok.sum()), 3), np.nan))
         ground.append(below_ground(p).loc[ok])
         cmd.append(p.u[ok][..., 0])
-        u_in.append(_actuator_input(p)[ok])
+        u_in.append((p.up + p.fa)[ok])       # what reaches the actuators before clipping
     rms = np.concatenate(rms)
     ground = pd.concat(ground, ignore_index=True)
     cmd = np.concatenate(cmd)
     u_in = np.concatenate(u_in)
     lo, hi = lim["thrust_limits"]
-    tau = lim["torque_limit"]
-    flying = rms.shape[0]
-    med = np.median(rms, axis=0) if flying else np.full(3, np.nan)
     with np.errstate(invalid="ignore"):
         thrust_out = (u_in[..., 0] < lo) | (u_in[..., 0] > hi)
-        torque_out = (np.abs(u_in[..., 1:]) > tau).any(axis=-1)
+        torque_out = (np.abs(u_in[..., 1:]) > lim["torque_limit"]).any(axis=-1)
+    med = np.median(rms, axis=0)
     return {
-        "runs": int(diverged.size), "lost_runs": int(diverged.sum()),
-        "tracking_rms_after_10s_x": med[0], "tracking_rms_after_10s_y": med[1],
-        "tracking_rms_after_10s_z": med[2],
-        "min_z": float(ground["min_z"].min()) if flying else np.nan,
-        "share_runs_below_ground": float(ground["below"].mean()) if flying else np.nan,
+        **out, "tracking_rms_after_10s_x": med[0], "tracking_rms_after_10s_y": med[1],
+        "tracking_rms_after_10s_z": med[2], "min_z": float(ground["min_z"].min()),
+        "share_runs_below_ground": float(ground["below"].mean()),
         "first_below_ground_s": (float(ground["first_below_s"].median())
                                  if ground["below"].any() else np.nan),
-        "max_abs_thrust_command": float(np.abs(cmd).max()) if flying else np.nan,
-        "median_max_abs_thrust_command": (float(np.median(np.abs(cmd).max(axis=1)))
-                                          if flying else np.nan),
-        "min_thrust_command": float(cmd.min()) if flying else np.nan,
-        "share_thrust_clipped": float(thrust_out.mean()) if flying else np.nan,
-        "share_torque_clipped": float(torque_out.mean()) if flying else np.nan,
+        "max_abs_thrust_command": float(np.abs(cmd).max()),
+        "median_max_abs_thrust_command": float(np.median(np.abs(cmd).max(axis=1))),
+        "min_thrust_command": float(cmd.min()),
+        "share_thrust_clipped": float(thrust_out.mean()),
+        "share_torque_clipped": float(torque_out.mean()),
     }
 
 
@@ -253,21 +234,17 @@ def actuator_comparison(setup: Setup, designs: dict, runs: int = 100, seed: int 
                         progress=None) -> pd.DataFrame:
     """Fly each design over the same ``runs`` realizations with the actuator limits off and on.
 
-    'off' is ``setup`` as given (the paper's unlimited actuators when it is
-    :func:`qsec.paper_setup`); 'on' is :func:`limited_setup` of it (thrust (0, thrust_to_weight
-    m g), |tau| <= :func:`vehicle_torque_limit`). Both fly the same draws (run 0 is the
-    figures' run of seed ``seed``; a shorter flight is the start of the paper-length one). The
-    designs keep the models they carry (:func:`qsec.simulate`): the controller does not know
-    its actuators are limited.
+    'off' is ``setup`` as given, 'on' is :func:`limited_setup` of it; both fly the same draws
+    (run 0 is the figures' run). The controller does not know its actuators are limited.
 
     Parameters
     ----------
     setup : Setup
-        The flown scenario with its limits off (``thrust_limits`` and ``torque_limit`` None).
+        The flown scenario with its limits off.
     designs : dict
         Name -> :class:`~qsec.gains.ObserverBasedDesign`.
     runs : int
-        Monte Carlo runs per design and limit setting (>= 1).
+        Monte Carlo runs per design and limit setting.
     seed : int
     steps : int, optional
         Default ``setup.horizon.steps``.
@@ -278,14 +255,14 @@ def actuator_comparison(setup: Setup, designs: dict, runs: int = 100, seed: int 
     Returns
     -------
     pandas.DataFrame
-        One row per (design, limits), the columns of :data:`ACTUATOR_COLUMNS`; the clipped
-        shares of both rows are against the 'on' limits. ``attrs`` holds the limits used.
+        One row per (design, limits), columns :data:`ACTUATOR_COLUMNS` (clipped shares against
+        the 'on' limits); ``attrs`` holds the limits used.
 
     Raises
     ------
     ValueError
-        If ``setup`` already has actuator limits, ``designs`` is empty or holds something
-        else than designs, or ``runs``/``seed``/``steps`` are not integers in range.
+        If ``setup`` has actuator limits, ``designs`` is not a non-empty dict of designs, or
+        ``runs``/``seed``/``steps`` are out of range.
     """
     runs = _check_int(runs, "runs", 1)
     seed = _check_int(seed, "seed", 0)
@@ -300,7 +277,7 @@ def actuator_comparison(setup: Setup, designs: dict, runs: int = 100, seed: int 
         if not isinstance(d, ObserverBasedDesign):
             raise ValueError(f"designs[{name!r}]: must be an ObserverBasedDesign, "
                              f"got {type(d).__name__}")
-    say = progress if progress is not None else (lambda _msg: None)
+    say = _quiet(progress)
     lim = vehicle_limits(setup.quadrotor, thrust_to_weight)
     flown = {"off": setup, "on": limited_setup(setup, thrust_to_weight)}
     rz = _realization(setup, runs, seed, steps)
@@ -361,14 +338,13 @@ def comparison_markdown(table: pd.DataFrame) -> str:
 
 
 def shipped_designs(data_dir="data", setup: Setup | None = None) -> dict:
-    """The two stored designs of Section V, loaded with :func:`qsec.gains.load_design`.
+    """The two stored designs of Section V (:data:`DESIGN_FILES`).
 
     Parameters
     ----------
     data_dir : str or Path
-        Holds ``gains/ours_security`` and ``gains/conventional``.
     setup : Setup, optional
-        Default :func:`qsec.paper_setup` (the setup they were designed on).
+        Default :func:`qsec.paper_setup`.
 
     Returns
     -------

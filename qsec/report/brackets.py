@@ -1,25 +1,19 @@
 """The certified level of each stored design beside the best certifiable (issue 14, item 6).
 
-For every stored design: the level rho of its shipped certificate (data/gains, unchanged) and
-the bracket of a continuation from that certificate toward the rigorous lower bound
-(:func:`qsec.certify.continuation_common_P`): the lowest level proven by
-:func:`qsec.certify.verify_certificate` (extended precision, every vertex of the design) and
-the levels tried and not proven below it. The search runs on the distinct vertices (bitwise
-equal vertex matrices give the identical proof); the best P is proven once more at every
-vertex of the design (``proven_all_vertices``).
+For every stored design: the level rho of its shipped certificate and the bracket of a
+continuation from it toward the rigorous lower bound (:func:`qsec.certify.continuation_common_P`):
+the lowest level proven by :func:`qsec.certify.verify_certificate` (extended precision) and the
+levels tried and not proven below it. The search runs on the distinct vertices; the best P is
+proven once more at every vertex of the design (``proven_all_vertices``).
 
-``python -m qsec.report.brackets --force`` writes ``data/design/certificate_brackets.csv``,
-its manifest ``.json`` (with each design's history of levels) and the tighter P's in
-``certificate_brackets.npz`` (plain arrays, loaded without pickle); about 15 minutes of one
-core per design. ``--update --designs NAME ...`` recomputes those rows only (after their
-certificates were regenerated) and keeps the others as stored; the manifest names the
-certificate (sha256) each row was continued from.
+``python -m qsec.report.brackets --force`` writes ``data/design/certificate_brackets.csv``, its
+manifest (with each design's history of levels and the certificate's sha256) and the P's in
+``certificate_brackets.npz``, about 15 minutes of one core per design; ``--update --designs
+NAME ...`` recomputes those rows only.
 """
 
 from __future__ import annotations
 
-import argparse
-import sys
 import time
 from pathlib import Path
 
@@ -28,7 +22,8 @@ import numpy as np
 from qsec import certify
 from qsec.gains import load_certificate, load_design, read_manifest
 from qsec.model.params import Setup, paper_setup
-from qsec.report.sweeps import load_table_arrays, refuse_existing, save_table_arrays
+from qsec.report.sweeps import (_regenerate_cli, _regeneration_parser, load_table_arrays,
+                                refuse_existing, save_table_arrays)
 
 __all__ = ["BRACKET_TABLE", "BRACKET_DESIGNS", "BRACKET_COLUMNS", "design_bracket",
            "regenerate_brackets", "load_brackets", "main"]
@@ -44,8 +39,7 @@ TARGET_FACTOR = 1.25
 
 
 def design_loops(setup: Setup, design):
-    """(all vertices, distinct vertices) of a design's certificate (plant or (rule, controller
-    rule) pairs, :func:`qsec.certify.certificate_vertices`)."""
+    """The lifted loops of a design's certificate: (all vertices, distinct vertices)."""
     plant_rules, ctl_rules = certify.certificate_vertices(design, 32)
     full = certify.lifted_loop(setup, design, vertices=plant_rules, controller_rules=ctl_rules)
     first, _ = certify.distinct_rules(full)
@@ -117,9 +111,8 @@ def regenerate_brackets(path=BRACKET_TABLE, gains_dir="data/gains", force: bool 
     budget_seconds, max_eval : float, int
         Of each design's continuation.
     update : bool
-        Recompute only ``designs`` and keep the other rows, P's and histories of the stored
-        table (loaded and checked against its manifest), e.g. after one certificate was
-        regenerated; the budget must be the stored one.
+        Recompute only ``designs`` and keep the other stored rows (the budget must be the
+        stored one).
     progress : callable(str), optional
 
     Raises
@@ -198,31 +191,20 @@ def load_brackets(path=BRACKET_TABLE):
 
 def main(argv=None) -> int:
     """``python -m qsec.report.brackets --force``: regenerate the stored table."""
-    ap = argparse.ArgumentParser(prog="python -m qsec.report.brackets",
-                                 description="Regenerate data/design/certificate_brackets.csv.")
-    ap.add_argument("--out", default=str(BRACKET_TABLE), help="the csv to write")
-    ap.add_argument("--gains-dir", default="data/gains")
+    ap = _regeneration_parser("brackets", BRACKET_TABLE)
     ap.add_argument("--designs", nargs="*", default=None)
     ap.add_argument("--budget-seconds", type=float, default=900.0)
     ap.add_argument("--max-eval", type=int, default=500,
                     help="evaluations of the search per level (the stored table: 500)")
-    ap.add_argument("--force", action="store_true", help="overwrite an existing table")
     ap.add_argument("--update", action="store_true",
                     help="recompute only --designs, keep the other stored rows")
     args = ap.parse_args(argv)
     if args.update and not args.designs:
         ap.error("argument --update: name the designs to recompute with --designs")
-    try:
-        manifest = regenerate_brackets(args.out, args.gains_dir, force=args.force,
-                                       designs=args.designs,
-                                       budget_seconds=args.budget_seconds,
-                                       max_eval=args.max_eval, update=args.update,
-                                       progress=lambda m: print(m, flush=True))
-    except ValueError as exc:
-        print(f"qsec brackets: error: {exc}", file=sys.stderr)
-        return 2
-    print(f"written: {args.out} and {manifest}")
-    return 0
+    return _regenerate_cli("brackets", args.out, lambda: regenerate_brackets(
+        args.out, args.gains_dir, force=args.force, designs=args.designs,
+        budget_seconds=args.budget_seconds, max_eval=args.max_eval, update=args.update,
+        progress=lambda m: print(m, flush=True)))
 
 
 if __name__ == "__main__":

@@ -1,14 +1,11 @@
 """A certificate of its own for each channel the scenario flies (issue 14, item 4).
 
-The channel table (:mod:`qsec.report.channels`) certifies every (input, output) level with the
-design's own P, the one that certifies the scalar rho, whose worst case is the yaw-torque ramp:
-for the channels the paper's scenario excites, that P promises levels 3-4 orders of magnitude
-above their rigorous lower bounds. Here each of those channels gets its own P: the
-continuation of :func:`qsec.certify.continuation_common_P` on the restricted loop (that input
-group to that output group), started from the design's P at its channel level, every level
-proven by :func:`qsec.certify.verify_certificate` (extended precision) at the distinct vertices
-of the design's certificate (bitwise-equal vertex matrices give the identical proof). The budget
-is counted in evaluations, so the table is the same on every run of the same machine.
+The design's P (:mod:`qsec.report.channels`), whose worst case is the yaw-torque ramp, promises
+levels 3-4 orders of magnitude above the lower bounds of the channels the paper's scenario
+excites. Here each of those channels gets its own P: :func:`qsec.certify.continuation_common_P`
+on the restricted loop, started from the design's P at its channel level, every level proven by
+:func:`qsec.certify.verify_certificate` (extended precision) at the distinct vertices. The
+budget is counted in evaluations, so the table is the same on every run of the same machine.
 
 ``python -m qsec.report.channel_certificates --force`` writes
 ``data/design/channel_certificates.csv``, its manifest ``.json`` and the P's
@@ -17,8 +14,6 @@ is counted in evaluations, so the table is the same on every run of the same mac
 
 from __future__ import annotations
 
-import argparse
-import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -26,10 +21,11 @@ from pathlib import Path
 from qsec import certify
 from qsec.certify.bounds import mean_system_hinf
 from qsec.certify.channels import CHANNEL_SLACK, channel_groups, channel_level, restricted_loop
-from qsec.gains import load_certificate, load_design, read_manifest
+from qsec.gains import load_certificate, load_design
 from qsec.model.params import Setup, paper_setup
 from qsec.report.brackets import design_loops
-from qsec.report.sweeps import load_table_arrays, refuse_existing, save_table_arrays
+from qsec.report.sweeps import (_design_hashes, _regenerate_cli, _regeneration_parser,
+                                load_table_arrays, refuse_existing, save_table_arrays)
 
 __all__ = ["CHANNEL_CERTIFICATE_TABLE", "FLOWN_CHANNELS", "CHANNEL_CERTIFICATE_COLUMNS",
            "channel_certificate", "regenerate_channel_certificates",
@@ -125,8 +121,7 @@ def regenerate_channel_certificates(path=CHANNEL_CERTIFICATE_TABLE, gains_dir="d
                      f"({row['own_factor']:.3g} x the bound {row['lower_bound']:.3g}), "
                      f"{time.perf_counter() - t0:.0f} s")
     manifest = {"setup_hash": setup.hash(), "designs": list(designs), "channels": list(channels),
-                "design_npz_sha256": {d: read_manifest(Path(gains_dir) / f"{d}.json")
-                                      ["npz_sha256"] for d in designs},
+                "design_npz_sha256": _design_hashes(designs, gains_dir),
                 "evaluations_per_channel": int(evaluations),
                 "method": "continuation_common_P on the restricted loop from the design's P at "
                           "its channel level, each level proven by verify_certificate "
@@ -150,26 +145,16 @@ def load_channel_certificates(path=CHANNEL_CERTIFICATE_TABLE):
 
 def main(argv=None) -> int:
     """``python -m qsec.report.channel_certificates --force``: regenerate the stored table."""
-    ap = argparse.ArgumentParser(prog="python -m qsec.report.channel_certificates",
-                                 description="Regenerate data/design/channel_certificates.csv.")
-    ap.add_argument("--out", default=str(CHANNEL_CERTIFICATE_TABLE))
-    ap.add_argument("--gains-dir", default="data/gains")
+    ap = _regeneration_parser("channel_certificates", CHANNEL_CERTIFICATE_TABLE)
     ap.add_argument("--designs", nargs="*", default=["ours_lmi"])
     ap.add_argument("--evaluations", type=int, default=900)
     ap.add_argument("--threads", type=int, default=2, help="channels at once (no number changes)")
-    ap.add_argument("--force", action="store_true", help="overwrite an existing table")
     args = ap.parse_args(argv)
-    try:
-        written = regenerate_channel_certificates(args.out, args.gains_dir, force=args.force,
-                                                  designs=args.designs,
-                                                  evaluations=args.evaluations,
-                                                  threads=args.threads,
-                                                  progress=lambda m: print(m, flush=True))
-    except ValueError as exc:
-        print(f"qsec channel certificates: error: {exc}", file=sys.stderr)
-        return 2
-    print(f"written: {args.out} and {written}")
-    return 0
+    return _regenerate_cli("channel certificates", args.out,
+                           lambda: regenerate_channel_certificates(
+                               args.out, args.gains_dir, force=args.force, designs=args.designs,
+                               evaluations=args.evaluations, threads=args.threads,
+                               progress=lambda m: print(m, flush=True)))
 
 
 if __name__ == "__main__":

@@ -1,12 +1,10 @@
 """The level of each channel of the stored designs (issue 14): ``data/design/channel_levels.csv``.
 
-For every stored design, every input group (v, n, thrust, roll/pitch torque, yaw torque,
-sensor attack, r) and every output group (tracking, state estimation, attack estimation), the
-level certified with the design's own certificate P (:func:`qsec.certify.channels.channel_levels`,
-proven by :func:`qsec.certify.verify_certificate`) beside the rigorous lower bound of that
-channel (the H-infinity norm of its delay-mean system). The paper's scalar rho is the level of
-all inputs to all outputs; the channels say what the certificate promises for the signals the
-paper's scenario actually excites.
+For every stored design, input group (v, n, thrust, roll/pitch torque, yaw torque, sensor
+attack, r) and output group (tracking, state estimation, attack estimation): the level proven
+with the design's certificate P (:func:`qsec.certify.channels.channel_levels`) beside the
+rigorous lower bound of that channel. The paper's scalar rho is all inputs to all outputs; the
+channels say what the certificate promises for the signals the scenario excites.
 
 ``python -m qsec.report.channels --force`` regenerates the table (minutes); the notebook loads
 it and re-proves a sample.
@@ -14,15 +12,14 @@ it and re-proves a sample.
 
 from __future__ import annotations
 
-import argparse
-import sys
 from pathlib import Path
 
 from qsec import certify
 from qsec.certify.channels import channel_levels
-from qsec.gains import load_certificate, load_design, read_manifest
+from qsec.gains import load_certificate, load_design
 from qsec.model.params import Setup, paper_setup
-from qsec.report.sweeps import load_sweep_table, refuse_existing, save_sweep_table
+from qsec.report.sweeps import (_design_hashes, _regenerate_cli, _regeneration_parser,
+                                load_sweep_table, refuse_existing, save_sweep_table)
 
 __all__ = ["CHANNEL_TABLE", "CHANNEL_DESIGNS", "design_channel_levels", "channel_level_table",
            "regenerate_channel_levels", "load_channel_levels", "main"]
@@ -45,8 +42,7 @@ def design_channel_levels(setup: Setup, name: str, gains_dir="data/gains", n_fre
     n_freq : int
         Frequency grid of the lower bounds (any grid gives a valid bound).
     precision : {'extended', 'double'}
-        Of the proof (extended by default: the shipped Kalman design's P has cond 1.5e10 and
-        its channels are proven in extended precision only, measured).
+        Of the proof (the Kalman design's P, cond 1.5e10, is proven in extended only).
 
     Returns
     -------
@@ -86,8 +82,7 @@ def channel_level_table(setup: Setup | None = None, gains_dir="data/gains", desi
 
 def _manifest(setup, gains_dir, designs):
     return {"setup_hash": setup.hash(), "designs": list(designs),
-            "design_npz_sha256": {d: read_manifest(Path(gains_dir) / f"{d}.json")["npz_sha256"]
-                                  for d in designs},
+            "design_npz_sha256": _design_hashes(designs, gains_dir),
             "method": "level with the design's certificate P (Schur complement of the restricted "
                       "MS-BRL), proven by verify_certificate; lower bound: H-infinity norm of "
                       "the channel's delay-mean system"}
@@ -110,27 +105,15 @@ def regenerate_channel_levels(path=CHANNEL_TABLE, gains_dir="data/gains", force:
 
 
 def load_channel_levels(path=CHANNEL_TABLE):
-    """The stored table and its manifest, checked (see
-    :func:`qsec.report.sweeps.load_sweep_table`)."""
+    """The stored table and its manifest, checked (:func:`qsec.report.sweeps.load_sweep_table`)."""
     return load_sweep_table(path)
 
 
 def main(argv=None) -> int:
     """``python -m qsec.report.channels --force``: regenerate the stored table."""
-    ap = argparse.ArgumentParser(prog="python -m qsec.report.channels",
-                                 description="Regenerate data/design/channel_levels.csv.")
-    ap.add_argument("--out", default=str(CHANNEL_TABLE), help="the csv to write")
-    ap.add_argument("--gains-dir", default="data/gains")
-    ap.add_argument("--force", action="store_true", help="overwrite an existing table")
-    args = ap.parse_args(argv)
-    try:
-        manifest = regenerate_channel_levels(args.out, args.gains_dir, force=args.force,
-                                             progress=lambda m: print(m, flush=True))
-    except ValueError as exc:
-        print(f"qsec channels: error: {exc}", file=sys.stderr)
-        return 2
-    print(f"written: {args.out} and {manifest}")
-    return 0
+    args = _regeneration_parser("channels", CHANNEL_TABLE).parse_args(argv)
+    return _regenerate_cli("channels", args.out, lambda: regenerate_channel_levels(
+        args.out, args.gains_dir, force=args.force, progress=lambda m: print(m, flush=True)))
 
 
 if __name__ == "__main__":

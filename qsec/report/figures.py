@@ -1,23 +1,12 @@
 """Figures 3-13 of Section V: one function per figure, data in, matplotlib figure out.
 
-Every function takes simulation data -- a :class:`qsec.simulation.SimulationResult`
-(with trajectories) or the DataFrame of :meth:`SimulationResult.to_pandas` for the
-time-series figures, or the DataFrame of :func:`metric_curves` for the MISE/MITSE
-figures -- and returns a :class:`matplotlib.figure.Figure`. Nothing here runs a
-design or a simulation, and nothing touches pyplot's global state: figures are built
-with ``matplotlib.figure.Figure`` directly, so they render headless (Agg) and can be
-saved with ``fig.savefig(path)``.
-
-Comparison figures (4-8, 11, 12) take two results: the security design first and the
-conventional design (the paper's reference [43]) second, simulated on the *same*
-realization (checked when both are results that kept their realization; for DataFrames
-that is the caller's duty). The legend labels come from the caller (``labels``), by
-default from the results' design names; they should say whose gains were used (ours,
-stand-in, ...), because none of these curves comes from the paper's own gains, which
-were never printed.
-
-A run that diverged, or data with non-finite samples, is refused with ``ValueError``:
-no figure is drawn from NaNs.
+Every function takes a :class:`qsec.simulation.SimulationResult` (with trajectories) or its
+:meth:`~SimulationResult.to_pandas` DataFrame (:func:`metric_curves` for Figs. 11-13) and
+returns a :class:`matplotlib.figure.Figure`, built without pyplot (headless). Comparison
+figures (4-8, 11, 12) take the security design first and the conventional design (the paper's
+reference [43]) second, on the *same* realization (checked for results). Legend labels should
+say whose gains flew: none of these curves comes from the paper's own gains, never printed.
+A diverged run or non-finite data is refused with ``ValueError``.
 
 ==========================================  ======  ===============================
 function                                     figure  content
@@ -35,12 +24,9 @@ function                                     figure  content
 :func:`attack_mise_figure`                   13      MISE_a (a), MITSE_a (b)
 ==========================================  ======  ===============================
 
-:func:`metric_curves`, :func:`metric_bands`, the Figs. 11-13 functions and
-:func:`sweep_maps_figure` live in :mod:`qsec.report.metric_figures` and are re-exported here;
-the shared checks and styles are in :mod:`qsec.report._plotting`. Every paper figure has the
-one size :data:`PAPER_FIGSIZE` (inches) and every text the one font size :data:`PAPER_FONTSIZE`
-(points), both from ``qsec.report._plotting.PAPER_STYLE``; notebook-only figures use the same
-font size (e.g. ``matplotlib.rcParams["font.size"] = PAPER_FONTSIZE``).
+:func:`metric_curves`, :func:`metric_bands`, Figs. 11-13 and :func:`sweep_maps_figure` live in
+:mod:`qsec.report.metric_figures` and are re-exported here. Every paper figure has the one size
+:data:`PAPER_FIGSIZE` (inches) and every text the one font size :data:`PAPER_FONTSIZE` (points).
 """
 
 from __future__ import annotations
@@ -51,9 +37,9 @@ from matplotlib.figure import Figure
 
 from qsec.model.quadrotor import INPUT_NAMES, STATE_NAMES
 from qsec.report._plotting import (PAPER_FIGSIZE, PAPER_FONTSIZE, _STYLE, _check_same_grid,
-                                   _check_same_realization, _columns, _finish, _grid, _labels,
-                                   _paper_figure, _refuse_diverged, _run_index, _single_label,
-                                   _time)
+                                   _check_same_realization, _columns, _finish, _frame, _grid,
+                                   _labels, _paper_figure, _refuse_diverged, _run_index,
+                                   _single_label, _time)
 from qsec.report.metric_figures import (BAND_PERCENTILES, METRIC_COLUMNS, attack_mise_figure,
                                         estimation_mise_figure, metric_bands, metric_curves,
                                         sweep_maps_figure, tracking_mise_figure)
@@ -90,34 +76,26 @@ _TEX_ATTACK = {"f_s": "$f_s$", "f_a1": "$f_{a,1}$ (N)", "f_a2": "$f_{a,2}$ (N m)
                "f_a3": "$f_{a,3}$ (N m)", "f_a4": "$f_{a,4}$ (N m)"}
 
 
-# ----------------------------------------------------------------------------- data checks
-
 def _trajectory_frame(data, run: int, field: str) -> tuple[pd.DataFrame, str]:
     """DataFrame of one run (as :meth:`SimulationResult.to_pandas`) and a default label."""
-    if isinstance(data, SimulationResult):
-        run = _run_index(data, run, field)
-        _refuse_diverged(data, run, field)
-        if data.x is None:
-            raise ValueError(f"{field}: the result of '{data.design_name}' kept no trajectories; "
-                             "simulate with trajectories=True")
-        return data.to_pandas(run), data.design_name
-    if isinstance(data, pd.DataFrame):
-        if "t" not in data.columns:
-            raise ValueError(f"{field}: a DataFrame must have the columns of "
-                             "SimulationResult.to_pandas (no 't' column found)")
-        return data, "design"
-    raise ValueError(f"{field}: must be a SimulationResult or a DataFrame from "
-                     f"SimulationResult.to_pandas, got {type(data).__name__}")
+    def one_run(result):
+        i = _run_index(result, run, field)
+        _refuse_diverged(result, i, field)
+        if result.x is None:
+            raise ValueError(f"{field}: the result of '{result.design_name}' kept no "
+                             "trajectories; simulate with trajectories=True")
+        return result.to_pandas(i)
+    return _frame(data, field, one_run, "SimulationResult.to_pandas")
 
 
-def _pair(security, conventional, run: int, labels, field: str):
+def _pair(security, conventional, run: int, labels):
+    """Run ``run`` of both designs as frames (same realization and grid) and their labels."""
     fs, ls = _trajectory_frame(security, run, "security")
     fc, lc = _trajectory_frame(conventional, run, "conventional")
     _check_same_realization(security, conventional, run)
-    _check_same_grid(_time(fs, field), _time(fc, field))
+    _check_same_grid(_time(fs, "security"), _time(fc, "security"))
     labels = _labels(labels, (ls, lc))
     return fs, fc, labels
-
 
 
 # --------------------------------------------------------------------------- Fig. 3
@@ -128,8 +106,7 @@ def attack_estimates_figure(result, run: int = 0, label: str | None = None) -> F
     Parameters
     ----------
     result : SimulationResult or pandas.DataFrame
-        Security design (observer with attack states, eq. (32)); a DataFrame must have the
-        columns of :meth:`SimulationResult.to_pandas` including ``f_s_hat``, ``f_a1_hat`` ...
+        Security design (observer with attack states, eq. (32)).
     run : int
         Monte Carlo run to draw.
     label : str, optional
@@ -181,7 +158,7 @@ def path_3d_figure(security, conventional, run: int = 0, labels=None) -> Figure:
     matplotlib.figure.Figure
         One 3-D axes.
     """
-    fs, fc, labels = _pair(security, conventional, run, labels, "security")
+    fs, fc, labels = _pair(security, conventional, run, labels)
     ref = _columns(fs, ["x_ref", "y_ref", "z_ref"], "security")
     ps = _columns(fs, ["x", "y", "z"], "security")
     pc = _columns(fc, ["x", "y", "z"], "conventional")
@@ -200,7 +177,7 @@ def path_3d_figure(security, conventional, run: int = 0, labels=None) -> Figure:
 # ----------------------------------------------------------------------- Figs. 5-8
 
 def _state_comparison(security, conventional, run, labels, states, title, error: bool):
-    fs, fc, labels = _pair(security, conventional, run, labels, "security")
+    fs, fc, labels = _pair(security, conventional, run, labels)
     t = _time(fs, "security")
     fig, axes = _grid(3, 2)
     handles = []
@@ -292,8 +269,7 @@ def attitude_rate_estimation_figure(security, conventional, run: int = 0,
 def control_input_figure(result, run: int = 0, label: str | None = None) -> Figure:
     """Fig. 9: control inputs U = [F, tau_phi, tau_theta, tau_psi] of eq. (34).
 
-    The model has no actuator limit (the paper names none), so the commanded thrust can go
-    below zero, which rotors cannot give: those samples are marked on the F axes.
+    Without actuator limits the commanded thrust can go below zero: those samples are marked.
 
     Parameters
     ----------
@@ -305,8 +281,7 @@ def control_input_figure(result, run: int = 0, label: str | None = None) -> Figu
     Returns
     -------
     matplotlib.figure.Figure
-        Four axes (controller output U(kh), before the downlink channel); the F axes marks
-        every sample with F < 0 (a legend entry names their count).
+        Four axes (controller output U(kh), before the downlink channel).
 
     Examples
     --------
@@ -344,9 +319,8 @@ def control_input_figure(result, run: int = 0, label: str | None = None) -> Figu
 def network_figure(result, run: int = 0) -> Figure:
     """Fig. 10: Bernoulli sequences delta(kh), beta(kh) and the delays tau_1(k), tau_2(k).
 
-    The delays are drawn as applied: tau(k) where the Bernoulli variable is 1, else 0
-    (eqs. (4)-(5)). A sample counts as delayed only when its applied delay is positive: a
-    Bernoulli 1 with tau = 0 delivers the packet of the same sample.
+    The delays are drawn as applied, eqs. (4)-(5): tau(k) where the Bernoulli variable is 1,
+    else 0; a sample counts as delayed only when that delay is positive.
 
     Parameters
     ----------
@@ -357,8 +331,7 @@ def network_figure(result, run: int = 0) -> Figure:
     Returns
     -------
     matplotlib.figure.Figure
-        Four axes: delta, tau_1, beta, tau_2; each delay axes names its count of delayed
-        samples (tau > 0) beside the count of Bernoulli ones.
+        Four axes: delta, tau_1, beta, tau_2 (titles count the delayed samples).
 
     Examples
     --------
@@ -405,11 +378,10 @@ def paper_figures(security, conventional, run: int = 0, labels=None, bands=None)
         Conventional design [43] on the same realization.
     run : int
     labels : (str, str), optional
-        Legend labels (security, conventional), one line of at most 60 characters each;
-        default the design names.
+        Legend labels (one line of at most 60 characters each); default the design names.
     bands : dict, optional
-        Role ('security', 'conventional') -> :func:`metric_bands` of a Monte Carlo whose run
-        ``run`` is this realization: Figs. 11-13 shade its 5-95 % band under the curve.
+        Role -> :func:`metric_bands` of a Monte Carlo whose run ``run`` is this realization
+        (Figs. 11-13 shade its 5-95 % band).
 
     Returns
     -------
@@ -418,8 +390,7 @@ def paper_figures(security, conventional, run: int = 0, labels=None, bands=None)
 
     Examples
     --------
-    Two results of ``qsec.simulate(..., trajectories=True)`` on one realization give the
-    eleven figures; anything else is refused before a figure is drawn:
+    Anything but two results is refused before a figure is drawn:
 
     >>> try:
     ...     paper_figures(None, None)

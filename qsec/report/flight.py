@@ -1,14 +1,10 @@
 """The two designs of Section V and their flight on one seeded realization.
 
-:data:`FIGURE_DESIGNS` names, in one place, the stored pair that flies Figs. 3-13, the tables of
-``data/reproduction/`` and the Section V notebooks. :func:`load_designs` gives that security and
-conventional design (``data/gains/<name>``, checked against the setup by
-:func:`qsec.gains.load_design`), or -- loudly -- the stand-ins of :mod:`qsec.design.standin`
-for a design that is not stored, or recomputes them; :func:`fly_section5` flies both on the
-*same* seeded realization of the paper's scenario (a :class:`Section5Flight`). The constants
-and argument checks shared by :mod:`qsec.report.section5`, :mod:`qsec.report.montecarlo` and
-:mod:`qsec.report.reproduce` live here too. Every public name is re-exported by
-:mod:`qsec.report.section5`.
+:data:`FIGURE_DESIGNS` names, in one place, the stored pair that flies Figs. 3-13.
+:func:`load_designs` loads that security and conventional design (or, loudly, the stand-ins of
+:mod:`qsec.design.standin`, or recomputes them); :func:`fly_section5` flies both on the *same*
+seeded realization of the paper's scenario. The constants and argument checks shared by the
+Section V reports live here too; every public name is re-exported by :mod:`qsec.report.section5`.
 """
 
 from __future__ import annotations
@@ -32,10 +28,9 @@ __all__ = ["load_designs", "fly_section5", "Section5Flight", "DESIGN_FILES", "SE
            "MAX_LEGEND_CHARS"]
 
 FIGURE_DESIGNS = ("ours_lmi", "conventional_pdc")
-"""The stored designs (security, conventional) that fly Figs. 3-13, ``data/reproduction/``, the
-Section V notebooks, the sweeps and the robustness maps: the one place to change (the LMI pair;
-the Kalman/LQR pair is ``("ours_security", "conventional")``). After changing it, regenerate the
-sweep and robustness tables, then ``qsec reproduce --ledger --notebooks``."""
+"""The stored designs (security, conventional) of Figs. 3-13, ``data/reproduction/``, the
+Section V notebooks, the sweeps and the robustness maps: the one place to change (then
+regenerate the sweep and robustness tables and run ``qsec reproduce --ledger --notebooks``)."""
 
 DESIGN_FILES = dict(zip(("security", "conventional"), FIGURE_DESIGNS))
 """Role -> stem of the stored design in ``<data_dir>/gains/`` (from :data:`FIGURE_DESIGNS`)."""
@@ -53,8 +48,7 @@ LEGEND_LABELS = {
     "standin_security": "security observer-based (stand-in)",
     "standin_conventional": "conventional [43] (stand-in)",
 }
-"""Stored design name -> its one-line legend entry in Figs. 3-13 (none of them is the paper's own
-gains, which were never printed; the design detail is in the notebooks' and the ledger's text)."""
+"""Stored design name -> its one-line legend entry in Figs. 3-13 (none is the paper's own gains)."""
 
 SETTLING_TIME_S = 10.0
 """Start of the 'after the transient' window of the error statistics: the paper says the
@@ -66,15 +60,15 @@ PAPER_MISE_RATIO = 10.0
 _CURVE_STRIDE = 10          # metric curves stored every 10 samples (0.1 s at h = 0.01)
 
 
-# ----------------------------------------------------------------------------- helpers
-
 def _check_int(value, field: str, minimum: int):
+    """``value`` as an int, refused unless it is an integer >= ``minimum``."""
     if isinstance(value, bool) or int(value) != value or value < minimum:
         raise ValueError(f"{field}: must be an integer >= {minimum}, got {value!r}")
     return int(value)
 
 
 def _quiet(progress):
+    """``progress``, or a callable that says nothing for None."""
     if progress is not None and not callable(progress):
         raise ValueError("progress: must be callable (e.g. print) or None")
     return progress if progress is not None else (lambda _msg: None)
@@ -91,10 +85,10 @@ def load_designs(setup: Setup | None = None, data_dir="data", recompute_designs:
     data_dir : str or Path
         Holds ``gains/<stem>.npz/.json`` for the stems of :data:`DESIGN_FILES`.
     recompute_designs : bool
-        Run the design steps of :data:`DESIGN_STEPS` for :data:`FIGURE_DESIGNS` (minutes)
-        instead of loading; nothing is stored, a failed design raises ``RuntimeError``.
+        Run the design steps of :data:`DESIGN_STEPS` (minutes) instead of loading; nothing is
+        stored, a failed design raises ``RuntimeError``.
     progress : callable or None
-        Receives one line per design (None: silent).
+        Receives one line per design.
 
     Returns
     -------
@@ -150,11 +144,7 @@ def _recompute_designs(setup: Setup, say) -> dict:
 
 
 def _realization(setup: Setup, runs: int, seed: int, steps: int | None) -> Realization:
-    """Draws of the paper's horizon, cut to ``steps``: a short flight is a prefix of the long one.
-
-    (Drawing ``steps`` samples directly would give other noise: the generator fills arrays of
-    the horizon's length one after the other.)
-    """
+    """The draws of the paper's horizon cut to ``steps`` (a short flight starts the long one)."""
     full = draw_realization(setup, runs=runs, seed=seed)
     if steps is None or steps == full.steps:
         return full
@@ -201,8 +191,6 @@ def legend_label(role: str, design: ObserverBasedDesign) -> str:
 def _window(t: np.ndarray, start: float) -> np.ndarray:
     return t >= start - 1e-12
 
-
-# ------------------------------------------------------------------------------ flight
 
 @dataclass(eq=False)
 class Section5Flight:
@@ -262,9 +250,8 @@ def fly_section5(data_dir="data", seed: int = 0, steps: int | None = None,
     seed : int
         Seed of the realization (run 0 of ``SeedSequence(seed)``).
     steps : int, optional
-        Horizon in samples; default the paper's 6000 (T = 60 s). A shorter flight uses the
-        first ``steps`` draws of the paper-length realization, so it is the start of the
-        60 s flight.
+        Horizon in samples; default the paper's 6000 (T = 60 s). A shorter flight is the
+        start of the 60 s flight.
     recompute_designs : bool
         Recompute the designs (minutes) instead of loading them.
     progress : callable or None

@@ -1,21 +1,14 @@
 """Runs lost at the start-up, per design and start-up convention: the stored loss-rate table.
 
-Every flight of Section V starts at psi(0) = 0 with the printed X(0); how the observer's
-velocity estimates start is :attr:`qsec.model.params.InitialParams.observer_velocity`
-(``'reference'``, the package's default, deviation D22: those of r(0); ``'printed'``, the
-paper's: the zeros of the printed X-hat(0)). A run is *lost* when it leaves the divergence box
-of :func:`qsec.simulate` (``SimulationResult.diverged``). :func:`startup_loss_table` flies many
-seeded runs of each stored design (:data:`LOSS_RATE_DESIGNS`) under each convention, in chunks
-that keep only which runs were lost, and gives per row the lost runs, the rate and its exact
-(Clopper-Pearson, :func:`clopper_pearson`) 95 % upper bound. :func:`save_loss_table` stores it
-as ``data/reproduction/startup_loss_rates.csv`` with its sha256 in the reproduction manifest
-(refusing an existing file or entry without ``force``); :func:`load_loss_table` reads it back
-through :func:`qsec.report.reproduce.load_table`, which checks that hash.
-:func:`check_loss_slice` re-flies a slice of runs of every stored row and compares the lost
-runs one by one (the table keeps their indices), so a stored count can be checked cheaply.
-
-Run r of a row is run r of ``qsec.simulate(setup, design, runs=N, seed=seed)`` for any N > r
-(``first_run``), whatever the chunk.
+How the observer's velocity estimates start is ``InitialParams.observer_velocity``:
+``'reference'`` (the package's default, deviation D22: those of r(0)) or ``'printed'`` (the
+paper's zeros). A run is *lost* when it leaves the divergence box of :func:`qsec.simulate`.
+:func:`startup_loss_table` flies many seeded runs of each stored design under each convention
+and gives per row the lost runs, the rate and its exact (Clopper-Pearson) 95 % upper bound;
+run r of a row is run r of ``qsec.simulate(..., seed=seed)`` whatever the chunk.
+:func:`save_loss_table` stores it as ``data/reproduction/startup_loss_rates.csv`` (sha256 in
+the reproduction manifest); :func:`check_loss_slice` re-flies a slice and compares the lost
+runs one by one.
 """
 
 from __future__ import annotations
@@ -30,7 +23,8 @@ from scipy.stats import beta
 from qsec.gains import load_design
 from qsec.model.params import OBSERVER_VELOCITIES, Setup, paper_setup
 from qsec.report.flight import _check_int, _quiet
-from qsec.report.reproduce import MANIFEST_NAME, _csv_text, _sha256, load_table
+from qsec.report.reproduce import MANIFEST_NAME, _csv_text, load_table
+from qsec.report.sweeps import _sha256
 from qsec.simulation import simulate
 from qsec.simulation.realization import DRAWS
 
@@ -39,21 +33,17 @@ __all__ = ["startup_loss_table", "save_loss_table", "load_loss_table", "check_lo
            "LOSS_TABLE_NAME", "LOSS_TABLE_COLUMNS"]
 
 LOSS_RATE_DESIGNS = ("ours_lmi", "ours_yaw", "conventional_pdc")
-"""The stored designs of the table: the figures' ``ours_lmi``, the yaw-scheduled ``ours_yaw``
-(notebook 12; flown with the yaw-aware models its manifest names) and the figures' baseline
-``conventional_pdc``."""
+"""The stored designs of the table: the figures' pair and the yaw-scheduled ``ours_yaw``."""
 
 STARTUPS = tuple(sorted(OBSERVER_VELOCITIES, key=lambda v: v != "reference"))
-"""The start-up conventions, values of ``InitialParams.observer_velocity``: the package's
-default ``'reference'`` first, then the paper's ``'printed'``."""
+"""Values of ``InitialParams.observer_velocity``: the default ``'reference'`` first."""
 
 LOSS_TABLE_NAME = "startup_loss_rates"
 """Stem of the stored table in ``<data_dir>/reproduction/``."""
 
 LOSS_TABLE_COLUMNS = ("design", "startup", "draws", "seed", "runs", "lost", "rate", "upper_95",
                       "lost_runs")
-"""Columns of :func:`startup_loss_table`; ``lost_runs`` lists the lost run indices
-(space-separated, empty when none was lost)."""
+"""Columns of :func:`startup_loss_table`; ``lost_runs``: the lost run indices, space-separated."""
 
 _CHUNK = 500                 # runs flown per simulate call (its per-step series: ~150 MB)
 
@@ -92,10 +82,7 @@ def clopper_pearson(lost: int, runs: int, level: float = 0.95) -> tuple[float, f
 
 
 def loss_design(name: str, data_dir="data", setup: Setup | None = None):
-    """Load the stored design ``name`` on the setup its manifest names.
-
-    ``ours_yaw`` is loaded on ``setup`` with ``fuzzy.yaw_points = YAW_POINTS`` (its 64-rule
-    models), every other design on ``setup`` (default :func:`qsec.paper_setup`).
+    """Load the stored design ``name`` on its setup (``ours_yaw`` with its 64-rule yaw models).
 
     Parameters
     ----------
@@ -103,11 +90,11 @@ def loss_design(name: str, data_dir="data", setup: Setup | None = None):
         Stem of ``<data_dir>/gains/<name>.json``.
     data_dir : str or Path
     setup : Setup, optional
+        Default :func:`qsec.paper_setup`.
 
     Returns
     -------
     ObserverBasedDesign
-        With its model setup (see :func:`qsec.gains.load_design`).
 
     Raises
     ------
@@ -141,9 +128,6 @@ def _startup_setup(startup: str, setup: Setup | None) -> Setup:
 def lost_runs(setup: Setup, design, runs: int, seed: int = 0, first_run: int = 0,
               chunk: int = _CHUNK, progress=None) -> np.ndarray:
     """Indices of the runs lost among runs ``first_run .. first_run + runs - 1``.
-
-    Flown in chunks of ``chunk`` runs (``qsec.simulate(..., trajectories=False,
-    first_run=...)``), keeping only ``diverged``; the result does not depend on ``chunk``.
 
     Returns
     -------
@@ -193,7 +177,7 @@ def startup_loss_table(runs=40000, designs=LOSS_RATE_DESIGNS, startups=STARTUPS,
     startups : sequence of str
         Values of ``InitialParams.observer_velocity`` (:data:`STARTUPS`).
     seed : int
-        Seed of the draws (the package's default generator, column ``draws``).
+        Seed of the draws.
     data_dir : str or Path
     setup : Setup, optional
         The flown scenario before the start-up change; default :func:`qsec.paper_setup`.
@@ -204,8 +188,7 @@ def startup_loss_table(runs=40000, designs=LOSS_RATE_DESIGNS, startups=STARTUPS,
     Returns
     -------
     pandas.DataFrame
-        Columns :data:`LOSS_TABLE_COLUMNS`: ``rate`` = lost / runs, ``upper_95`` its exact
-        95 % upper bound, ``lost_runs`` the lost run indices.
+        Columns :data:`LOSS_TABLE_COLUMNS` (``upper_95``: exact 95 % upper bound of the rate).
 
     Raises
     ------
@@ -244,8 +227,7 @@ def startup_loss_table(runs=40000, designs=LOSS_RATE_DESIGNS, startups=STARTUPS,
 
 
 def save_loss_table(table: pd.DataFrame, data_dir="data", force: bool = False) -> Path:
-    """Store the table as ``<data_dir>/reproduction/startup_loss_rates.csv`` and add its
-    sha256 to the reproduction manifest (no other entry changes).
+    """Store the table in ``<data_dir>/reproduction/`` and add its sha256 to the manifest.
 
     Raises
     ------
@@ -308,8 +290,7 @@ def _indices(text) -> list:
 
 def check_loss_slice(table: pd.DataFrame, runs: int = 1000, first_run: int = 0, data_dir="data",
                      setup: Setup | None = None, progress=None) -> pd.DataFrame:
-    """Re-fly runs ``first_run .. first_run + runs - 1`` of every row of a table and compare
-    the lost runs with the stored ones, index by index.
+    """Re-fly a slice of the runs of every row of a table and compare the lost runs one by one.
 
     Parameters
     ----------
@@ -325,8 +306,7 @@ def check_loss_slice(table: pd.DataFrame, runs: int = 1000, first_run: int = 0, 
     Returns
     -------
     pandas.DataFrame
-        design, startup, first_run, runs (re-flown), lost_stored (stored lost runs inside the
-        slice), lost_now, agrees (the same run indices).
+        design, startup, first_run, runs, lost_stored, lost_now, agrees (same run indices).
 
     Raises
     ------

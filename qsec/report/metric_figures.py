@@ -1,12 +1,10 @@
-"""Figures 11-13 of Section V and the sweep maps: running MISE/MITSE curves, their Monte
-Carlo bands, and heat maps of a noise x delay sweep.
+"""Figures 11-13 of Section V (running MISE/MITSE, with Monte Carlo bands) and the sweep maps.
 
-:func:`metric_curves` (one run) and :func:`metric_bands` (percentiles over the converged runs
-of a Monte Carlo) are the data; :func:`tracking_mise_figure` (Fig. 11),
-:func:`estimation_mise_figure` (Fig. 12) and :func:`attack_mise_figure` (Fig. 13) draw them,
-the bands as shaded 5-95 % regions beside the paper's single run. :func:`sweep_maps_figure`
-draws the maps of :func:`qsec.report.sweeps.noise_delay_maps`. Every name here is also
-reachable as ``qsec.report.figures.<name>``.
+:func:`metric_curves` (one run) and :func:`metric_bands` (percentiles over the converged runs)
+are the data; :func:`tracking_mise_figure` (Fig. 11), :func:`estimation_mise_figure` (Fig. 12)
+and :func:`attack_mise_figure` (Fig. 13) draw them, the bands shaded beside the paper's single
+run. :func:`sweep_maps_figure` draws :func:`qsec.report.sweeps.noise_delay_maps`. Every name is
+re-exported by :mod:`qsec.report.figures`.
 """
 
 from __future__ import annotations
@@ -16,7 +14,7 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from qsec.report._plotting import (_STYLE, _check_same_grid, _check_same_realization, _columns,
-                                   _finish, _grid, _labels, _refuse_diverged, _run_index,
+                                   _finish, _frame, _grid, _labels, _refuse_diverged, _run_index,
                                    _set_font, _single_label, _time)
 from qsec.simulation import SimulationResult
 
@@ -72,22 +70,19 @@ def metric_curves(result: SimulationResult, run: int = 0) -> pd.DataFrame:
 def metric_bands(result: SimulationResult, percentiles=BAND_PERCENTILES) -> pd.DataFrame:
     """Percentile curves of the running MISE/MITSE over the converged Monte Carlo runs.
 
-    Beyond the paper, which shows one run: Figs. 11-13 draw the 5-95 % band of the runs
-    beside the single-run curve.
-
     Parameters
     ----------
     result : SimulationResult
-        A Monte Carlo (trajectories are not needed: the per-step squared errors are kept).
+        A Monte Carlo (trajectories are not needed).
     percentiles : sequence of float
         Percentiles to compute, in [0, 100].
 
     Returns
     -------
     pandas.DataFrame
-        Column ``t`` and, for each metric of :data:`METRIC_COLUMNS` and percentile p,
-        ``<metric>_p<p>`` (e.g. ``MISE_T_p05``); attack columns are NaN without attack
-        states. The number of converged runs used is in ``frame.attrs["runs"]``.
+        Column ``t`` and ``<metric>_p<p>`` (e.g. ``MISE_T_p05``) per metric of
+        :data:`METRIC_COLUMNS` and percentile (attack columns NaN without attack states);
+        the number of converged runs in ``frame.attrs["runs"]``.
 
     Raises
     ------
@@ -130,15 +125,7 @@ def _draw_band(ax, band, metric, style):
 
 
 def _curves(data, run: int, field: str) -> tuple[pd.DataFrame, str]:
-    if isinstance(data, SimulationResult):
-        return metric_curves(data, run), data.design_name
-    if isinstance(data, pd.DataFrame):
-        if "t" not in data.columns:
-            raise ValueError(f"{field}: a DataFrame must have the columns of metric_curves "
-                             "(no 't' column found)")
-        return data, "design"
-    raise ValueError(f"{field}: must be a SimulationResult or a DataFrame from metric_curves, "
-                     f"got {type(data).__name__}")
+    return _frame(data, field, lambda result: metric_curves(result, run), "metric_curves")
 
 
 def _mise_axes(frames, labels, styles, suffix, title, yscale, bands=None):
@@ -192,11 +179,9 @@ def tracking_mise_figure(security, conventional, run: int = 0, labels=None,
     run : int
     labels : (str, str), optional
     yscale : {'log', 'linear'}
-        Default 'log': the paper's axis is linear, on which a curve about 1/1,000 of the
-        other is a flat line at zero; 'linear' draws the paper's axis.
+        'linear' is the paper's axis, on which a curve 1/1,000 of the other is flat at zero.
     bands : (DataFrame or None, DataFrame or None), optional
-        :func:`metric_bands` of a Monte Carlo of each design, drawn as a shaded 5-95 % band
-        under the run's curve (beyond the paper, which shows one run).
+        :func:`metric_bands` of each design, shaded as a 5-95 % band under the run's curve.
 
     Returns
     -------
@@ -221,9 +206,8 @@ def estimation_mise_figure(security, conventional, run: int = 0, labels=None,
                            yscale: str = "log", bands=None) -> Figure:
     """Fig. 12: running MISE_O (a) and MITSE_O (b) of the state-estimation error, both designs.
 
-    The error is X - X-hat over the 12 plant states only, so both designs compare alike.
-    Parameters as :func:`tracking_mise_figure` (``bands``: the 5-95 % Monte Carlo bands;
-    ``yscale`` default 'log', the paper's axis is 'linear').
+    The error is X - X-hat over the 12 plant states only, so both designs compare alike;
+    parameters as :func:`tracking_mise_figure`.
 
     Returns
     -------
@@ -282,10 +266,8 @@ def sweep_maps_figure(maps: dict) -> Figure:
     Returns
     -------
     Figure
-        One row per design; left the fraction of diverged runs (0..1), right log10 of the
-        median final MISE_T over the runs that did not diverge (blank where all diverged).
-        Its size follows the number of designs; every text uses the paper figures' font size
-        (:data:`qsec.report._plotting.PAPER_FONTSIZE`).
+        One row per design: the fraction of diverged runs, and log10 of the median final
+        MISE_T over the runs not diverged (blank where all diverged).
     """
     if not maps:
         raise ValueError("maps: need at least one design")

@@ -1,13 +1,11 @@
 """Section V over many realizations: per-run statistics, a Monte Carlo of both designs and
 the generic claims of the paper set against it.
 
-:func:`monte_carlo` flies both designs of a :class:`~qsec.report.flight.Section5Flight` over
-``runs`` realizations of its seed (run 0 is the flight's) and keeps, per run, the final
-MISE/MITSE and the statistics of :func:`run_statistics`, with the 5-95 % bands of the
-MISE/MITSE curves; :func:`monte_carlo_tables` is its stored form. :func:`claims_table` sets
-every generic claim of Section V beside the seed-0 number and the Monte Carlo band;
-:func:`claims_view` does so for one figure of a flight against the stored claims. Every
-public name is re-exported by :mod:`qsec.report.section5`.
+:func:`monte_carlo` flies both designs of a flight over ``runs`` realizations of its seed (run 0
+is the flight's), keeping per run the final MISE/MITSE and :func:`run_statistics`, with the
+5-95 % bands of the MISE/MITSE curves; :func:`monte_carlo_tables` is its stored form.
+:func:`claims_table` sets every generic claim of Section V beside the seed-0 number and the
+Monte Carlo band. Every public name is re-exported by :mod:`qsec.report.section5`.
 """
 
 from __future__ import annotations
@@ -30,6 +28,14 @@ _MC_CHUNK = 50              # runs simulated together with trajectories (about 1
 
 
 _POSITIONS = [STATE_NAMES.index(n) for n in ("x", "y", "z")]
+_FINAL_COLUMNS = ["run", "diverged", "divergence_step", "MISE_T", "MITSE_T", "MISE_O", "MITSE_O",
+                  "MISE_a", "MITSE_a"]
+_ATTACK_STATISTICS = ("rms_f_a1_after_settling", "rms_error_f_a1_after_settling",
+                      "max_abs_error_f_a1_after_settling", "rms_f_s_after_settling",
+                      "rms_error_f_s_after_settling",
+                      "max_rms_error_torque_attacks_after_settling")
+_SPREAD = {"mean": np.mean, "p05": lambda v: np.percentile(v, 5), "median": np.median,
+           "p95": lambda v: np.percentile(v, 95), "max": np.max}
 
 RUN_STATISTICS = {
     "max_position_tracking_error_after_settling":
@@ -123,10 +129,7 @@ def run_statistics(result: SimulationResult, t_settle: float = SETTLING_TIME_S) 
                 np.max([rms(err_fa[:, :, i]) for i in (1, 2, 3)], axis=0),
         })
     else:
-        for name in ("rms_f_a1_after_settling", "rms_error_f_a1_after_settling",
-                     "max_abs_error_f_a1_after_settling", "rms_f_s_after_settling",
-                     "rms_error_f_s_after_settling", "max_rms_error_torque_attacks_after_settling"):
-            stats[name] = nan
+        stats.update(dict.fromkeys(_ATTACK_STATISTICS, nan))
     table = pd.DataFrame(stats)
     if not after:
         table[[c for c in table.columns if c.endswith("after_settling")
@@ -157,6 +160,14 @@ class MonteCarlo:
     designs: dict
 
 
+def _final_table(result: SimulationResult) -> pd.DataFrame:
+    """Per run: divergence and the final MISE/MITSE (attack columns NaN without attack states)."""
+    table = result.summary()[_FINAL_COLUMNS]
+    if not result.attack_states:
+        table[["MISE_a", "MITSE_a"]] = np.nan
+    return table
+
+
 def _merge(parts: list) -> SimulationResult:
     """One trajectory-free result from chunks of runs (the per-step errors concatenated)."""
     cat = lambda name: np.concatenate([getattr(p, name) for p in parts])  # noqa: E731
@@ -171,10 +182,7 @@ def _merge(parts: list) -> SimulationResult:
 
 
 def monte_carlo(flight: Section5Flight, runs: int = 100, progress=None) -> MonteCarlo:
-    """Both designs of ``flight`` over ``runs`` realizations of the same seed.
-
-    Runs are simulated in chunks with trajectories (for :func:`run_statistics`), so memory
-    stays near 170 MB whatever ``runs`` is.
+    """Both designs of ``flight`` over ``runs`` realizations of the same seed (in chunks).
 
     Parameters
     ----------
@@ -204,39 +212,37 @@ def monte_carlo(flight: Section5Flight, runs: int = 100, progress=None) -> Monte
             del res
         merged = _merge(parts)
         bands[role] = metric_bands(merged)
-        table = merged.summary()
-        if not design.attack_states:
-            table[["MISE_a", "MITSE_a"]] = np.nan
-        table = table[["run", "diverged", "divergence_step", "MISE_T", "MITSE_T", "MISE_O",
-                       "MITSE_O", "MISE_a", "MITSE_a"]]
-        table = table.merge(pd.concat(stats, ignore_index=True), on="run")
+        table = _final_table(merged).merge(pd.concat(stats, ignore_index=True), on="run")
         table.insert(0, "role", role)
         tables.append(table)
     return MonteCarlo(runs=pd.concat(tables, ignore_index=True), bands=bands, seed=flight.seed,
                       n_runs=runs, designs={r: d.name for r, (d, _) in flight.designs.items()})
 
 
+def _per_role(mc: MonteCarlo) -> dict:
+    """Role -> its rows of the per-run table, indexed by run."""
+    return {role: g.set_index("run") for role, g in mc.runs.groupby("role", sort=False)}
+
+
+def _spread(values: np.ndarray, prefix: str, stats) -> dict:
+    """``<prefix>_<stat>`` -> that statistic of ``values`` (NaN when there are none)."""
+    return {f"{prefix}_{k}": _SPREAD[k](values) if values.size else np.nan for k in stats}
+
+
 def _summary(mc: MonteCarlo) -> pd.DataFrame:
-    per = {role: g.set_index("run") for role, g in mc.runs.groupby("role", sort=False)}
     rows = []
-    for role, table in per.items():
+    for role, table in _per_role(mc).items():
         ok = table.loc[~table["diverged"].astype(bool)]
         row = {"role": role, "design": mc.designs[role], "runs": mc.n_runs, "seed": mc.seed,
                "diverged_runs": int(table["diverged"].astype(bool).sum())}
         for col in ("MISE_T", "MISE_O"):
-            vals = ok[col].to_numpy()
-            row.update({f"{col}_mean": vals.mean() if vals.size else np.nan,
-                        f"{col}_p05": np.percentile(vals, 5) if vals.size else np.nan,
-                        f"{col}_median": np.median(vals) if vals.size else np.nan,
-                        f"{col}_p95": np.percentile(vals, 95) if vals.size else np.nan,
-                        f"{col}_max": vals.max() if vals.size else np.nan})
+            row.update(_spread(ok[col].to_numpy(), col, _SPREAD))
         rows.append(row)
     ratio = _paired_ratio(mc, "MISE_T")
     frame = pd.DataFrame(rows)
     frame["paired_runs_both_converged"] = ratio.size
-    frame["paired_MISE_T_ratio_median"] = np.median(ratio) if ratio.size else np.nan
-    frame["paired_MISE_T_ratio_p05"] = np.percentile(ratio, 5) if ratio.size else np.nan
-    frame["paired_MISE_T_ratio_p95"] = np.percentile(ratio, 95) if ratio.size else np.nan
+    for name, value in _spread(ratio, "paired_MISE_T_ratio", ("median", "p05", "p95")).items():
+        frame[name] = value
     frame["paired_fraction_conventional_worse"] = (np.mean(ratio > 1.0) if ratio.size
                                                    else np.nan)
     return frame
@@ -244,7 +250,7 @@ def _summary(mc: MonteCarlo) -> pd.DataFrame:
 
 def _paired_ratio(mc: MonteCarlo, column: str) -> np.ndarray:
     """Conventional over security, run by run, over the runs where both converged."""
-    per = {role: g.set_index("run") for role, g in mc.runs.groupby("role", sort=False)}
+    per = _per_role(mc)
     sec, conv = per["security"], per["conventional"]
     both = ~(sec["diverged"].astype(bool) | conv["diverged"].astype(bool))
     return (conv.loc[both, column] / sec.loc[both, column]).to_numpy()
@@ -274,8 +280,6 @@ def monte_carlo_tables(mc: MonteCarlo) -> dict:
     return {"monte_carlo_runs": mc.runs, "monte_carlo_summary": _summary(mc),
             "metric_bands": pd.concat(bands, ignore_index=True)}
 
-
-# ----------------------------------------------------------------------------- claims
 
 _CLAIMS = (
     # (figure, role, what the paper says, quantity: column of the per-run table or a ratio)
@@ -357,18 +361,15 @@ def claims_table(mc: MonteCarlo) -> pd.DataFrame:
     rows = []
     for fig, role, paper, quantity in _CLAIMS:
         values = _claim_values(mc, role if role != "both" else "security", quantity)
-        run0 = _claim_run0(mc, role, quantity)
         rows.append({"figure": fig, "role": role, "paper": paper, "quantity": quantity,
-                     "measures": _describe(quantity), "seed_run0": run0,
-                     "mc_runs": values.size,
-                     "mc_p05": np.percentile(values, 5) if values.size else np.nan,
-                     "mc_median": np.median(values) if values.size else np.nan,
-                     "mc_p95": np.percentile(values, 95) if values.size else np.nan})
+                     "measures": _describe(quantity),
+                     "seed_run0": _claim_run0(mc, role, quantity), "mc_runs": values.size,
+                     **_spread(values, "mc", ("p05", "median", "p95"))})
     return pd.DataFrame(rows)
 
 
 def _claim_run0(mc: MonteCarlo, role: str, quantity: str) -> float:
-    per = {r: g.set_index("run") for r, g in mc.runs.groupby("role", sort=False)}
+    per = _per_role(mc)
     if quantity.startswith("ratio:"):
         col = quantity[6:]
         return float(per["conventional"].loc[0, col] / per["security"].loc[0, col])
@@ -378,7 +379,6 @@ def _claim_run0(mc: MonteCarlo, role: str, quantity: str) -> float:
     return float(row[quantity])
 
 
-
 def flight_monte_carlo(flight: Section5Flight) -> MonteCarlo:
     """The flight itself as a one-run :class:`MonteCarlo` (no new simulation).
 
@@ -386,11 +386,7 @@ def flight_monte_carlo(flight: Section5Flight) -> MonteCarlo:
     """
     tables = []
     for role, res in flight.results.items():
-        table = res.summary()[["run", "diverged", "divergence_step", "MISE_T", "MITSE_T",
-                               "MISE_O", "MITSE_O", "MISE_a", "MITSE_a"]]
-        if not res.attack_states:
-            table[["MISE_a", "MITSE_a"]] = np.nan
-        table = table.merge(run_statistics(res), on="run")
+        table = _final_table(res).merge(run_statistics(res), on="run")
         table.insert(0, "role", role)
         tables.append(table)
     return MonteCarlo(runs=pd.concat(tables, ignore_index=True),
@@ -407,7 +403,7 @@ def claims_view(flight: Section5Flight, stored_claims: pd.DataFrame, figure) -> 
     flight : Section5Flight
         Flown now (its run 0 is the Monte Carlo's run 0).
     stored_claims : pandas.DataFrame
-        The ``claims`` table stored by ``qsec reproduce`` (:func:`qsec.report.reproduce.load_table`).
+        The ``claims`` table stored by ``qsec reproduce``.
     figure : str or int or sequence
         Figure number(s) as in :func:`claims_table`.
 

@@ -1,25 +1,19 @@
 """Does a design survive a plant that differs from its model? Mass x inertia x delay maps.
 
-The stored designs are flown with their own models (the paper's setup: m = 2 kg,
-J = (1.25, 1.25, 2.2)) on plants whose mass and moments of inertia are scaled by factors
-(default 0.8 .. 1.2 each, all three moments together), with the delay probability of both
-links at the printed 0.05 and at 0.2: :func:`robustness_runs` (one :func:`qsec.sweep` per
-design over a listed grid, the model fixed by the design, common random numbers, so every
-point sees the same draws and the point (1, 1, 0.05) is the paper's Monte Carlo).
-:func:`robustness_map` reduces the runs to a loss rate and a median tracking RMS per point,
-:func:`stops_flying` names the factors at which a design loses no run.
-
-The stored table ``data/design/robustness_map.csv`` (one row per design, point and run, with
-a sealed manifest) is written only by :func:`regenerate_robustness` with ``force=True``
-(``python -m qsec.report.robustness --force``); ``notebooks/10_robustness.ipynb`` loads it
-and recomputes its first runs (:func:`recheck_robustness`).
+:func:`robustness_runs` flies the stored designs, with their own models (the paper's setup:
+m = 2 kg, J = (1.25, 1.25, 2.2)), on plants whose mass and moments of inertia are scaled by
+factors, with the delay probability of both links at the printed 0.05 and at 0.2 (one
+:func:`qsec.sweep` per design, common random numbers: the point (1, 1, 0.05) is the paper's
+Monte Carlo). :func:`robustness_map` reduces the runs to a loss rate and a median tracking
+RMS per point; :func:`stops_flying` names the factors at which a design loses no run.
+The stored table ``data/design/robustness_map.csv`` is written only by
+``python -m qsec.report.robustness --force``; ``notebooks/10_robustness.ipynb`` loads it and
+recomputes its first runs (:func:`recheck_robustness`).
 """
 
 from __future__ import annotations
 
-import argparse
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -51,13 +45,20 @@ RUN_COLUMNS = ("design", "mass_factor", "inertia_factor", "delay_probability", "
 """Columns of a :func:`robustness_runs` table."""
 
 
-def _factors(values, name: str) -> tuple:
+def _floats(values, name: str, what: str = "numbers") -> tuple:
+    """``values`` as a non-empty tuple of floats, refused naming ``name``."""
     try:
         out = tuple(float(v) for v in values)
     except (TypeError, ValueError):
-        raise ValueError(f"{name}: must be a sequence of numbers, got {values!r}") from None
+        raise ValueError(f"{name}: must be a sequence of {what}, got {values!r}") from None
     if not out:
         raise ValueError(f"{name}: needs at least one value")
+    return out
+
+
+def _factors(values, name: str) -> tuple:
+    """``values`` as factors: finite and > 0."""
+    out = _floats(values, name)
     if not all(np.isfinite(v) and v > 0 for v in out):
         raise ValueError(f"{name}: factors must be finite and > 0, got {out}")
     return out
@@ -85,17 +86,11 @@ def robustness_points(setup: Setup, mass_factors=MASS_FACTORS, inertia_factors=I
     Raises
     ------
     ValueError
-        Naming the argument, for an empty list or a factor <= 0, or a probability outside
-        [0, 1] (from the parameter's own validation).
+        Naming the argument, for an empty list, a factor <= 0 or a probability outside [0, 1].
     """
     mass_factors = _factors(mass_factors, "mass_factors")
     inertia_factors = _factors(inertia_factors, "inertia_factors")
-    try:
-        delays = tuple(float(p) for p in delays)
-    except (TypeError, ValueError):
-        raise ValueError(f"delays: must be a sequence of probabilities, got {delays!r}") from None
-    if not delays:
-        raise ValueError("delays: needs at least one value")
+    delays = _floats(delays, "delays", "probabilities")
     m, J = setup.quadrotor.mass, np.asarray(setup.quadrotor.inertia)
     changes, labels = [], []
     for p in delays:
@@ -119,13 +114,12 @@ def robustness_runs(designs=ROBUSTNESS_DESIGNS, mass_factors=MASS_FACTORS,
     Parameters
     ----------
     designs : sequence of str
-        Names of designs in ``gains_dir``, loaded with :func:`qsec.gains.load_design` for the
-        paper's setup (which becomes their model setup).
+        Names of designs in ``gains_dir``, loaded for the paper's setup (their model setup).
     mass_factors, inertia_factors, delays
         The grid (see :func:`robustness_points`).
     runs, seed : int
-        Monte Carlo runs per point and root seed. Every point uses the same draws (common
-        random numbers): run r is run r of ``qsec.simulate(..., seed=seed)``.
+        Monte Carlo runs per point and root seed; run r of every point is run r of
+        ``qsec.simulate(..., seed=seed)``.
     gains_dir : str or Path
     steps, client, progress
         As in :func:`qsec.sweep`.
@@ -167,8 +161,7 @@ def robustness_map(table, digits: int = 3):
     table : pandas.DataFrame
         A :func:`robustness_runs` table.
     digits : int
-        Significant digits of the median (so that printed numbers do not move between BLAS
-        builds).
+        Significant digits of the median (so printed numbers do not move with BLAS).
 
     Returns
     -------
@@ -246,12 +239,8 @@ def stops_flying(summary):
     return pd.DataFrame(rows)
 
 
-def _design_hashes(names, gains_dir) -> dict:
-    from qsec.gains import read_manifest
-    return {name: read_manifest(Path(gains_dir) / f"{name}.json")["npz_sha256"] for name in names}
-
-
 def _manifest(gains_dir) -> dict:
+    from qsec.report.sweeps import _design_hashes
     setup = paper_setup()
     return {"mass_factors": list(MASS_FACTORS), "inertia_factors": list(INERTIA_FACTORS),
             "delay_probabilities": list(DELAY_PROBABILITIES), "runs": ROBUSTNESS_RUNS,
@@ -294,8 +283,7 @@ def regenerate_robustness(path=ROBUSTNESS_TABLE, gains_dir="data/gains", force: 
 
 
 def load_robustness_table(path=ROBUSTNESS_TABLE):
-    """The stored table and its manifest, checked (sha256, columns, rows; see
-    :func:`qsec.report.sweeps.load_sweep_table`)."""
+    """The stored table and its manifest, checked (:func:`qsec.report.sweeps.load_sweep_table`)."""
     from qsec.report.sweeps import load_sweep_table
     return load_sweep_table(path)
 
@@ -312,9 +300,8 @@ def stored_robustness_is_current(manifest: dict, gains_dir="data/gains") -> bool
 def recheck_robustness(table, runs: int = 10, gains_dir="data/gains", rtol: float = 1e-9):
     """Recompute runs 0..runs-1 of every point and design of a stored table, and compare.
 
-    With common random numbers run r of every point is run r of ``SeedSequence(seed)``,
-    whatever the number of runs stored, so the fresh rows must equal the stored ones with
-    ``run < runs``: bit for bit on the machine that made the table, ``rtol`` allows for
+    With common random numbers run r of every point is run r of ``SeedSequence(seed)``, so
+    the fresh rows must equal the stored ones with ``run < runs``; ``rtol`` allows for
     another libm.
 
     Returns
@@ -323,32 +310,18 @@ def recheck_robustness(table, runs: int = 10, gains_dir="data/gains", rtol: floa
         The fresh :func:`robustness_runs` table and the verdict: ``runs``, ``rows``,
         ``max_relative_difference`` (MISE_T, MISE_O), ``same_divergence``, ``agrees``.
     """
+    from qsec.report.sweeps import _first_runs_verdict
     designs = list(dict.fromkeys(table.design))
     fresh = robustness_runs(designs=designs, runs=runs, gains_dir=gains_dir)
-    key = ["design", "point", "run"]
-    stored = table[table.run < runs].sort_values(key).reset_index(drop=True)
-    new = fresh.sort_values(key).reset_index(drop=True)
-    if len(stored) != len(new) or not stored[key].equals(new[key]):
-        raise ValueError(f"table: its first {runs} runs do not cover the grid of the fresh runs")
-    a = stored[["MISE_T", "MISE_O"]].to_numpy(float)
-    b = new[["MISE_T", "MISE_O"]].to_numpy(float)
-    same_nan = bool(np.array_equal(np.isnan(a), np.isnan(b)))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        rel = float(np.nanmax(np.abs(a - b) / np.abs(a))) if np.isfinite(a).any() else 0.0
-    same_div = bool(np.array_equal(stored.divergence_step.to_numpy(),
-                                   new.divergence_step.to_numpy()))
-    return fresh, {"runs": runs, "rows": int(len(new)), "max_relative_difference": rel,
-                   "same_divergence": same_div,
-                   "agrees": bool(same_nan and same_div and rel <= rtol)}
+    return fresh, _first_runs_verdict(table, fresh, runs, ["MISE_T", "MISE_O"], rtol)
 
 
 def paper_point_check(table, data_dir="data", rtol: float = 1e-6) -> dict:
     """The matched point (mass and inertia factor 1, delay 0.05) against the stored Monte Carlo.
 
-    With common random numbers that point is the paper's scenario, runs 0..N-1 of seed 0:
-    its MISE_T must be the ``MISE_T`` of ``data/reproduction/monte_carlo_runs.csv`` (read by
-    :func:`qsec.report.reproduce.load_table`, sha256 checked; 10 stored digits, hence
-    ``rtol``), role 'security' for ``ours_security`` and 'conventional' for ``conventional``.
+    That point is the paper's scenario, runs 0..N-1 of seed 0: its MISE_T must be that of
+    ``data/reproduction/monte_carlo_runs.csv`` (10 stored digits, hence ``rtol``), the
+    roles given by :data:`qsec.report.flight.FIGURE_DESIGNS`.
 
     Returns
     -------
@@ -386,12 +359,12 @@ def paper_point_check(table, data_dir="data", rtol: float = 1e-6) -> dict:
 
 
 def robustness_figure(summary):
-    """Loss-rate maps (colour) with the median tracking RMS (text): one panel per design and
-    delay probability, rows mass factor, columns inertia factor.
+    """Loss-rate maps with the median tracking RMS: a panel per design and delay probability.
 
     Returns
     -------
     matplotlib.figure.Figure
+        Rows mass factor, columns inertia factor; colour the loss rate, text the median RMS.
     """
     from matplotlib.figure import Figure  # lazy; no pyplot: the notebook shows the value once
 
@@ -426,21 +399,11 @@ def robustness_figure(summary):
 
 def main(argv=None) -> int:
     """``python -m qsec.report.robustness --force``: regenerate the stored table."""
-    ap = argparse.ArgumentParser(prog="python -m qsec.report.robustness",
-                                 description="Regenerate data/design/robustness_map.csv "
-                                             "(10,000 runs) and its manifest.")
-    ap.add_argument("--out", default=str(ROBUSTNESS_TABLE), help="the csv to write")
-    ap.add_argument("--gains-dir", default="data/gains")
-    ap.add_argument("--force", action="store_true", help="overwrite an existing table")
-    args = ap.parse_args(argv)
-    try:
-        manifest = regenerate_robustness(args.out, args.gains_dir, force=args.force,
-                                         progress=None)
-    except ValueError as exc:
-        print(f"qsec robustness: error: {exc}", file=sys.stderr)
-        return 2
-    print(f"written: {args.out} and {manifest}")
-    return 0
+    from qsec.report.sweeps import _regenerate_cli, _regeneration_parser
+    args = _regeneration_parser("robustness", ROBUSTNESS_TABLE,
+                                " (10,000 runs) and its manifest").parse_args(argv)
+    return _regenerate_cli("robustness", args.out, lambda: regenerate_robustness(
+        args.out, args.gains_dir, force=args.force, progress=None))
 
 
 if __name__ == "__main__":

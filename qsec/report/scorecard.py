@@ -2,12 +2,10 @@
 
 The paper judges its design by figures: f_s "estimated quite well" (Fig. 3), the spiral tracked
 (Figs. 4-6), errors that settle (Figs. 7-8, 11-13). :func:`scenario_scorecard` turns those into
-numbers on a batched :class:`qsec.simulate.SimulationResult`, and :func:`premise_coverage`
-measures whether the flight stays inside the T-S model's operating-point box (the fuzzy model
-(23)-(24) describes the plant only there; outside, the memberships saturate and the
-approximation errors of Assumption 5 are not those measured over the box).
-
-Every statistic is over the runs that did not diverge; the count of diverged runs is reported.
+numbers over the runs that did not diverge; :func:`premise_coverage` measures whether the
+flight stays inside the operating-point box where the fuzzy model (23)-(24) and the
+approximation errors of Assumption 5 hold; :func:`grade_mismatch` how far the observer's
+memberships are from the plant's.
 """
 
 from __future__ import annotations
@@ -41,8 +39,10 @@ def meets_target(key: str, value: float) -> bool:
 
     Examples
     --------
-    >>> meets_target("tracking_rms_after_10s_x", 0.149), meets_target("premise_coverage_after_1s", 0.98)
-    (True, False)
+    >>> meets_target("tracking_rms_after_10s_x", 0.149)
+    True
+    >>> meets_target("premise_coverage_after_1s", 0.98)
+    False
     """
     if key not in SCORECARD_TARGETS:
         raise ValueError(f"key: one of {sorted(SCORECARD_TARGETS)}, got {key!r}")
@@ -85,10 +85,9 @@ def grade_mismatch(setup: Setup, x, xhat, t, delta=None, after=(1.0, 5.0, 10.0),
                    bases: fuzzy.FuzzyBases | None = None, whole_flight: bool = False) -> dict:
     """How far the observer's memberships are from the plant's along flights.
 
-    The simulator flies the plant on h(X) and the observer (32) on h(X-hat); a certificate
-    covers this double sum only for a bounded mismatch of the premise grades
-    G_q(z) = clip((z_q - z_q^1) / (z_q^2 - z_q^1), 0, 1) (see
-    :func:`qsec.certify.mismatch_grade_vertices`). This measures |G_q(z(X)) - G_q(z(X-hat))|.
+    The plant flies on h(X), the observer (32) on h(X-hat); a certificate covers this double
+    sum only for a bounded mismatch |G_q(z(X)) - G_q(z(X-hat))| of the premise grades
+    G_q(z) = clip((z_q - z_q^1) / (z_q^2 - z_q^1), 0, 1), which this measures.
 
     Parameters
     ----------
@@ -102,8 +101,7 @@ def grade_mismatch(setup: Setup, x, xhat, t, delta=None, after=(1.0, 5.0, 10.0),
     after : sequence of float
         Times from which samples are counted.
     bases : FuzzyBases, optional
-        The fuzzy bases of ``setup`` (:class:`qsec.model.fuzzy.FuzzyBases`); default built
-        here.
+        The fuzzy bases of ``setup``; default built here.
     whole_flight : bool
         Also an entry ``'whole_flight'`` over every sample, the initial one included.
 
@@ -178,8 +176,7 @@ def scenario_scorecard(result: SimulationResult) -> dict:
     late = t > 10.0
     err = x[:, late][..., [0, 2, 4]] - result.xr[late][:, [0, 2, 4]]
     rms = np.sqrt((err ** 2).mean(axis=1)).mean(axis=0)
-    out.update(tracking_rms_after_10s_x=float(rms[0]), tracking_rms_after_10s_y=float(rms[1]),
-               tracking_rms_after_10s_z=float(rms[2]))
+    out.update({f"tracking_rms_after_10s_{axis}": float(v) for axis, v in zip("xyz", rms)})
     sig_late = late[:-1]                      # signals exist for k < steps
     fs = result.fs[:, 0]
     fs_rms = float(np.sqrt(np.mean(fs[sig_late] ** 2))) if sig_late.any() else float("nan")

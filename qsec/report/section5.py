@@ -1,26 +1,12 @@
 """Section V in numbers: the two designs flown on the paper's scenario, the tables behind
 Figs. 3-13, a Monte Carlo of both designs and the generic claims set against it.
 
-The steps, each public (the notebooks 04-08 and :func:`qsec.report.reproduce.reproduce` call them):
-
-1. :func:`load_designs` -- the two stored designs named by :data:`FIGURE_DESIGNS` (today
-   ``data/gains/ours_security`` and ``data/gains/conventional``; checked against the setup by
-   :func:`qsec.gains.load_design`),
-   or -- loudly -- the stand-ins of :mod:`qsec.design.standin` for a design that is not stored;
-2. :func:`fly_section5` -- both designs on the *same* seeded realization of the paper's
-   scenario (a :class:`Section5Flight`);
-3. :func:`flight_tables` -- the numbers behind Figs. 3-13 of that flight;
-4. :func:`monte_carlo` and :func:`monte_carlo_tables` -- both designs over ``runs``
-   realizations: per-run statistics (:func:`run_statistics`), their summary and the 5-95 %
-   bands of the MISE/MITSE curves; :func:`claims_table` sets every generic claim of Section V
-   beside the seed-0 number and the Monte Carlo band.
-
-Nothing here writes files; storing and comparing with the stored tables is
-:mod:`qsec.reproduce`.
-
-The steps live in :mod:`qsec.report.flight` (1-2) and :mod:`qsec.report.montecarlo` (4);
-this module holds the tables (3) and the notebook helpers, and re-exports every public name
-of both.
+The steps the notebooks 04-08 and :func:`qsec.report.reproduce.reproduce` call:
+:func:`load_designs` (the stored pair :data:`FIGURE_DESIGNS`, or loudly the stand-ins) and
+:func:`fly_section5` (both on the *same* seeded realization), from :mod:`qsec.report.flight`;
+:func:`flight_tables`, the numbers behind Figs. 3-13 of that flight, here; :func:`monte_carlo`,
+:func:`monte_carlo_tables` and :func:`claims_table`, from :mod:`qsec.report.montecarlo`. This
+module re-exports all of them; nothing here writes files (that is :mod:`qsec.report.reproduce`).
 """
 
 from __future__ import annotations
@@ -42,10 +28,9 @@ from qsec.report.montecarlo import (RUN_STATISTICS, MonteCarlo, _stride, claims_
 __all__ = ["load_designs", "fly_section5", "Section5Flight", "flight_tables", "monte_carlo",
            "MonteCarlo", "monte_carlo_tables", "run_statistics", "claims_table", "significant",
            "DESIGN_FILES", "FIGURE_DESIGNS", "LEGEND_LABELS", "legend_label", "SETTLING_TIME_S",
-           "PAPER_MISE_RATIO", "RUN_STATISTICS", "flight_monte_carlo", "claims_view", "default_data_dir", "signal_samples"]
+           "PAPER_MISE_RATIO", "RUN_STATISTICS", "flight_monte_carlo", "claims_view",
+           "default_data_dir", "signal_samples"]
 
-
-# ---------------------------------------------------------------------------- tables
 
 def _final_metrics(results: dict, designs: dict, t_settle: float) -> pd.DataFrame:
     rows = []
@@ -74,27 +59,28 @@ def _comparison(final: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def _max_abs(values: np.ndarray, window) -> float:
+    """Largest |value| over ``window`` (NaN for an empty window)."""
+    return np.max(np.abs(values[window])) if values[window].size else np.nan
+
+
+def _rms(values: np.ndarray, window) -> float:
+    """RMS over ``window`` (NaN for an empty window)."""
+    return np.sqrt(np.mean(values[window]**2)) if values[window].size else np.nan
+
+
 def _errors(frames: dict, t_settle: float) -> pd.DataFrame:
     rows = []
     for role, df in frames.items():
-        t = df["t"].to_numpy()
-        late = _window(t, t_settle)
+        late = _window(df["t"].to_numpy(), t_settle)
         for name in STATE_NAMES:
-            e_track = (df[name] - df[f"{name}_ref"]).to_numpy()
-            e_est = (df[name] - df[f"{name}_hat"]).to_numpy()
-            rows.append({
-                "role": role, "state": name,
-                "max_abs_tracking_error": np.max(np.abs(e_track)),
-                "max_abs_tracking_error_after_settling": (np.max(np.abs(e_track[late]))
-                                                          if late.any() else np.nan),
-                "rms_tracking_error_after_settling": (np.sqrt(np.mean(e_track[late]**2))
-                                                      if late.any() else np.nan),
-                "max_abs_estimation_error": np.max(np.abs(e_est)),
-                "max_abs_estimation_error_after_settling": (np.max(np.abs(e_est[late]))
-                                                            if late.any() else np.nan),
-                "rms_estimation_error_after_settling": (np.sqrt(np.mean(e_est[late]**2))
-                                                        if late.any() else np.nan),
-            })
+            row = {"role": role, "state": name}
+            for kind, other in (("tracking", f"{name}_ref"), ("estimation", f"{name}_hat")):
+                e = (df[name] - df[other]).to_numpy()
+                row.update({f"max_abs_{kind}_error": np.max(np.abs(e)),
+                            f"max_abs_{kind}_error_after_settling": _max_abs(e, late),
+                            f"rms_{kind}_error_after_settling": _rms(e, late)})
+            rows.append(row)
     out = pd.DataFrame(rows)
     out.insert(2, "settling_time_s", t_settle)
     return out
@@ -109,13 +95,11 @@ def _attack_estimation(df: pd.DataFrame, t_settle: float) -> pd.DataFrame:
     for name in ("f_s", "f_a1", "f_a2", "f_a3", "f_a4"):
         true = df[name].to_numpy()[:-1]
         err = true - df[f"{name}_hat"].to_numpy()[:-1]
-        rms_late = np.sqrt(np.mean(err[late]**2)) if late.any() else np.nan
-        signal_late = np.sqrt(np.mean(true[late]**2)) if late.any() else np.nan
+        rms_late, signal_late = _rms(err, late), _rms(true, late)
         rows.append({"signal": name, "rms_signal": np.sqrt(np.mean(true**2)),
                      "max_abs_error": np.max(np.abs(err)), "rms_error": np.sqrt(np.mean(err**2)),
                      "settling_time_s": t_settle,
-                     "max_abs_error_after_settling": (np.max(np.abs(err[late]))
-                                                      if late.any() else np.nan),
+                     "max_abs_error_after_settling": _max_abs(err, late),
                      "rms_error_after_settling": rms_late,
                      "rms_signal_after_settling": signal_late,
                      "error_over_signal_rms_after_settling": (rms_late / signal_late
@@ -193,8 +177,7 @@ def flight_tables(flight: Section5Flight) -> dict:
 def significant(frame: pd.DataFrame, digits: int = 3) -> pd.DataFrame:
     """A copy with every float rounded to ``digits`` significant digits, for printing.
 
-    Printed numbers then do not move with the last digits of the floating point (BLAS
-    builds, summation order), so nbval can compare them.
+    Printed numbers then do not move with BLAS builds, so nbval can compare them.
 
     Parameters
     ----------
@@ -219,8 +202,6 @@ def significant(frame: pd.DataFrame, digits: int = 3) -> pd.DataFrame:
     return out
 
 
-# ------------------------------------------------------------------- notebook helpers
-
 def default_data_dir() -> Path:
     """``data/`` of the repository seen from the working directory (root or ``notebooks/``).
 
@@ -242,8 +223,7 @@ def signal_samples(flight: Section5Flight, columns, times, role: str = "security
     columns : sequence of str
         Columns of :meth:`SimulationResult.to_pandas` (``f_a1``, ``f_s``, ``x_ref`` ...).
     times : sequence of float
-        Instants in seconds; each is taken at the sample k = round(t / h), so no
-        floating-point comparison of k h decides which sample is shown.
+        Instants in seconds, each taken at the sample k = round(t / h).
     role : str
 
     Returns

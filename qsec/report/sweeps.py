@@ -1,27 +1,27 @@
 """Parameter sweeps on the simulated loop: grids of Setup changes x Monte Carlo runs.
 
-:func:`sweep` runs every point of a Cartesian grid of :meth:`Setup.with_changes` fields
-with ``runs`` Monte Carlo runs each, in-process or spread over a ``dask.distributed``
-client, one row per (point, run). Seeds: point p uses ``SeedSequence(seed).spawn(points)[p]``
-(spawn key (p,)) and run r within it the simulator's own per-run child (spawn key (p, r)),
-so a run's numbers do not depend on how the runs are chunked or on how many workers there
-are; the table is the same bit for bit.
-
+:func:`sweep` runs every point of a grid of :meth:`Setup.with_changes` fields with ``runs``
+Monte Carlo runs each, in-process or over a ``dask.distributed`` client, one row per (point,
+run). Point p uses the seed child with spawn key (p,) and run r within it the key (p, r), so
+the table is the same bit for bit however the runs are chunked or spread. The module also
+stores and checks sealed tables (csv + JSON manifest, optional .npz) for the other reports.
 :func:`noise_delay_sweep` is the sweep behind ``notebooks/09_sweeps.ipynb`` and its stored
-table ``data/sweeps/noise_delay.csv`` (regenerate with ``qsec sweep --regenerate``).
+table ``data/sweeps/noise_delay.csv`` (``qsec sweep --regenerate``).
 """
 
 from __future__ import annotations
 
+import argparse
 import hashlib
 import itertools
-import json
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
 
-from qsec.gains import ObserverBasedDesign, checked_manifest, load_design, write_manifest
+from qsec.gains import (ObserverBasedDesign, checked_manifest, load_design, read_manifest,
+                        write_manifest)
 from qsec.model.params import Setup, paper_setup
 from qsec.simulation import flight_model_setup, simulate
 
@@ -56,11 +56,9 @@ def grid_setups(setup: Setup, grid, design: ObserverBasedDesign | None = None) -
     setup : Setup
         The base setup.
     grid : dict or list of dict
-        ``{field: [values]}`` with fields in the :meth:`Setup.with_changes` convention
-        (``group__name``, e.g. ``noise__measurement_noise_std``); Cartesian product, the last
-        field varying fastest. Or a list of points ``[{field: value, ...}, ...]``, each one
-        set of changes (fields that move together, e.g. both delay probabilities), all with
-        the same fields.
+        ``{field: [values]}``, fields ``group__name`` as in :meth:`Setup.with_changes`, for a
+        Cartesian product (the last field fastest); or a list of points ``[{field: value}]``
+        (fields that move together), all with the same fields.
     design : ObserverBasedDesign, optional
         Checked against every point (its attack-model lag must match the setup's).
 
@@ -71,8 +69,7 @@ def grid_setups(setup: Setup, grid, design: ObserverBasedDesign | None = None) -
     Raises
     ------
     ValueError
-        Naming the field and the rule, for an unknown field, an empty value list or a value
-        that the parameter's validation refuses.
+        Naming the field, for an unknown field, an empty value list or a refused value.
     """
     if isinstance(grid, (list, tuple)):
         return _listed_points(setup, grid, design)
@@ -80,9 +77,7 @@ def grid_setups(setup: Setup, grid, design: ObserverBasedDesign | None = None) -
         raise ValueError("grid: must be a non-empty dict {field: [values]} or a list of points")
     fields = list(grid)
     for name in fields:
-        if not isinstance(name, str) or "__" not in name:
-            raise ValueError(f"grid: field {name!r} must be 'group__name' (the Setup.with_changes "
-                             "convention, e.g. noise__measurement_noise_std)")
+        _check_field(name, "grid")
         values = grid[name]
         if isinstance(values, (str, bytes)) or not hasattr(values, "__iter__"):
             raise ValueError(f"grid.{name}: values must be a list, got {values!r}")
@@ -95,6 +90,13 @@ def grid_setups(setup: Setup, grid, design: ObserverBasedDesign | None = None) -
                 raise ValueError(f"grid.{name} = {value!r}: {exc}") from None
     return [_grid_point(setup, dict(zip(fields, combo)), design)
             for combo in itertools.product(*(list(grid[f]) for f in fields))]
+
+
+def _check_field(name, where: str):
+    """Refuse a grid field that is not ``'group__name'`` (the Setup.with_changes convention)."""
+    if not isinstance(name, str) or "__" not in name:
+        raise ValueError(f"{where}: field {name!r} must be 'group__name' (the Setup.with_changes "
+                         "convention, e.g. noise__measurement_noise_std)")
 
 
 def _grid_point(setup: Setup, values: dict, design) -> tuple:
@@ -119,9 +121,7 @@ def _listed_points(setup: Setup, grid, design) -> list:
             raise ValueError(f"grid[{i}]: must be a non-empty dict {{field: value}}, got "
                              f"{values!r}")
         for name in values:
-            if not isinstance(name, str) or "__" not in name:
-                raise ValueError(f"grid[{i}]: field {name!r} must be 'group__name' (the "
-                                 "Setup.with_changes convention)")
+            _check_field(name, f"grid[{i}]")
         if fields is None:
             fields = list(values)
         elif set(values) != set(fields):
@@ -148,14 +148,11 @@ def _run_chunk(setup: Setup, design: ObserverBasedDesign, seed, first: int, coun
 def sweep(setup: Setup, design: ObserverBasedDesign, grid, runs: int, seed: int = 0,
           client=None, chunk_runs: int | None = None, steps: int | None = None,
           common_random_numbers: bool = False, progress=None, model_setup=None):
-    """Monte Carlo over a Cartesian grid of Setup changes: one row per grid point and run.
+    """Monte Carlo over a grid of Setup changes: one row per grid point and run.
 
-    Each point changes the *flown* setup. What the observer and controller are built from
-    is ``model_setup`` (as in :func:`qsec.simulate`): by default the design's own model
-    setup, so a grid over plant fields (``quadrotor__mass``, ``quadrotor__inertia``, drag,
-    attack magnitudes, ...) with a design from :func:`qsec.gains.load_design` is "plant
-    changed, model fixed"; ``model_setup="flown"`` rebuilds the models at every point
-    (plant and model agree, as for a design without a model setup).
+    Each point changes the *flown* setup; the observer and controller models come from
+    ``model_setup`` (as in :func:`qsec.simulate`): by default the design's own, so a grid over
+    plant fields is "plant changed, model fixed"; ``"flown"`` rebuilds them at every point.
 
     Parameters
     ----------
@@ -164,41 +161,34 @@ def sweep(setup: Setup, design: ObserverBasedDesign, grid, runs: int, seed: int 
     design : ObserverBasedDesign
         Fixed gains, simulated at every point.
     grid : dict or list of dict
-        ``{field: [values]}``, fields as in :meth:`Setup.with_changes`
-        (``noise__measurement_noise_std``, ``network__uplink_delay_probability``, ...), or a
-        list of points ``[{field: value}, ...]`` (see :func:`grid_setups`).
+        ``{field: [values]}`` or a list of points (see :func:`grid_setups`).
     runs : int
         Monte Carlo runs per point.
     seed : int
-        Root seed. Point p uses ``SeedSequence(seed).spawn(points)[p]``; run r the
-        simulator's per-run child of it (see :func:`qsec.draw_realization`).
+        Root seed; point p uses its child p, run r that child's per-run child.
     client : dask.distributed.Client, optional
         Spread chunks of runs over its workers; None runs in this process.
     chunk_runs : int, optional
-        Runs per task (default: at most 50, and ``runs`` split evenly over at least two
-        tasks per worker). Does not change any number.
+        Runs per task (default at most 50, at least two tasks per worker); changes no number.
     steps : int, optional
         Default ``setup.horizon.steps`` of each point.
     common_random_numbers : bool
-        Use the same draws at every point (run r from ``SeedSequence(seed)``, as
-        ``simulate(..., seed=seed)``), e.g. to compare noise levels on the same normals.
+        The same draws at every point (run r of ``simulate(..., seed=seed)``).
     progress : callable, optional
-        ``progress(done, total)`` after each finished task (no timings).
+        ``progress(done, total)`` after each finished task.
     model_setup : Setup, 'flown' or None
-        The setup of the observer/controller models at every point (see above).
+        The setup of the observer/controller models at every point.
 
     Returns
     -------
     pandas.DataFrame
-        Columns: ``design``, the grid fields, ``point``, ``run``, then
-        :data:`SUMMARY_COLUMNS`; sorted by point and run. Diverged runs have NaN sums and
-        their ``divergence_step``.
+        ``design``, the grid fields, ``point``, ``run``, then :data:`SUMMARY_COLUMNS`, sorted
+        by point and run (diverged runs: NaN sums and their ``divergence_step``).
 
     Raises
     ------
     ValueError
-        Before any simulation, for a bad grid field or value (see :func:`grid_setups`) or
-        bad ``runs``/``seed``/``chunk_runs``.
+        Before any simulation, for a bad grid or bad ``runs``/``seed``/``chunk_runs``.
     """
     runs, seed = _checked_sweep_arguments(runs, seed, chunk_runs)
     if client is not None and not (hasattr(client, "submit") and hasattr(client, "scatter")):
@@ -296,9 +286,7 @@ def noise_sweep(setup: Setup, designs, levels=(0.001, 0.01, 0.03, 0.1, 0.3, 1.0)
                 seed: int = 0, steps: int | None = None):
     """Monte Carlo over the measurement-noise std (the paper prints 1.0; our preset is 0.01).
 
-    The gains stay fixed (as designed for the preset); only n(kh) changes. A call of
-    :func:`sweep` with common random numbers: every level sees the same normals (scaled by
-    the level), as ``simulate(..., seed=seed)`` draws them.
+    The gains stay fixed; with common random numbers every level sees the same normals.
 
     Parameters
     ----------
@@ -340,15 +328,19 @@ NOISE_DELAY_TABLE = Path("data") / "sweeps" / "noise_delay.csv"
 
 
 def _sha256(path: Path) -> str:
+    """The sha256 of a file, in hex."""
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
+def _design_hashes(names, gains_dir) -> dict:
+    """Stored design name -> the sha256 of its gains (``.npz``) that its manifest records."""
+    return {name: read_manifest(Path(gains_dir) / f"{name}.json")["npz_sha256"] for name in names}
+
+
 def _stored_designs(setup: Setup, names, gains_dir):
-    designs, hashes = [], {}
-    for name in names:
-        designs.append(load_design(Path(gains_dir) / name, setup))
-        hashes[name] = json.loads((Path(gains_dir) / f"{name}.json").read_text())["npz_sha256"]
-    return designs, hashes
+    """(designs, :func:`_design_hashes`) of stored designs loaded for ``setup``."""
+    designs = [load_design(Path(gains_dir) / name, setup) for name in names]
+    return designs, _design_hashes(names, gains_dir)
 
 
 def noise_delay_sweep(runs: int = NOISE_DELAY_RUNS, seed: int = NOISE_DELAY_SEED,
@@ -360,10 +352,9 @@ def noise_delay_sweep(runs: int = NOISE_DELAY_RUNS, seed: int = NOISE_DELAY_SEED
     Parameters
     ----------
     runs, seed : int
-        Monte Carlo runs per grid point and root seed (defaults: 100, 0).
+        Monte Carlo runs per grid point and root seed.
     designs : sequence of str
-        Names of designs in ``gains_dir`` (default :data:`NOISE_DELAY_DESIGNS`); each is
-        swept with the same seeds.
+        Names of designs in ``gains_dir``, each swept with the same seeds.
     grid : dict, optional
         Default :data:`NOISE_DELAY_GRID` (6 x 6).
     gains_dir : str or Path
@@ -384,13 +375,33 @@ def noise_delay_sweep(runs: int = NOISE_DELAY_RUNS, seed: int = NOISE_DELAY_SEED
 
 
 def refuse_existing(path, force: bool) -> Path:
-    """``path`` as a Path; ``ValueError`` naming ``force`` if it exists and ``force`` is False
-    (stored reference data is only replaced when asked)."""
+    """``path`` as a Path, refused (``force``) if it exists and ``force`` is False."""
     path = Path(path)
     if path.exists() and not force:
         raise ValueError(f"force: {path} exists (stored reference data); pass force=True "
                          "(--force) to overwrite it")
     return path
+
+
+def _regeneration_parser(module: str, table, extra: str = "") -> argparse.ArgumentParser:
+    """The parser of ``python -m qsec.report.<module>``: ``--out``, ``--gains-dir``, ``--force``."""
+    ap = argparse.ArgumentParser(prog=f"python -m qsec.report.{module}",
+                                 description=f"Regenerate {table}{extra}.")
+    ap.add_argument("--out", default=str(table), help="the csv to write")
+    ap.add_argument("--gains-dir", default="data/gains")
+    ap.add_argument("--force", action="store_true", help="overwrite an existing table")
+    return ap
+
+
+def _regenerate_cli(name: str, out, regenerate) -> int:
+    """Exit code of a ``python -m`` regeneration: 0 naming what was written, 2 on ValueError."""
+    try:
+        written = regenerate()
+    except ValueError as exc:
+        print(f"qsec {name}: error: {exc}", file=sys.stderr)
+        return 2
+    print(f"written: {out} and {written}")
+    return 0
 
 
 def save_sweep_table(table, path, manifest: dict) -> Path:
@@ -408,8 +419,6 @@ def save_sweep_table(table, path, manifest: dict) -> Path:
 
 def load_sweep_table(path):
     """Read a table stored by :func:`save_sweep_table`, checking it against its manifest.
-
-    The csv is parsed by pandas (no pickle), floats round-trip exactly.
 
     Returns
     -------
@@ -431,8 +440,7 @@ def load_sweep_table(path):
 
 
 def save_table_arrays(table, path, manifest: dict, arrays: dict) -> Path:
-    """:func:`save_sweep_table` with named arrays beside the table (``path`` .npz, plain
-    arrays; its name and sha256 in the manifest). Returns the manifest path."""
+    """:func:`save_sweep_table` with named arrays in ``path`` .npz; the manifest path."""
     npz = Path(path).with_suffix(".npz")
     npz.parent.mkdir(parents=True, exist_ok=True)
     np.savez(npz, **arrays)
@@ -458,17 +466,17 @@ def load_table_arrays(path):
 
 def regenerate_noise_delay(path=NOISE_DELAY_TABLE, gains_dir="data/gains", client=None,
                            progress=None) -> Path:
-    """Recompute the stored noise x delay table and its manifest (one call; minutes).
+    """Recompute the stored noise x delay table and its manifest (minutes).
 
-    Run it whenever the designs in ``gains_dir`` change:
-    ``qsec sweep --regenerate [--workers N]``.
+    Run it whenever the designs in ``gains_dir`` change (``qsec sweep --regenerate``).
     """
     table = noise_delay_sweep(gains_dir=gains_dir, client=client, progress=progress)
     _, hashes = _stored_designs(paper_setup(), NOISE_DELAY_DESIGNS, gains_dir)
     manifest = {"grid": NOISE_DELAY_GRID, "runs": NOISE_DELAY_RUNS, "seed": NOISE_DELAY_SEED,
                 "designs": list(NOISE_DELAY_DESIGNS), "design_npz_sha256": hashes,
                 "setup_hash": paper_setup().hash(), "steps": paper_setup().horizon.steps,
-                "generated_by": "qsec sweep --regenerate (qsec.report.sweeps.regenerate_noise_delay)"}
+                "generated_by": "qsec sweep --regenerate "
+                                "(qsec.report.sweeps.regenerate_noise_delay)"}
     return save_sweep_table(table, path, manifest)
 
 
@@ -488,15 +496,13 @@ def noise_delay_maps(table, decimals: int = 3) -> dict:
     table : pandas.DataFrame
         A :func:`noise_delay_sweep` table.
     decimals : int
-        Significant digits kept for the median (rounded so that printed numbers do not move
-        between BLAS builds).
+        Significant digits kept for the median (so printed numbers do not move with BLAS).
 
     Returns
     -------
     dict
         ``{design: {"divergence_rate": DataFrame, "median_MISE_T": DataFrame}}``, rows the
-        noise std, columns the delay probability. The median is over the runs that did not
-        diverge (NaN where all diverged).
+        noise std, columns the delay probability; the median over the runs not diverged.
     """
     rows, cols = list(NOISE_DELAY_GRID)
     out = {}
@@ -515,25 +521,28 @@ def recheck_first_runs(table, runs: int = 10, gains_dir="data/gains", client=Non
                        rtol: float = 1e-9):
     """Recompute runs 0..runs-1 of every grid point and design of a stored table, and compare.
 
-    Run r of point p has the same seed whatever the number of runs swept (``SeedSequence``
-    children are indexed), so the fresh rows must equal the stored rows with ``run < runs``:
-    bit for bit on the machine that made the table, ``rtol`` allows for another libm.
+    Run r of point p has the same seed whatever the number of runs swept, so the fresh rows
+    must equal the stored ones with ``run < runs``; ``rtol`` allows for another libm.
 
     Returns
     -------
     (pandas.DataFrame, dict)
-        The fresh :func:`noise_delay_sweep` table (``runs`` per point: cheap enough to draw the
-        maps from) and the verdict: ``runs``, ``rows``, ``max_relative_difference`` over the
-        MISE/MITSE columns, ``same_divergence`` and ``agrees``.
+        The fresh :func:`noise_delay_sweep` table and the verdict: ``runs``, ``rows``,
+        ``max_relative_difference`` (MISE/MITSE), ``same_divergence`` and ``agrees``.
     """
     designs = list(dict.fromkeys(table.design))
     fresh = noise_delay_sweep(runs=runs, designs=designs, gains_dir=gains_dir, client=client)
+    metric = ["MISE_T", "MISE_O", "MISE_a", "MITSE_T", "MITSE_O", "MITSE_a"]
+    return fresh, _first_runs_verdict(table, fresh, runs, metric, rtol)
+
+
+def _first_runs_verdict(table, fresh, runs: int, metric: list, rtol: float) -> dict:
+    """Compare the rows ``run < runs`` of a stored per-run table with freshly computed ones."""
     key = ["design", "point", "run"]
     stored = table[table.run < runs].sort_values(key).reset_index(drop=True)
     new = fresh.sort_values(key).reset_index(drop=True)
     if len(stored) != len(new) or not stored[key].equals(new[key]):
-        raise ValueError(f"table: its first {runs} runs do not cover the grid of the fresh sweep")
-    metric = ["MISE_T", "MISE_O", "MISE_a", "MITSE_T", "MITSE_O", "MITSE_a"]
+        raise ValueError(f"table: its first {runs} runs do not cover the grid of the fresh runs")
     a, b = stored[metric].to_numpy(float), new[metric].to_numpy(float)
     same_nan = bool(np.array_equal(np.isnan(a), np.isnan(b)))
     with np.errstate(invalid="ignore"):
@@ -541,5 +550,5 @@ def recheck_first_runs(table, runs: int = 10, gains_dir="data/gains", client=Non
             if np.isfinite(a).any() else 0.0
     same_div = bool(np.array_equal(stored.divergence_step.to_numpy(),
                                    new.divergence_step.to_numpy()))
-    return fresh, {"runs": runs, "rows": int(len(new)), "max_relative_difference": rel,
-                   "same_divergence": same_div, "agrees": bool(same_nan and same_div and rel <= rtol)}
+    return {"runs": runs, "rows": int(len(new)), "max_relative_difference": rel,
+            "same_divergence": same_div, "agrees": bool(same_nan and same_div and rel <= rtol)}
