@@ -1,51 +1,21 @@
 """Mean-square H-infinity certificate of the networked observer-based loop (ours, not the paper's).
 
-For fixed common gains the delayed, attacked closed loop of the simulator is lifted to one
-linear stochastic system per local model (a "vertex"), and a certificate is a P > 0 and a
-level rho that satisfy the mean-square bounded-real inequality (MS-BRL) at every vertex:
-mean-square stability and E sum |z|^2 <= rho sum |w|^2 from rest. The search proposes P, a
-floating-point proof judges it.
+For fixed gains the delayed, attacked closed loop of the simulator is lifted to one linear
+stochastic system per local model (a "vertex", :mod:`~qsec.certify.lifted`, checked by
+simulation in :mod:`~qsec.certify.trajectories`); a certificate is a P > 0 and a level rho
+that satisfy the mean-square bounded-real inequality (MS-BRL) at every vertex: mean-square
+stability and E sum |z|^2 <= rho sum |w|^2 from rest. :mod:`~qsec.certify.bounds` bounds rho
+per vertex (Riccati, mean-system lower bound), :mod:`~qsec.certify.search` proposes one P
+for all vertices, :mod:`~qsec.certify.continuation` lowers a proven level,
+:mod:`~qsec.certify.blends` covers the membership mismatch and :mod:`~qsec.certify.channels`
+the level of each channel; the floating-point proof judges every P.
 
-=====================================  ==========================================================
-Module                                 Holds
-=====================================  ==========================================================
-:mod:`qsec.certify.lifted`             the lifted loop (coordinates xi, delay modes, (MS-BRL)):
-                                       :class:`LiftedLoop`, :func:`lifted_loop`,
-                                       :func:`vertex_matrix`
-:mod:`qsec.certify.trajectories`       :func:`simulate_lifted`, :func:`simulate_direct` (the
-                                       lifting checked by simulation)
-:mod:`qsec.certify.lyapunov`           :class:`SecondMomentOperator`,
-                                       :func:`stochastic_lyapunov` (mean-square stability)
-:mod:`qsec.certify.rounding`           unit roundoffs and gamma_k (floating-point error analysis)
-:mod:`qsec.certify.parallel`           threads for the independent pieces of the loops below
-                                       (:func:`~qsec.certify.parallel.set_threads`,
-                                       ``QSEC_THREADS``; the numbers do not change)
-:mod:`qsec.certify.bounds`             :func:`riccati_policy_iteration`, :func:`vertex_optimum`,
-                                       :func:`mean_system_hinf` (rho of one vertex, lower bound)
-:mod:`qsec.certify.check`              :func:`check_certificate` (eigenvalue re-check),
-                                       perturbation radii, :func:`distinct_rules`
-:mod:`qsec.certify.proof`              :func:`verify_certificate` (the judge: Rump's test,
-                                       :func:`assembly_error_bound`, :func:`equilibrator`,
-                                       :func:`inverse_sqrt`)
-:mod:`qsec.certify.blends`             membership mismatch: :class:`BlendedLoops`,
-                                       :func:`mismatch_grade_vertices`, :func:`verify_blends`
-:mod:`qsec.certify.search`             one P for all vertices: :func:`first_order_common_P`,
-                                       :func:`active_set_common_P`, :func:`select_vertices`
-:mod:`qsec.certify.continuation`       :func:`continuation_common_P` (a proven P lowered toward
-                                       the lower bound, each level proven)
-=====================================  ==========================================================
-
-The generic machinery (the container :class:`LiftedLoop`, :func:`vertex_matrix`, the proof, the
-rounding constants, the threads, the second-moment Lyapunov solver and the eigenvalue re-check)
-lives in :mod:`qsec.ts` (``qsec.ts.lifted``, ``proof``, ``_rounding``, ``parallel``,
-``lyapunov``, ``check``); the modules ``lifted``, ``proof``, ``rounding``, ``parallel``,
-``lyapunov`` and ``check`` here re-export it, so every import path keeps working. What stays
-here is the quadrotor's wiring. The layers (pyproject.toml, contract "certify layers"):
-continuation > search > blends > check | proof | bounds | trajectories > lifted | lyapunov |
-rounding (> parallel). The subpackage imports only from :mod:`qsec.ts`, :mod:`qsec.model`,
-:mod:`qsec.gains`, :mod:`qsec.simulation` and :mod:`qsec.lmi`, and never imports cvxpy or an
-SDP solver itself. :func:`delay_modes` (of :mod:`qsec.model.network`) is
-re-exported here.
+The generic machinery (:class:`LiftedLoop`, :func:`vertex_matrix`, the proof, the rounding
+constants, the threads, the second-moment Lyapunov solver, the eigenvalue re-check) lives in
+:mod:`qsec.ts`; ``lifted``, ``proof``, ``rounding``, ``parallel``, ``lyapunov`` and ``check``
+here re-export it, so every import path keeps working. The layers (pyproject.toml, contract
+"certify layers"): continuation > search > blends > check | proof | bounds | trajectories >
+lifted | lyapunov | rounding (> parallel). No cvxpy or SDP solver is imported here.
 """
 
 from qsec.certify.blends import (BlendedLoops, mismatch_grade_vertices, relevant_premises,

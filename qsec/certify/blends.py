@@ -2,13 +2,11 @@
 
 The lifted matrices of :mod:`qsec.certify.lifted` are affine in the plant's local model and,
 separately, in the observer's (one step never multiplies the two). :class:`BlendedLoops`
-therefore assembles the lifted loop at any pair of memberships from the 32 + 32 + 1 loops of
-pure rule pairs, with entrywise bounds on the rounding of the blend;
-:func:`mismatch_grade_vertices` gives the finitely many grade vertices that enclose every pair
-whose premise grades differ by at most delta_q (only the premises of
-:func:`relevant_premises` need them), and :func:`verify_blends` runs the proof of
-:func:`qsec.certify.proof.verify_certificate` on them in chunks. The search of one P for the
-rules and those vertices is :func:`qsec.certify.search.active_set_common_P`.
+assembles the lifted loop at any pair of memberships from the 32 + 32 + 1 loops of pure rule
+pairs, with bounds on the rounding of the blend; :func:`mismatch_grade_vertices` gives the
+grade vertices that enclose every pair whose grades differ by at most delta_q (on the
+premises of :func:`relevant_premises`), and :func:`verify_blends` proves a P on them in
+chunks. The search of one P for them is :func:`qsec.certify.search.active_set_common_P`.
 """
 
 from __future__ import annotations
@@ -49,21 +47,19 @@ def relevant_premises(models: AugmentedModels) -> list:
 
 
 def mismatch_grade_vertices(delta, relevant) -> tuple:
-    """Vertices of the set of premise grades (plant g, observer g-hat) with |g_q - g-hat_q| <= delta_q.
+    """Vertices of the premise grades (plant g, observer g-hat) with |g_q - g-hat_q| <= delta_q.
 
     Per premise q the pair (g_q, g-hat_q) ranges over the hexagon {(a, b) in [0, 1]^2 :
     |a - b| <= delta_q} with vertices (0, 0), (delta, 0), (1, 1 - delta), (1, 1),
-    (1 - delta, 1), (0, delta) (a square for delta >= 1, the diagonal's two ends for
-    delta = 0). The lifted matrices are affine in the plant model and affine in the observer
-    model (:class:`BlendedLoops`), and a product membership is affine in each grade, so with all
-    other grades fixed they are affine in (a, b) jointly (no a b term: a enters only the plant,
-    b only the observer); hence over the product of the hexagons every flown matrix is a
-    convex combination of the matrices at the product of their vertices.
+    (1 - delta, 1), (0, delta) (a square for delta >= 1, two points for delta = 0). With the
+    other grades fixed the lifted matrices are affine in (a, b) jointly (a enters only the
+    plant, b only the observer), so every flown matrix is a convex combination of those at
+    the product of the hexagons' vertices.
 
     Parameters
     ----------
     delta : sequence of float (5,)
-        Bound on the grade mismatch per premise (order of :data:`qsec.model.fuzzy.PREMISE_NAMES`).
+        Bound per premise (order of :data:`qsec.model.fuzzy.PREMISE_NAMES`).
     relevant : sequence of int
         Premises with vertices (:func:`relevant_premises`); the others are set to 0.
 
@@ -96,12 +92,9 @@ def mismatch_grade_vertices(delta, relevant) -> tuple:
 class BlendedLoops:
     """Lifted loops at blended memberships: plant h(X), observer h-hat(X-hat), any mix.
 
-    The lifted matrices are affine in the plant's local model and, separately, in the
-    observer's (one step never multiplies the two): M(i, j) = F + G_i + H_j. Hence for
-    memberships h, h-hat (each summing to 1)
-    M(h, h-hat) = sum_i h_i M(i, j0) + sum_j h-hat_j M(i0, j) - M(i0, j0), assembled from
-    the 32 + 32 + 1 lifted loops of :func:`lifted_loop` (i0 = j0 = 0). Blending costs
-    rounding; :meth:`loop` returns entrywise bounds on it for :func:`verify_certificate`.
+    With M(i, j) = F + G_i + H_j, for memberships h, h-hat (each summing to 1)
+    M(h, h-hat) = sum_i h_i M(i, j0) + sum_j h-hat_j M(i0, j) - M(i0, j0) (i0 = j0 = 0);
+    :meth:`loop` also returns entrywise bounds on the rounding of the blend.
     """
 
     def __init__(self, setup: Setup, design: ObserverBasedDesign,
@@ -160,11 +153,9 @@ def verify_blends(blend: "BlendedLoops", plant_grades, observer_grades, P, rho: 
                   precision: str = "extended") -> VerifiedCheck:
     """:func:`verify_certificate` at blended vertices (coordinates P^{-1/2}), in chunks.
 
-    With ``precision`` 'extended' the blends, their bounds and the vertex matrices are
-    computed in longdouble (about 0.1 s per vertex); 'double' is about 10 times faster and its
-    error bounds about 2^11 times larger. A chunk of 64 vertices holds about 100 MB (one
-    per thread of :func:`qsec.certify.parallel.threads`: the chunks, blending and proof, run
-    side by side; each chunk's numbers do not depend on the others).
+    'extended' ``precision`` computes the blends, their bounds and the vertex matrices in
+    longdouble; the chunks run side by side on :func:`qsec.certify.parallel.threads` threads,
+    each chunk's numbers independent of the others.
     """
     g = np.asarray(plant_grades, dtype=float)
     gh = np.asarray(observer_grades, dtype=float)

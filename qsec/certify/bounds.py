@@ -1,21 +1,13 @@
 """Bounds on the level rho of one vertex: the mean-square H-infinity Riccati equation and the
 mean-system lower bound.
 
-Computation
------------
-* :func:`riccati_policy_iteration`: the stabilizing solution of the mean-square H-infinity
-  Riccati equation of the lifted loop (:mod:`qsec.certify.lifted`) at a level rho, by policy
-  iteration (each step one stochastic Lyapunov equation,
-  :func:`qsec.certify.lyapunov.stochastic_lyapunov`, solved by a fixed point around the mean
-  mode); it exists iff (MS-BRL) is feasible at that vertex and rho (up to the iteration's
-  accuracy).
-* :func:`vertex_optimum`: the smallest rho of one vertex, by bisection on the Riccati's
-  feasibility.
-* :func:`mean_system_hinf`: a rigorous lower bound on any mean-square rho of a vertex, the
-  squared peak gain of the mean system (E|z|^2 >= |E z|^2) over a frequency grid.
-
-:func:`_vertex_data` gathers the modes, inputs and weights of one vertex (or of all vertices
-as equiprobable modes, whose Riccati solution starts the common-P search).
+:func:`riccati_policy_iteration` solves the mean-square H-infinity Riccati equation of the
+lifted loop (:mod:`qsec.certify.lifted`) at a level rho by policy iteration (each step one
+stochastic Lyapunov equation, :func:`qsec.certify.lyapunov.stochastic_lyapunov`); its
+stabilizing solution exists iff (MS-BRL) is feasible at that vertex and rho (up to the
+iteration's accuracy). :func:`vertex_optimum` bisects on that for the smallest rho of one
+vertex; :func:`mean_system_hinf` is a rigorous lower bound on any mean-square rho of a
+vertex, the squared peak gain of the mean system (E|z|^2 >= |E z|^2) on a frequency grid.
 """
 
 from __future__ import annotations
@@ -115,8 +107,8 @@ def _vertex_data(loop: LiftedLoop, v, eps: float):
 def mean_system_hinf(loop: LiftedLoop, v: int, n_freq: int = 400) -> tuple:
     """Squared peak gain of the mean system (sum_t p_t A_t, sum_t p_t B_t, C_z) over a grid.
 
-    A lower bound on any mean-square rho at vertex v (E|z|^2 >= |E z|^2, and E xi follows
-    the mean system for deterministic w). A frequency grid gives a valid lower bound.
+    A lower bound on any mean-square rho at vertex v (E|z|^2 >= |E z|^2; E xi follows the
+    mean system for deterministic w), also on a frequency grid.
 
     Returns
     -------
@@ -155,7 +147,8 @@ def vertex_optimum(loop: LiftedLoop, v: int, rho_lo: float | None = None, rel_to
     """
     lb, _, _ = mean_system_hinf(loop, v)
     if not np.isfinite(lb):
-        return {"rho": np.inf, "rho_infeasible": np.inf, "P": None, "lower": lb, "evaluations": 0}
+        return {"rho": np.inf, "rho_infeasible": np.inf, "P": None, "lower": lb,
+                "evaluations": 0}
     A, B, Q, Ws, probs = _vertex_data(loop, v, eps)
     lo = max(lb, rho_lo or 0.0) * (1 - 1e-9)
     hi = lo * 1.05
@@ -169,7 +162,8 @@ def vertex_optimum(loop: LiftedLoop, v: int, rho_lo: float | None = None, rel_to
             break
         lo, hi = hi, hi * 1.5
         if hi > 1e12:
-            return {"rho": np.inf, "rho_infeasible": lo, "P": None, "lower": lb, "evaluations": n_eval}
+            return {"rho": np.inf, "rho_infeasible": lo, "P": None, "lower": lb,
+                    "evaluations": n_eval}
     while (hi - lo) > rel_tol * hi:
         mid = 0.5 * (lo + hi)
         r = riccati_policy_iteration(A, B, probs, Q, mid * np.eye(loop.n_inputs), Ws)

@@ -1,23 +1,17 @@
 """The level of each channel: from one input group to one output group, certified with P.
 
-The paper's scalar rho bounds E sum |z|^2 <= rho sum |w|^2 for the whole disturbance vector w
-and the whole output z. A certificate P of (MS-BRL) at level rho also certifies every channel
-(inputs I of w, outputs O of z) at a level rho_IO <= rho, computed from P alone: with the
-blocks at vertex v, summed over the delay modes theta with probabilities p_theta, ::
+A certificate P of (MS-BRL) at level rho also certifies every channel (inputs I of w, outputs
+O of z) at a level rho_IO <= rho computed from P alone: with the blocks at vertex v summed
+over the delay modes theta with probabilities p_theta, ::
 
     X_O = sum p A^T P A + h W^T P W + C_O^T C_O - P,   S_I = sum p A^T P B_I,
     R_I = sum p B_I^T P B_I,
 
 the restricted (MS-BRL) holds for every rho > rho_IO(P) = max_v lambda_max(R_I + S_I^T
-(-X_O)^{-1} S_I), provided X_O < 0 (which holds when the full certificate does, since
-C_O^T C_O <= C_z^T C_z). The level is then proven like the full certificate
-(:func:`qsec.certify.proof.verify_certificate` on the restricted loop at rho_IO (1 + slack)).
-The rigorous lower bound of the channel is the H-infinity norm of its delay-mean system
+(-X_O)^{-1} S_I), provided X_O < 0 (true when the full certificate holds, since
+C_O^T C_O <= C_z^T C_z). The level is proven like the full certificate, at rho_IO (1 + slack);
+the rigorous lower bound of a channel is the H-infinity norm of its delay-mean system
 (:func:`qsec.certify.bounds.mean_system_hinf`), max over the vertices.
-
-:func:`channel_groups` names the groups (input: v, n, thrust, roll/pitch torque, yaw torque,
-delta_s, r; output: tracking, state estimation, attack estimation); :func:`channel_levels`
-gives one row per (input, output) pair.
 """
 
 from __future__ import annotations
@@ -40,11 +34,8 @@ CHANNEL_SLACK = 1e-3
 def channel_groups(loop: LiftedLoop) -> tuple:
     """(inputs, outputs): dicts name -> column indices of w, row indices of z.
 
-    Inputs (w = [v, n, attack, r], :data:`qsec.certify.lifted.CHANNELS`): 'v', 'n', 'thrust'
-    (delta_a,1 or f_a,1), 'roll/pitch torque' (2, 3), 'yaw torque' (4), 'sensor' (delta_s or
-    f_s), 'r'. Outputs (z = [Q1^1/2 e, Q2^1/2 (x - X_r)]): 'tracking', 'state estimation'
-    (the 12 plant states of e), 'attack estimation' (the attack states of e; absent without
-    attack states).
+    'thrust', 'roll/pitch torque', 'yaw torque' are the actuator attack's channels 1, 2-3, 4;
+    'attack estimation' (the attack states of e) is absent without attack states.
     """
     nb = loop.slices["e"].stop - loop.slices["e"].start
     inputs = {"v": np.arange(0, 12), "n": np.arange(12, 18), "thrust": np.array([18]),
@@ -103,12 +94,10 @@ def channel_levels(loop: LiftedLoop, P, n_freq: int = 120, relative_margin: floa
         Its certificate matrix.
     n_freq : int
         Frequency grid of the lower bound.
-    relative_margin : float
-        Margin of :func:`~qsec.certify.proof.verify_certificate`.
+    relative_margin, precision
+        Of :func:`~qsec.certify.proof.verify_certificate`.
     design : str
         Name put in every row.
-    precision : {'extended', 'double'}
-        Of the proof (:func:`~qsec.certify.proof.verify_certificate`).
 
     Returns
     -------

@@ -1,15 +1,13 @@
 """Continuation of a proven common P toward the rigorous lower bound (issue 14, item 6).
 
-:func:`continuation_common_P` starts from a proven certificate (P0, rho0) and lowers rho step
-by step toward a lower bound: geometric steps on the factor rho / lower_bound (a fraction
-``shrink`` of log(rho_best / lower_bound)), the fraction halved after a level that is not
-proven. At each level the first-order search (:func:`qsec.certify.search.first_order_common_P`)
-is warm-started from the previous P (its scaled coordinates are centred there) and its
-candidate is judged by the floating-point proof :func:`qsec.certify.proof.verify_certificate`
-(extended precision, congruence P^{-1/2}) at every vertex of ``judge``, at the candidate's own
-level (:func:`qsec.certify.channels.channel_level`, the least rho its eigenvalues allow) times
-1 + slack, or at the level tried: the search's own status never decides. The result is a bracket: the lowest proven rho (with its P) and the
-levels tried and not proven below it.
+:func:`continuation_common_P` starts from a proven certificate (P0, rho0) and lowers rho in
+geometric steps on rho / lower_bound (a fraction ``shrink`` of log(rho_best / lower_bound),
+halved after a level that is not proven). Each level warm-starts the first-order search
+(:func:`qsec.certify.search.first_order_common_P`) from the previous P, and its candidate is
+judged by the floating-point proof :func:`qsec.certify.proof.verify_certificate` (extended
+precision, congruence P^{-1/2}) at its own level (:func:`qsec.certify.channels.channel_level`)
+times 1 + slack, or at the level tried: the search's own status never decides. The result
+is a bracket: the lowest proven rho (with its P) and the levels tried and not proven below it.
 """
 
 from __future__ import annotations
@@ -58,13 +56,8 @@ def _candidate(P_start, S):
 
 
 def _judge_candidate(loop, P, rho, best_rho, slack, prove) -> tuple:
-    """(record, proof or None): the candidate P of one level judged at its own level.
-
-    Its own level (the least rho with Phi_v(P, rho) < 0 at every vertex of ``loop`` in floating
-    point, :func:`qsec.certify.channels.channel_level`) times (1 + slack) is proven if below
-    ``best_rho``; failing that, the level ``rho`` tried. Only ``prove`` (the floating-point
-    proof) makes a level proven.
-    """
+    """(record, proof or None): the candidate P proven at its own level times (1 + slack) if
+    below ``best_rho``, failing that at the level ``rho`` tried."""
     own = float("inf") if P is None else channel_level(loop, P)
     rec = {"own_level": own, "proven": False, "proven_rho": None, "worst_relative": None}
     for level in (own * (1 + slack), rho):
@@ -86,11 +79,8 @@ def continuation_common_P(loop: LiftedLoop, P0, rho0: float, lower_bound: float,
                           slack: float = 1e-3, progress=None) -> dict:
     """Lower a proven level rho0 toward ``lower_bound`` by continuation of the common P.
 
-    At each level rho (geometric steps on rho / lower_bound) the first-order search starts
-    from the previous P (the last candidate with a finite own level, else the last proven P);
-    its candidate is judged by :func:`qsec.certify.proof.verify_certificate` (extended
-    precision, congruence P^{-1/2}) on ``judge`` at the candidate's own level times
-    (1 + ``slack``) and, failing that, at rho. A level is proven only by that proof.
+    The first-order search of each level starts from the last candidate with a finite own
+    level (else the last proven P); a level is proven only by the proof on ``judge``.
 
     Parameters
     ----------
@@ -103,23 +93,19 @@ def continuation_common_P(loop: LiftedLoop, P0, rho0: float, lower_bound: float,
     lower_bound : float
         The level approached (a rigorous lower bound: no level below it can be proven).
     judge : LiftedLoop, optional
-        The vertices every level is proven at (default ``loop``). Vertices whose matrices are
-        bitwise equal to one of ``loop`` give the identical proof.
+        The vertices every level is proven at (default ``loop``).
     shrink : float
-        The first step: rho = rho_best (lower_bound / rho_best)^shrink; the exponent is halved
-        after each level not proven.
+        First step rho = rho_best (lower_bound / rho_best)^shrink; halved after a failure.
     min_step : float
         Stop when the next step would lower rho by less than this fraction.
     max_eval : int
         Evaluations of the first-order search per level.
     budget_seconds, budget_evaluations : float, int or None
-        The budget of the whole continuation: no level starts after it is spent, and the
-        evaluations of a level are capped by what is left (by the seconds per evaluation
-        measured so far; L-BFGS may take one evaluation beyond the cap of a level).
-    relative_margin : float
-        Of :func:`qsec.certify.proof.verify_certificate`.
-    target : float
-        Of :func:`qsec.certify.search.first_order_common_P`.
+        Of the whole continuation: no level starts after it is spent, and a level's
+        evaluations are capped by what is left (L-BFGS may take one more).
+    relative_margin, target : float
+        Of :func:`qsec.certify.proof.verify_certificate`, resp.
+        :func:`qsec.certify.search.first_order_common_P`.
     slack : float
         Relative slack above a candidate's own level at which it is proven.
     progress : callable, optional
@@ -128,13 +114,10 @@ def continuation_common_P(loop: LiftedLoop, P0, rho0: float, lower_bound: float,
     -------
     dict
         'rho', 'P' (the lowest proven level and its P), 'factor' (rho / lower_bound),
-        'first_unproven_rho' (the highest level tried and not proven below 'rho', or None),
-        'lowest_unproven_rho' (the lowest level tried and not proven, or None), 'history'
-        (one dict per level: rho, factor, evaluations, max_scaled_eigenvalue, own_level,
-        proven (rho itself), proven_rho (the level the candidate was proven at, or None),
-        worst_relative, seconds; the first entry is the check of the start), 'evaluations',
-        'seconds', 'stopped' ('min_step', 'seconds' or 'evaluations'), 'proof' (the
-        VerifiedCheck of the returned P).
+        'first_unproven_rho' (highest level not proven below 'rho', or None),
+        'lowest_unproven_rho' (or None), 'history' (one dict per level, the first the check
+        of the start), 'evaluations', 'seconds', 'stopped' ('min_step', 'seconds' or
+        'evaluations'), 'proof' (the VerifiedCheck of the returned P).
 
     Raises
     ------

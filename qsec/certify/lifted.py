@@ -1,56 +1,37 @@
 """The lifted delayed loop: the closed loop of the simulator as one linear stochastic system.
 
-What is lifted
---------------
-For fixed common gains (K1, K2, L) and one local model (A-bar_i, B-bar_i) at a time (the
-"vertex" i; plant and observer use the same rule unless ``observer_rules`` says otherwise), the
-linear closed loop of the simulator (see :mod:`qsec.simulation`: controller (34), downlink (5),
-sensor and uplink (4), plant (6) linearized, observer (32), reference model (13)) is written in
+For fixed gains (K1, K2, L) and one local model (A-bar_i, B-bar_i) at a time (the "vertex" i),
+the linear closed loop of :mod:`qsec.simulation` (controller (34), downlink (5), sensor and
+uplink (4), plant (6) linearized, observer (32), reference model (13)) is written in
 coordinates that exclude the attack models' marginal modes (eigenvalue 1 of A_fa, A_fs,
 Remark 5 (ii): sum a_i = sum b_i = 1)::
 
     xi = [x, X_r, e, Da, Ds, u~(k-1..k-d1M), y~(k-1..k-d2M)]
 
-* x: plant state (12), X_r: reference-model state (12);
-* e = X-bar - X-hat: estimation error of the augmented state (n-bar);
-* Da = [f_a(k) - f_a(k-1), ..., f_a(k-m+1) - f_a(k-m)], Ds likewise for f_s (attack
-  increments; m = max(d, d_1M, d_2M, 1)). With sum a_i = 1 they obey the stable recursion
-  Df(k+1) = -sum_j (sum_{i>j} a_i) Df(k-j) + delta(k);
-* u~(k) = u(k) + f_a(k): the controller output without the level of the actuator attack
-  (the cancellation -f-hat_a in (33) leaves u~ a function of xi only; this needs the attack
-  columns of K-bar = K1 + K2 to sum to -I on f_a's lags and to 0 on f_s's lags);
+* x: plant state (12), X_r: reference-model state (12), e = X-bar - X-hat (n-bar);
+* Da = [f_a(k) - f_a(k-1), ..., f_a(k-m+1) - f_a(k-m)], Ds likewise for f_s, with
+  m = max(d, d_1M, d_2M, 1); they obey Df(k+1) = -sum_j (sum_{i>j} a_i) Df(k-j) + delta(k);
+* u~(k) = u(k) + f_a(k): the controller output without the actuator attack's level (the
+  cancellation -f-hat_a in (33) needs the attack columns of K-bar = K1 + K2 to sum to -I on
+  f_a's lags and to 0 on f_s's lags);
 * y~(k) = C x(k) + n(k): the measurement without the sensor attack's level.
 
-The disturbance is w = [v (12), n (6), delta_a (4), delta_s (1), r (12)] (35 entries) for the
-security design; for the conventional design (no attack states, no cancellation) the attacks
-themselves are disturbances, w = [v, n, f_a (4), f_s (1), r]. The performance output is
-z = [Q1^{1/2} e; Q2^{1/2} (x - X_r)] with Q1, Q2 of :class:`qsec.model.params.WeightParams`.
-
+The disturbance is w = [v (12), n (6), delta_a (4), delta_s (1), r (12)] for the security
+design and w = [v, n, f_a (4), f_s (1), r] for the conventional one (no attack states); the
+output is z = [Q1^{1/2} e; Q2^{1/2} (x - X_r)] (:class:`qsec.model.params.WeightParams`).
 With i.i.d. delay modes theta = (tau_1, tau_2) of probabilities p_theta
-(:func:`qsec.model.network.delay_modes`: delay 0 with probability
-1 - delta-bar + delta-bar/(d_M - d_m + 1), each delay in [d_m, d_M] with
-delta-bar/(d_M - d_m + 1); likewise for beta-bar), the lifted loop is the Markov-jump-free
-stochastic system::
+(:func:`qsec.model.network.delay_modes`) the lifted loop is::
 
     xi(k+1) = A_theta xi + B_theta w + W xi dW(k),    E dW^2 = h,    z = C_z xi.
 
-The certificate is a P > 0 and rho with, at every vertex i,
+A certificate is a P > 0 and rho with, at every vertex i,
 
     Phi_i(P, rho) = sum_theta p_theta [A_theta B_theta]^T P [A_theta B_theta]
                     + diag(h W^T P W + C_z^T C_z - P, -rho I)  <=  -margin I,        (MS-BRL)
 
-which gives mean-square stability and E sum_k |z(k)|^2 <= rho sum_k |w(k)|^2 from
-xi(0) = 0 (V = xi^T P xi, E[V(k+1) - V(k)] + |z|^2 - rho |w|^2 <= 0). It is the mean-square
-analogue of the paper's (14)/(18). Since E[A_theta^T P A_theta] is linear in P, there is no
-Schur copy per delay mode.
-
-Contents
---------
-:func:`lifted_loop` (its assembly in named steps: checks, layout of xi, controller output, the
-maps of each delay mode, the rows of each vertex, the memory rows, the noise and output). The
-container :class:`LiftedLoop` and :func:`vertex_matrix`, the explicit assembly of Phi_i of
-(MS-BRL), are generic and live in :mod:`qsec.ts.lifted` (re-exported here). The simulations
-that check the lifting are in :mod:`qsec.certify.trajectories`.
+which gives mean-square stability and E sum_k |z(k)|^2 <= rho sum_k |w(k)|^2 from xi(0) = 0:
+the mean-square analogue of the paper's (14)/(18), linear in P (no Schur copy per mode).
+:class:`LiftedLoop` and :func:`vertex_matrix` (Phi_i) are generic, in :mod:`qsec.ts.lifted`.
 """
 
 from __future__ import annotations
@@ -69,12 +50,10 @@ from qsec.ts.lifted import LiftedLoop, vertex_matrix  # noqa: F401 (this module'
 __all__ = ["INPUT_NAMES_SECURITY", "INPUT_NAMES_CONVENTIONAL", "CHANNELS", "LiftedLoop",
            "lifted_loop", "vertex_matrix", "certificate_vertices"]
 
-INPUT_NAMES_SECURITY = (tuple(f"v{i}" for i in range(12)) + tuple(f"n{i}" for i in range(6))
-                        + tuple(f"delta_a{i + 1}" for i in range(4)) + ("delta_s",)
-                        + tuple(f"r{i}" for i in range(12)))
-INPUT_NAMES_CONVENTIONAL = (tuple(f"v{i}" for i in range(12)) + tuple(f"n{i}" for i in range(6))
-                            + tuple(f"f_a{i + 1}" for i in range(4)) + ("f_s",)
-                            + tuple(f"r{i}" for i in range(12)))
+_VN = tuple(f"v{i}" for i in range(12)) + tuple(f"n{i}" for i in range(6))
+_R = tuple(f"r{i}" for i in range(12))
+INPUT_NAMES_SECURITY = _VN + tuple(f"delta_a{i + 1}" for i in range(4)) + ("delta_s",) + _R
+INPUT_NAMES_CONVENTIONAL = _VN + tuple(f"f_a{i + 1}" for i in range(4)) + ("f_s",) + _R
 CHANNELS = {"v": slice(0, 12), "n": slice(12, 18), "attack": slice(18, 23), "r": slice(23, 35)}
 
 # the disturbance w (35 entries): v, n, delta_a (f_a), delta_s (f_s), r
@@ -84,14 +63,9 @@ _WV, _WN, _WA, _WS, _WR = (slice(0, 12), slice(12, 18), slice(18, 22), slice(22,
 
 
 def _weights(setup: Setup, nb: int):
-    """Q1 (n-bar) and Q2 (12) diagonals of the performance output z.
-
-    (:meth:`qsec.model.params.WeightParams.estimation_diagonal`, ``tracking_diagonal``.)
-    """
+    """Q1 (n-bar) and Q2 (12) diagonals of the performance output z."""
     return setup.weights.estimation_diagonal(nb), setup.weights.tracking_diagonal()
 
-
-# ----------------------------------------------------------------------------- assembly steps
 
 def _gains(design: ObserverBasedDesign, name, n_rules):
     """The gains ``name`` of every rule, shape (n_rules, ...): common gains broadcast."""
@@ -137,12 +111,7 @@ def _rule_indices(models: AugmentedModels, vertices, observer_rules):
 
 @dataclass(frozen=True, eq=False)
 class _Layout:
-    """Step 3: the blocks of xi (module docstring) and what every later step shares.
-
-    ``slices`` are the index ranges of the blocks, ``N`` the size of xi, ``m`` the memory of
-    the attack increments (0 without attack states), ``d``, ``dM1``, ``dM2`` the lag and the
-    largest down- and uplink delays.
-    """
+    """Step 3: the blocks of xi, its size N, the increments' memory m, lag and delay bounds."""
 
     slices: dict
     N: int
@@ -174,16 +143,10 @@ def _layout(setup: Setup, sec: bool, nb: int) -> _Layout:
 
 
 def _controller_output(lay: _Layout, Kbar, K2) -> np.ndarray:
-    """Step 4: u~(k) = Ku xi, the controller output without the level of f_a.
-
-    With attack states, the attack columns of K-bar are checked to cancel the actuator
-    attack's level and not to feed back the sensor attack's (form (33)); the lags of F_a are
-    f(k) - sum_{j<l} Da_j.
-    """
+    """Step 4: u~(k) = Ku xi, with the attack columns of K-bar checked against form (33)."""
     sl, N, d = lay.slices, lay.N, lay.d
     Ku = np.zeros((4, N))
-    Kx = Kbar[:, :12]
-    Ku[:, sl["x"]] = Kx
+    Ku[:, sl["x"]] = Kbar[:, :12]
     Ku[:, sl["xr"]] = -K2[:, :12]
     Ku[:, sl["e"]] = -Kbar
     if lay.sec:
@@ -193,12 +156,12 @@ def _controller_output(lay: _Layout, Kbar, K2) -> np.ndarray:
         lev_a = sum(KFa[:, 4 * l:4 * (l + 1)] for l in range(d + 1))
         lev_s = KFs.sum(axis=1)
         if not np.allclose(lev_a, -np.eye(4), atol=1e-9):
-            raise ValueError("design.K1: the actuator-attack columns of K1 + K2 must sum to -I over "
-                             "the lags (cancellation of f-hat_a, form (33)); got sum "
+            raise ValueError("design.K1: the actuator-attack columns of K1 + K2 must sum to -I "
+                             "over the lags (cancellation of f-hat_a, form (33)); got sum "
                              f"{np.round(lev_a, 6).tolist()}")
         if not np.allclose(lev_s, 0.0, atol=1e-9):
-            raise ValueError("design.K1: the sensor-attack columns of K1 + K2 must sum to 0 over the "
-                             "lags (the level of f_s is not fed back)")
+            raise ValueError("design.K1: the sensor-attack columns of K1 + K2 must sum to 0 over "
+                             "the lags (the level of f_s is not fed back)")
         # F_a lag l = f(k) - sum_{j<l} Da_j
         for l in range(d + 1):
             for j in range(l):
@@ -240,12 +203,8 @@ def _increment_sum(lay: _Layout, name, tau, width):
 
 @dataclass(frozen=True, eq=False)
 class _ModeTerms:
-    """Step 5: the maps of one delay mode (tau_1, tau_2) shared by every vertex.
-
-    S: the plant input u_p + f_a, D: u_p - u, I: the innovation y_p - C-bar X-hat, each as an
-    xi part (``*_x``) and a w part (``*_w``); ``B``: the rows of B_theta that do not depend on
-    the vertex.
-    """
+    """Step 5: of one delay mode, S = u_p + f_a, D = u_p - u, I = y_p - C-bar X-hat (xi and w
+    parts) and the vertex-free rows B of B_theta."""
 
     S_x: np.ndarray
     S_w: np.ndarray
@@ -263,32 +222,25 @@ def _mode_terms(setup: Setup, models: AugmentedModels, lay: _Layout, Ku, Cmat, D
     B = np.zeros((N, _NW))
     # plant input s(k) = u_p + f_a = u~(k - tau1) + sum_{j<tau1} Da_j   (security)
     #               s(k) = u(k - tau1) + f_a(k)                         (conventional)
-    S_x = _delayed_input(lay, Ku, t1).copy()
+    U = _delayed_input(lay, Ku, t1)
+    S_x = U.copy()
     S_w = np.zeros((4, _NW))
+    D_x = U - Ku        # u_p - u (its w part is zero)
     if sec:
         S_x += _increment_sum(lay, "Da", t1, 4)
+        D_x += _increment_sum(lay, "Da", t1, 4)
     else:
         S_w[:, _WA] = np.eye(4)
-    # u_p - u
-    D_x = _delayed_input(lay, Ku, t1) - Ku
-    D_w = np.zeros((4, _NW))
-    if sec:
-        D_x += _increment_sum(lay, "Da", t1, 4)
     # innovation y_p - C-bar X-hat = y~(k-tau2) - y~(k) + D(f_s(k-tau2) - f_s(k)) + C-bar e + n
-    Yx, Yw = _delayed_output_change(setup, lay, Cmat, t2)
-    I_x = Yx.copy()
-    I_w = Yw.copy()
+    I_x, I_w = _delayed_output_change(setup, lay, Cmat, t2)
     I_x[:, sl["e"]] += models.C[0]
     I_w[:, _WN] += np.eye(6)
     if sec:
         I_x -= Dmat @ _increment_sum(lay, "Ds", t2, 1)
-    else:
-        Dc = sensor_attack_matrix(setup.attacks)
-        # conventional: y~ includes D f_s (f_s is an input), innovation gets D f_s(k)
-        I_w[:, _WS] += Dc
+    else:       # conventional: f_s is an input, the innovation gets D f_s(k)
+        I_w[:, _WS] += sensor_attack_matrix(setup.attacks)
     B[sl["xr"], _WR] = np.eye(12) - Ar
-    if sec:
-        # attack increments
+    if sec:     # attack increments
         B[lay.block("Da", 0, 4), _WA] = np.eye(4)
         B[lay.block("Ds", 0, 1), _WS] = 1.0
     # buffers: u~(k) and y~(k) = C x + n (+ D f_s for the conventional loop)
@@ -296,13 +248,12 @@ def _mode_terms(setup: Setup, models: AugmentedModels, lay: _Layout, Ku, Cmat, D
         B[lay.block("by", 0, 6), _WN] = np.eye(6)
         if not sec:
             B[lay.block("by", 0, 6), _WS] = sensor_attack_matrix(setup.attacks)
-    return _ModeTerms(S_x=S_x, S_w=S_w, D_x=D_x, D_w=D_w, I_x=I_x, I_w=I_w, B=B)
+    return _ModeTerms(S_x=S_x, S_w=S_w, D_x=D_x, D_w=np.zeros((4, _NW)), I_x=I_x, I_w=I_w, B=B)
 
 
 def _vertex_blocks(setup: Setup, models: AugmentedModels, lay: _Layout, mt: _ModeTerms, Lg, Ar,
                    rule, orule):
-    """Step 6: the plant, reference and estimation-error rows of (A_theta, B_theta) at one
-    vertex (plant on ``rule``, observer on ``orule``)."""
+    """Step 6: the plant, reference and error rows of (A_theta, B_theta) at one vertex."""
     sl, N, sec, h = lay.slices, lay.N, lay.sec, setup.h
     Ad = models.A[rule][:12, :12]
     Bd = models.B[rule][:12]
@@ -337,7 +288,6 @@ def _vertex_blocks(setup: Setup, models: AugmentedModels, lay: _Layout, mt: _Mod
 
 def _memory_rows(setup: Setup, lay: _Layout, Ku, Cmat, A):
     """Step 7: the rows of A_theta of the attack-increment recursion and of the two buffers."""
-    # attack-increment recursion coefficients
     cA = np.asarray(setup.attacks.actuator_coefficients)
     cS = np.asarray(setup.attacks.sensor_coefficients)
     d, m, dM1, dM2 = lay.d, lay.m, lay.dM1, lay.dM2
@@ -382,26 +332,19 @@ def lifted_loop(setup: Setup, design: ObserverBasedDesign, models: AugmentedMode
     ----------
     setup : Setup
     design : ObserverBasedDesign
-        Common gains (M = 1) or rule-dependent (PDC) gains (M = number of rules). With
-        attack states, the attack columns of K-bar = K1 + K2 must sum to -I over the lags of
-        f_a and to 0 over the lags of f_s (the level of the actuator attack is cancelled, the
-        sensor attack's level is not fed back).
+        Common (M = 1) or PDC gains (one per rule); with attack states the attack columns
+        of K-bar = K1 + K2 sum to -I over the lags of f_a and to 0 over those of f_s.
     models : AugmentedModels, optional
         Default ``augmented_models(setup, design.attack_states, 'fuzzy')``.
     vertices : sequence of int, optional
         Rules to assemble; default all.
     observer_rules : sequence of int, optional
-        The rule j of the observer's model at each vertex (default: the plant's rule i).
-        With j != i the plant runs on (A_i, B_i) and the observer (32) predicts with
-        (A-bar_j, B-bar_j): the estimation error gains the mismatch term
-        (A_i - A_j) x + (B_i - B_j)(u_p + f_a) on its plant rows. The pairs (i, j) are the
-        vertices of the double sum sum_i sum_j h_i(X) h_j(X-hat): a P that certifies every
-        pair covers plant memberships from X and observer memberships from X-hat.
-        The observer gain L is that of the observer's rule j.
+        The rule j of the observer's model (and of L) at each vertex (default: the plant's
+        rule i). With j != i the error gains (A_i - A_j) x + (B_i - B_j)(u_p + f_a): the pairs
+        (i, j) are the vertices of sum_i sum_j h_i(X) h_j(X-hat).
     controller_rules : sequence of int, optional
-        The rule k whose controller gains K1_k, K2_k are used at each vertex (default: the
-        observer's rule j). With PDC gains the loop with plant and observer grades h is
-        sum_i sum_k h_i h_k of the loops at (i, i, k): B_i K_k is a product of two blends.
+        The rule k of K1_k, K2_k at each vertex (default: the observer's rule j); with PDC
+        gains the loop is sum_i sum_k h_i h_k of the loops at (i, i, k).
 
     Returns
     -------
@@ -449,11 +392,9 @@ def lifted_loop(setup: Setup, design: ObserverBasedDesign, models: AugmentedMode
 def certificate_vertices(design: ObserverBasedDesign, n_rules: int, vertices=None) -> tuple:
     """The vertices a certificate of ``design`` must hold at: (plant rules, controller rules).
 
-    Common gains: the rules (controller rules None: the observer's). PDC gains: every
-    (rule i, controller rule k) pair, k over the rules of distinct controller gains: with plant
-    and observer on the same grades h the loop is sum_i sum_k h_i h_k of these loops, and
-    (MS-BRL) is convex in the loop matrices (M -> M^T P M is matrix convex), so a P that holds
-    at every pair holds for every h.
+    Common gains: the rules (controller rules None). PDC gains: every (rule i, controller
+    rule k) pair, k over the distinct controller gains; (MS-BRL) is convex in the loop
+    matrices, so a P that holds at every pair holds for every grade h.
 
     Parameters
     ----------
@@ -471,7 +412,6 @@ def certificate_vertices(design: ObserverBasedDesign, n_rules: int, vertices=Non
         return rules, None
     Kbar = design.K1 + design.K2
     ks = [k for k in range(Kbar.shape[0])
-          if not any(np.array_equal(Kbar[k], Kbar[j]) and np.array_equal(design.K2[k],
-                                                                         design.K2[j])
+          if not any(np.array_equal(Kbar[k], Kbar[j]) and np.array_equal(design.K2[k], design.K2[j])
                      for j in range(k))]
     return np.repeat(rules, len(ks)), np.tile(np.array(ks, dtype=int), rules.size)

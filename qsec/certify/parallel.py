@@ -1,7 +1,4 @@
-"""Threads for the certificate's independent pieces: now :mod:`qsec.ts.parallel`, re-exported.
-
-One pool and one thread setting for both paths (the functions are those of qsec.ts.parallel).
-"""
+"""Threads for the certificate's independent pieces: now :mod:`qsec.ts.parallel`, re-exported."""
 
 from qsec.ts.parallel import run_chunks, set_threads, threads, using_threads  # noqa: F401
 

@@ -1,15 +1,12 @@
 """The search of one certificate matrix P for all vertices at a level rho.
 
-* :func:`first_order_common_P`: one P for all vertices by a first-order search on the
-  eigenvalues of the vertex matrices of (MS-BRL) (L-BFGS on a squared hinge), in the scaled
-  coordinates of :class:`_ScaledFamily` around a start P0 (the Riccati solution of the
-  vertex-averaged loop, :func:`qsec.certify.bounds.riccati_policy_iteration`).
-* :func:`active_set_common_P`: one P for the rules and the membership-mismatch vertices of
-  :mod:`qsec.certify.blends`: the first-order search on the rules and an active set of the
-  mismatch vertices, each round judged by :func:`qsec.certify.blends.verify_blends`.
-* :func:`select_vertices`: a LiftedLoop of some vertices of one or two loops.
-
-The search only proposes a P; the judge is :func:`qsec.certify.proof.verify_certificate`.
+:func:`first_order_common_P` searches one P for all vertices by L-BFGS on a squared hinge of
+the eigenvalues of the vertex matrices of (MS-BRL), in scaled coordinates around a start P0
+(the Riccati solution of the vertex-averaged loop,
+:func:`qsec.certify.bounds.riccati_policy_iteration`); :func:`active_set_common_P` adds an
+active set of the membership-mismatch vertices of :mod:`qsec.certify.blends`;
+:func:`select_vertices` picks vertices of one or two loops. The search only proposes a P; the
+judge is :func:`qsec.certify.proof.verify_certificate`.
 """
 
 from __future__ import annotations
@@ -31,9 +28,8 @@ class _ScaledFamily:
     """Vertex matrices Phi_v in coordinates xi = R^{-1} xi~, w = w~ / sqrt(rho) (R = P0^{1/2}).
 
     Phi~_v(S) = sum_t p_t M_vt^T S M_vt + h W~^T S W~ + C~^T C~ - diag(S, I), with
-    M_vt = [R A_vt R^{-1}, R B_vt / sqrt(rho)]; P = R S R and Phi_v(P, rho) = D Phi~_v D with
-    D = diag(R, sqrt(rho) I), so the signs of the eigenvalues agree. The vertex spread lives in
-    the rows that vary (k of them): M_vt = M_ct + U~ Gamma_vt, which makes an evaluation cheap.
+    M_vt = [R A_vt R^{-1}, R B_vt / sqrt(rho)]; P = R S R and Phi_v(P, rho) = D Phi~_v D,
+    D = diag(R, sqrt(rho) I). The spread lives in the k rows that vary: M_vt = M_ct + U~ Gamma_vt.
     """
 
     def __init__(self, loop: LiftedLoop, rho: float, P0):
@@ -62,11 +58,7 @@ class _ScaledFamily:
         self.V = loop.n_vertices
 
     def matrices(self, S):
-        """Phi~_v(S) of every vertex (V, N + nw, N + nw).
-
-        The vertices are independent: they run in chunks on
-        :func:`qsec.certify.parallel.threads` threads, each vertex by the serial formula.
-        """
+        """Phi~_v(S) of every vertex (V, N + nw, N + nw), in chunks of vertices on threads."""
         N = self.N
         SU = S @ self.U
         out = np.empty((self.V, N + self.nw, N + self.nw))
@@ -92,12 +84,8 @@ class _ScaledFamily:
         return out
 
     def adjoint(self, Gs):
-        """Gradient of sum_v <G_v, Phi~_v(S)> with respect to S (symmetric G_v).
-
-        The terms of the modes are independent: they run in chunks of modes on
-        :func:`qsec.certify.parallel.threads` threads and are added in the order of the
-        modes, as in the serial loop.
-        """
+        """Gradient of sum_v <G_v, Phi~_v(S)> in S (symmetric G_v); the modes' terms run in
+        chunks on threads and are added in the order of the modes."""
         N = self.N
         Gsum = Gs.sum(axis=0)
         grad = self.W @ Gsum[:N, :N] @ self.W.T - Gsum[:N, :N]
@@ -127,11 +115,7 @@ class _ScaledFamily:
 
 
 def _eigh(Phis):
-    """np.linalg.eigh of a stack, in chunks on :func:`qsec.certify.parallel.threads` threads.
-
-    LAPACK decomposes each matrix of a stack on its own, so the chunks give the serial
-    numbers.
-    """
+    """np.linalg.eigh of a stack, in chunks on threads (each matrix on its own: serial numbers)."""
     lam = np.empty(Phis.shape[:2])
     vec = np.empty(Phis.shape)
 
@@ -158,11 +142,11 @@ def first_order_common_P(loop: LiftedLoop, rho: float, P0, target: float = 1e-4,
                          max_eval: int = 600, progress=None, S0=None):
     """Search one P for all vertices at level rho by a first-order method on the eigenvalues.
 
-    In the scaled coordinates of :class:`_ScaledFamily` (start S = I, i.e. P = P0), minimize
-    the squared hinge f(S) = sum_{v, j} max(0, lambda_j(Phi~_v(S)) + target)^2
-    + sum_j max(0, target - lambda_j(S))^2 by L-BFGS; f = 0 means every vertex matrix has
-    all eigenvalues <= -target and S >= target I. The gradient is the adjoint of the affine map
-    S -> Phi~_v(S) applied to sum_j 2 (lambda_j + target)_+ u_j u_j^T.
+    In the scaled coordinates of :class:`_ScaledFamily` (start S = I, i.e. P = P0), L-BFGS
+    minimizes f(S) = sum_{v, j} max(0, lambda_j(Phi~_v(S)) + target)^2
+    + sum_j max(0, target - lambda_j(S))^2 (f = 0: every vertex matrix <= -target I and
+    S >= target I); the gradient is the adjoint of S -> Phi~_v(S) at
+    sum_j 2 (lambda_j + target)_+ u_j u_j^T.
 
     Returns
     -------
@@ -235,12 +219,11 @@ def active_set_common_P(loop: LiftedLoop, blend: BlendedLoops, plant_grades, obs
                         S0=None) -> dict:
     """One P for the vertices of ``loop`` and the blended (mismatch) vertices of ``blend``.
 
-    The first-order search (:func:`first_order_common_P`) runs on ``loop`` plus an active set
-    of the blended vertices; after each search every blended vertex is judged by
-    :func:`qsec.certify.proof.verify_certificate` (double precision, coordinates P^{-1/2}, in
-    chunks so that the blends are never all in memory) and the ``add_per_round`` worst
-    failures join the active set (the search restarts from its last S). Stops when every
-    blended vertex is proven, after ``rounds``, or when a search fails.
+    :func:`first_order_common_P` runs on ``loop`` plus an active set of the blended vertices;
+    after each search every blended vertex is judged by :func:`verify_blends` (double
+    precision) and the ``add_per_round`` worst failures join the active set (the search
+    restarts from its last S). Stops when all are proven, after ``rounds``, or when a search
+    fails.
 
     Returns
     -------

@@ -34,10 +34,9 @@ def simulate_direct(setup: Setup, design: ObserverBasedDesign, models: Augmented
                     w, taus, dW, observer_rule: int | None = None):
     """Direct linear simulation of the delayed, attacked loop in the original coordinates.
 
-    X-bar(k+1) = A-bar X-bar + B-bar u_p + G-bar v-bar + E-bar X-bar dW (attack states driven
-    by delta_a, delta_s) -- or, for the conventional design, x(k+1) = A x + B (u_p + f_a) + h v
-    and y = C x + n + D f_s -- with u = K-bar X-hat - K2 X_r, u_p = u(k - tau_1),
-    y_p = y(k - tau_2) (zero history), observer (32), reference model (13). All from zero.
+    X-bar(k+1) = A-bar X-bar + B-bar u_p + G-bar v-bar + E-bar X-bar dW (conventional:
+    x(k+1) = A x + B (u_p + f_a) + h v, y = C x + n + D f_s), u = K-bar X-hat - K2 X_r,
+    u_p = u(k - tau_1), y_p = y(k - tau_2), observer (32), reference model (13), from zero.
 
     Parameters
     ----------
@@ -53,9 +52,7 @@ def simulate_direct(setup: Setup, design: ObserverBasedDesign, models: Augmented
     -------
     z : ndarray (steps + 1, nz)
     """
-    Kbar = design.K_total[0]
-    K2 = design.K2[0]
-    L = design.L[0]
+    Kbar, K2, L = design.K_total[0], design.K2[0], design.L[0]
     A, B, C, G, E = models.A[rule], models.B[rule], models.C[rule], models.G, models.E
     orule = rule if observer_rule is None else int(observer_rule)
     Ao, Bo = models.A[orule], models.B[orule]
@@ -68,8 +65,7 @@ def simulate_direct(setup: Setup, design: ObserverBasedDesign, models: Augmented
     X = np.zeros(nb if sec else 12)
     Xh = np.zeros(nb)
     xr = np.zeros(12)
-    hist_u, hist_y = [], []
-    zs = []
+    hist_u, hist_y, zs = [], [], []
     for k in range(steps):
         wk = w[k]
         v, n, fa_or_da, fs_or_ds, r = wk[:12], wk[12:18], wk[18:22], wk[22:23], wk[23:]

@@ -12,11 +12,9 @@ import dataclasses
 import time
 from pathlib import Path
 
-import numpy as np
-
 from qsec.cli.args import OneLineParser, int_at_least, number_at_least
 from qsec.cli.paths import PathError, checked_output_dir
-from qsec.cli.setups import apply_sets, checked_design_name, parse_sets, record_setup
+from qsec.cli.setups import apply_sets, checked_design_name, parse_sets, record_setup, with_lag
 from qsec.design import (CONVENTIONAL_TARGET_FACTOR, QUICK_GRID, SECURITY_TARGET_FACTOR,
                          conventional_design, lmi_security_design, pdc_conventional_design,
                          save_result, security_design)
@@ -42,7 +40,8 @@ def _rule_list(text):
 
 def _parser() -> argparse.ArgumentParser:
     """The ``qsec design`` argument parser."""
-    ap = OneLineParser(prog="qsec design", description="run both designs, certify them, store the gains and data/design")
+    ap = OneLineParser(prog="qsec design", description="run both designs, certify them, "
+                                                       "store the gains and data/design")
     ap.add_argument("--which", choices=("ours", "conventional", "both"), default="both")
     ap.add_argument("--rules", default=None, type=_rule_list,
                     help="comma-separated distinct rule indices in [0, 31] (default: all 32)")
@@ -89,20 +88,6 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
-def _lagged(setup, d: int):
-    """``setup`` with attack models of lag ``d``: the stored coefficients cut to d + 1 and
-    renormalized (Remark 5 (ii)), or (1, 0, ..., 0) where there are too few."""
-    if d == setup.lag:
-        return setup
-    def cut(base):
-        coef = tuple(base[:d + 1]) if d + 1 <= len(base) else (1.0,) + (0.0,) * d
-        return tuple(np.array(coef) / sum(coef))
-
-    att = setup.attacks
-    return setup.with_changes(attacks__actuator_coefficients=cut(att.actuator_coefficients),
-                              attacks__sensor_coefficients=cut(att.sensor_coefficients))
-
-
 def _renamed(res, name: str):
     """The design result ``res`` under ``name`` (its gains' name too: the file stem is it)."""
     if res.ok:
@@ -111,6 +96,11 @@ def _renamed(res, name: str):
     if gains.get("design") is not None:
         gains["design"] = dataclasses.replace(gains["design"], name=name)
     return dataclasses.replace(res, name=name, gains=gains)
+
+
+def _max_eval(args) -> int:
+    """``--max-eval``, default 300 with ``--quick``, else 3000."""
+    return (300 if args.quick else 3000) if args.max_eval is None else args.max_eval
 
 
 def _default_names(args) -> list[str]:
@@ -126,13 +116,15 @@ def _default_names(args) -> list[str]:
 def design_cli(argv: list[str] | None = None) -> int:
     """``qsec design``: run the designs, print progress and results, store them.
 
-    Options: ``--which {ours,conventional,both}``, ``--rules`` (comma-separated rule indices,
-    default all), ``--lag`` (d of the attack models), ``--out`` (directory, default
-    data/gains), ``--quick`` (small synthesis and kappa grids), ``--no-save``, ``--set
-    FIELD=VALUE`` (a changed setup, recorded in the manifest), ``--name`` (the stored name) and
-    ``--tracking-delays {free,downlink}`` (with ``--lmi``: the tracking LMI without or with the
-    downlink delay law, :func:`qsec.design.lmi_designs.pdc_gains`).
-    Returns 0 when every requested design is certified, 1 otherwise.
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments after ``design`` (``qsec design --help`` lists them).
+
+    Returns
+    -------
+    int
+        0 when every requested design is certified, 1 otherwise.
     """
     ap = _parser()
     args = ap.parse_args(argv)
@@ -163,7 +155,7 @@ def design_cli(argv: list[str] | None = None) -> int:
         if args.yaw:
             setup = setup.with_changes(fuzzy__yaw_points=YAW_POINTS)
         if args.lag is not None:
-            setup = _lagged(setup, args.lag)
+            setup = with_lag(setup, args.lag)
         if not args.no_save:
             for default in _default_names(args):
                 checked_design_name(args.name, default, setup)
@@ -187,7 +179,7 @@ def design_cli(argv: list[str] | None = None) -> int:
     if args.yaw:
         return _yaw_design(args, setup, progress)
     grid = QUICK_GRID if args.quick else None
-    max_eval = (300 if args.quick else 3000) if args.max_eval is None else args.max_eval
+    max_eval = _max_eval(args)
     opts = {} if args.target_factor is None else {"target_factor": float(args.target_factor)}
     status = 0
     todo = ("ours", "conventional") if args.which == "both" else (args.which,)
@@ -239,7 +231,7 @@ def _store(res, setup, args) -> Path:
 
 def _yaw_design(args, setup, progress) -> int:
     """``qsec design --yaw``: ours_yaw on the setup with the yaw premise."""
-    max_eval = args.max_eval or (300 if args.quick else 3000)
+    max_eval = _max_eval(args)
     res = yaw_security_design(setup, observer=args.yaw, target_factor=args.target_factor,
                               max_eval=max_eval, progress=progress)
     if res.ok:

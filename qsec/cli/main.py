@@ -25,6 +25,8 @@ from qsec.cli.paths import (PathError, checked_input_dir, checked_output_dir, ch
 from qsec.cli.setups import (STANDIN_DESIGN, apply_sets, describe_setup, load_cli_design,
                               parse_sets)
 
+_REPO = Path(__file__).resolve().parents[2]
+
 
 def _fail(command: str, exc: Exception) -> int:
     print(f"qsec {command}: error: {exc}", file=sys.stderr)
@@ -55,7 +57,7 @@ def _reproduce(args) -> int:
                     raise PathError(f"{changed[0]}: not the stored run, whose tables and figures "
                                     f"{option} {path} holds; give --data and --out outside the "
                                     "repository, or --force")
-    except (PathError, ValueError) as exc:
+    except ValueError as exc:      # PathError included
         return _fail("reproduce", exc)
     summary = reproduce(out_dir=args.out, data_dir=args.data, seed=args.seed,
                         runs_mc=args.runs_mc, recompute_designs=args.recompute_designs,
@@ -71,11 +73,6 @@ def _reproduce(args) -> int:
     return 0
 
 
-def _design(argv) -> int:
-    from qsec.cli.design import design_cli
-    return int(design_cli(argv) or 0)
-
-
 def _observability(args) -> int:
     from qsec.model.observability import observability_report
     from qsec.model.params import paper_setup
@@ -84,8 +81,6 @@ def _observability(args) -> int:
         print(f"{key}: {value}")
     return 0
 
-
-_REPO = Path(__file__).resolve().parents[2]
 
 def _simulate(args) -> int:
     from qsec.simulation import simulate
@@ -129,19 +124,22 @@ def _simulate(args) -> int:
 def main(argv=None) -> int:
     """Entry point of the ``qsec`` command."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    if argv and argv[0] == "design":
-        return _design(argv[1:])
-    if argv and argv[0] == "sweep":
-        from qsec.cli.sweep import main as sweep_main
-        return sweep_main(argv[1:])
-    if argv and argv[0] == "theorem3":
-        from qsec.cli.theorem3 import main as theorem3_main
-        return int(theorem3_main(argv[1:]) or 0)
+    # these parse their own arguments (and import their machinery only when run)
+    command = argv[0] if argv else None
+    if command == "design":
+        from qsec.cli.design import design_cli as run
+    elif command == "sweep":
+        from qsec.cli.sweep import main as run
+    elif command == "theorem3":
+        from qsec.cli.theorem3 import main as run
+    if command in ("design", "sweep", "theorem3"):
+        return int(run(argv[1:]) or 0)
     parser = OneLineParser(prog="qsec", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("reproduce", help="regenerate every figure (Figs. 3-13) and their numbers")
-    p.add_argument("--out", default="paper_figures", help="figure directory (default paper_figures)")
+    p.add_argument("--out", default="paper_figures",
+                   help="figure directory (default paper_figures)")
     p.add_argument("--data", default="data", help="data directory (default data)")
     p.add_argument("--seed", type=int_at_least(0), default=0,
                    help="seed of the realization (default 0)")
@@ -160,15 +158,19 @@ def main(argv=None) -> int:
                    help="then re-execute every numbered notebook in place (needs the test extra)")
     p.set_defaults(func=_reproduce)
     sub.add_parser("design", help="design and certify the gains (see qsec design --help)")
-    sub.add_parser("sweep", help="Monte Carlo sweep over a grid of Setup changes (qsec sweep --help)")
-    sub.add_parser("theorem3", help="solve Theorem 3 as printed with SCS, M = 1 (see qsec theorem3 --help)")
+    sub.add_parser("sweep",
+                   help="Monte Carlo sweep over a grid of Setup changes (qsec sweep --help)")
+    sub.add_parser("theorem3",
+                   help="solve Theorem 3 as printed with SCS, M = 1 (see qsec theorem3 --help)")
     p = sub.add_parser("observability", help="Theorem 2 conditions and PBH test, all 32 rules")
     p.set_defaults(func=_observability)
     p = sub.add_parser("simulate", help="Monte Carlo of a stored design on the paper's scenario")
     p.add_argument("--design", default="ours_security",
-                   help=f"stored design data/gains/NAME, or '{STANDIN_DESIGN}' (default ours_security)")
+                   help=f"stored design data/gains/NAME, or '{STANDIN_DESIGN}' "
+                        "(default ours_security)")
     p.add_argument("--data", default="data", help="data directory (default data)")
-    p.add_argument("--runs", type=int_at_least(1), default=10, help="Monte Carlo runs (default 10)")
+    p.add_argument("--runs", type=int_at_least(1), default=10,
+                   help="Monte Carlo runs (default 10)")
     p.add_argument("--seed", type=int_at_least(0), default=0, help="seed (default 0)")
     p.add_argument("--steps", type=int_at_least(1), default=None,
                    help="steps (default: the paper's 6000)")

@@ -20,11 +20,8 @@ class PathError(ValueError):
 
 
 def protected_roots(cwd: Path | None = None) -> tuple[Path, ...]:
-    """The folders no command writes into without ``--force``.
-
-    ``data/`` and ``paper_figures/`` of the repository that holds the package and of the
-    working directory, and the package itself.
-    """
+    """The folders no command writes into without ``--force``: the package, and ``data/`` and
+    ``paper_figures/`` of its repository and of the working directory."""
     package = Path(qsec.__file__).resolve().parent
     roots = {package}
     for base in {package.parent, (Path.cwd() if cwd is None else cwd).resolve()}:
@@ -52,12 +49,13 @@ def inside_repository(path) -> bool:
 
 
 def _not_empty(path, option: str) -> None:
-    # '' resolves to the working directory: never what was meant
+    """Refuse '' (it resolves to the working directory: never what was meant)."""
     if not str(path).strip():
         raise PathError(f"{option} {str(path)!r}: empty; give a path")
 
 
 def _inside(path: Path, roots) -> Path | None:
+    """The first of ``roots`` that holds ``path``, or None."""
     for root in roots:
         if path == root or root in path.parents:
             return root

@@ -1,12 +1,11 @@
-"""Setups on the command line: ``--set FIELD=VALUE``, ``--name``, and the setup a stored design carries.
+"""Setups on the command line: ``--set FIELD=VALUE``, ``--name``, a stored design's setup.
 
 ``--set`` takes one :meth:`~qsec.model.params.Setup.with_changes` field and one value, in the
 syntax of ``qsec sweep --grid`` (``quadrotor__mass=2.2``, ``network__downlink_delay_bounds=0:3``).
-A design stored by ``qsec design`` records its setup as ``setup_changes`` (the fields that
-differ from :func:`~qsec.model.params.paper_setup`) in its sealed manifest, so ``qsec simulate
---design NAME`` and ``qsec sweep --design NAME`` fly it on that setup; its ``setup_hash`` is
-checked against the rebuilt setup on load. A shipped name (``ours_security``, ...) stores only
-the setup it ships with: a changed setup needs its own ``--name``.
+``qsec design`` records a design's setup as ``setup_changes`` (the fields that differ from
+:func:`~qsec.model.params.paper_setup`) in its sealed manifest, so ``qsec simulate --design
+NAME`` and ``qsec sweep --design NAME`` fly it on that setup (its ``setup_hash`` checked on
+load). A shipped name (``ours_security``, ...) stores only the setup it ships with.
 """
 
 from __future__ import annotations
@@ -15,9 +14,11 @@ import re
 from dataclasses import fields
 from pathlib import Path
 
+import numpy as np
+
 __all__ = ["parse_sets", "apply_sets", "setup_changes", "design_setup", "record_setup",
            "checked_design_name", "shipped_setup_hash", "SHIPPED_DESIGNS", "STANDIN_DESIGN",
-           "parse_value", "describe_setup", "load_cli_design"]
+           "parse_value", "describe_setup", "load_cli_design", "with_lag"]
 
 SHIPPED_DESIGNS = ("ours_security", "conventional", "ours_lmi", "conventional_pdc", "ours_pdc",
                    "ours_yaw", "ours_yaw_observer", "standin", "standin_security")
@@ -117,8 +118,8 @@ def _known_setups():
 def design_setup(stem):
     """The setup the stored design ``stem`` (path without suffix) carries.
 
-    From the manifest's ``setup_changes`` when it has them, else the paper setup or the
-    yaw-premise setup of ``ours_yaw`` when one has the manifest's ``setup_hash``.
+    From the manifest's ``setup_changes``, else the paper's or the yaw-premise setup, checked
+    against the manifest's ``setup_hash``.
 
     Raises
     ------
@@ -172,17 +173,14 @@ def record_setup(manifest_path, setup) -> Path:
 def shipped_setup_hash(name: str) -> str | None:
     """The setup hash a shipped design ``name`` is stored with (None: not a shipped name)."""
     from qsec.gains import read_manifest
-    from qsec.model.params import paper_setup
     js = _REPO_GAINS / f"{name}.json"
     if js.is_file():
         try:
             return read_manifest(js, required=("setup_hash",))["setup_hash"]
         except ValueError:
             pass
-    if name in SHIPPED_DESIGNS:
-        if name.startswith("ours_yaw"):
-            return _known_setups()[1].hash()
-        return paper_setup().hash()
+    if name in SHIPPED_DESIGNS:     # the paper's setup, or the yaw premise's for ours_yaw*
+        return _known_setups()[1 if name.startswith("ours_yaw") else 0].hash()
     return None
 
 
@@ -201,15 +199,15 @@ def checked_design_name(name: str | None, default: str, setup, option: str = "--
     Raises
     ------
     ValueError
-        For a name that is not a plain file stem, and for a shipped name (given or default)
-        with a setup other than the one it ships with.
+        For a name that is not a plain file stem, or a shipped name with another setup.
 
     Examples
     --------
     >>> from qsec.model.params import paper_setup
     >>> checked_design_name(None, "ours_security", paper_setup())
     'ours_security'
-    >>> checked_design_name("heavy", "ours_security", paper_setup().with_changes(quadrotor__mass=2.2))
+    >>> checked_design_name("heavy", "ours_security",
+    ...                     paper_setup().with_changes(quadrotor__mass=2.2))
     'heavy'
     """
     chosen = default if name is None else name
@@ -248,6 +246,30 @@ def parse_value(text: str):
         except ValueError:
             pass
     return text.strip()
+
+
+def with_lag(setup, d: int):
+    """``setup`` with attack models of lag ``d`` (Remark 5 (ii)).
+
+    The stored coefficients are cut to d + 1 and renormalized to sum 1, or (1, 0, ..., 0)
+    where there are too few.
+
+    Examples
+    --------
+    >>> from qsec.model.params import paper_setup
+    >>> with_lag(paper_setup(), 0).attacks.actuator_coefficients
+    (1.0,)
+    """
+    if d == setup.lag:
+        return setup
+
+    def cut(base):
+        coef = tuple(base[:d + 1]) if d + 1 <= len(base) else (1.0,) + (0.0,) * d
+        return tuple(np.array(coef) / sum(coef))
+
+    att = setup.attacks
+    return setup.with_changes(attacks__actuator_coefficients=cut(att.actuator_coefficients),
+                              attacks__sensor_coefficients=cut(att.sensor_coefficients))
 
 
 def describe_setup(setup) -> str:

@@ -38,8 +38,7 @@ class UsageError(ValueError):
 
 
 def parse_grid(items) -> dict:
-    """``["field=v1,v2", ...]`` to ``{field: [v1, v2]}`` (ints, floats, true/false, strings;
-    ``a:b`` is the tuple ``(a, b)``, for pair fields such as delay bounds).
+    """``["field=v1,v2", ...]`` to ``{field: [v1, v2]}``, values as :func:`parse_value` reads them.
 
     Examples
     --------
@@ -62,14 +61,10 @@ def parse_grid(items) -> dict:
     return grid
 
 
-def add_parser(subparsers=None) -> argparse.ArgumentParser:
-    """The ``sweep`` argument parser (as a subparser of ``subparsers``, or standalone)."""
-    kwargs = dict(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    if subparsers is None:
-        p = OneLineParser(prog="qsec sweep", **kwargs)
-    else:
-        p = subparsers.add_parser("sweep", help="Monte Carlo sweep over a grid of Setup changes",
-                                  **kwargs)
+def add_parser() -> argparse.ArgumentParser:
+    """The ``qsec sweep`` argument parser."""
+    p = OneLineParser(prog="qsec sweep", description=__doc__,
+                      formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--design", required=True,
                    help="stored design: data/gains/NAME (.npz + .json), or a path without suffix")
     p.add_argument("--grid", action="append", metavar="FIELD=V1,V2",
@@ -140,9 +135,15 @@ def _local_client(workers: int):
         raise
 
 
+def _close(client, cluster) -> None:
+    """Close the dask client, then its local cluster (either may be None)."""
+    for part in (client, cluster):
+        if part is not None:
+            part.close()
+
+
 class _TaskProgress:
-    """The sweep's ``progress(done, total)`` callback as a :class:`qsec._progress.Progress`
-    line (count, rate, estimate on a terminal; silent in CI, notebooks and pipes)."""
+    """The sweep's ``progress(done, total)`` as a :class:`qsec._progress.Progress` line."""
 
     def __init__(self, label: str = "sweep tasks"):
         self.label, self.meter = label, None
@@ -199,10 +200,7 @@ def run(args) -> int:
                       common_random_numbers=args.common_random_numbers, progress=_TaskProgress(),
                       model_setup="flown" if args.matched_model else None)
     finally:
-        if client is not None:
-            client.close()
-        if cluster is not None:
-            cluster.close()
+        _close(client, cluster)
     if args.name is not None:
         table.insert(0, "name", args.name)
     if args.out:
@@ -228,7 +226,7 @@ def regenerate(argv) -> int:
     """``qsec sweep --regenerate [--workers N]``: rewrite the stored noise x delay sweep."""
     from qsec.report.sweeps import NOISE_DELAY_TABLE, regenerate_noise_delay
     parser = OneLineParser(prog="qsec sweep --regenerate",
-                                     description="regenerate data/sweeps/noise_delay.csv")
+                           description="regenerate data/sweeps/noise_delay.csv")
     parser.add_argument("--regenerate", action="store_true", required=True)
     parser.add_argument("--workers", type=int, default=None,
                         help="local dask worker processes (default: in-process)")
@@ -249,10 +247,8 @@ def regenerate(argv) -> int:
         js = regenerate_noise_delay(args.out, args.gains_dir, client=client,
                                     progress=_TaskProgress())
     finally:
-        if client is not None:
-            client.close()
-            cluster.close()
-    print(f"wrote {args.out} and {js}", file=sys.stdout)
+        _close(client, cluster)
+    print(f"wrote {args.out} and {js}")
     return 0
 
 
@@ -261,6 +257,4 @@ def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if "--regenerate" in argv:
         return regenerate(argv)
-    parser = add_parser()
-    args = parser.parse_args(argv)
-    return run(args)
+    return run(add_parser().parse_args(argv))

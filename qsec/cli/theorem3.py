@@ -7,10 +7,9 @@ import os
 import time
 from dataclasses import asdict
 
-import numpy as np
-
 from qsec.cli.args import OneLineParser
 from qsec.cli.paths import PathError, checked_output_file
+from qsec.cli.setups import with_lag
 from qsec.model.params import paper_setup
 from qsec.theorem3 import (Theorem3Constants, build_theorem3_lmis, infeasibility_test,
                            paper_constants, solve_with_scs, synthetic_data, theorem3_data)
@@ -20,18 +19,13 @@ __all__ = ["main"]
 
 
 def _instance(lag: int, attack_states: bool, synthetic: str | None = None):
-    """Data and constants of a CLI instance. For lag d < 3 the first d+1 of Section V's
-    extrapolation coefficients are renormalized to sum to 1 (Remark 5)."""
+    """Data and constants of a CLI instance (lag d: :func:`qsec.cli.setups.with_lag`)."""
     setup = paper_setup()
     if synthetic == "attack":
         return synthetic_data(plant_pole=0.2, attack_mode=1.0), Theorem3Constants(h=setup.h)
     if synthetic == "stable":
         return synthetic_data(plant_pole=0.2), Theorem3Constants(h=setup.h)
-    if lag != setup.lag:
-        a = np.array(setup.attacks.actuator_coefficients[:lag + 1])
-        b = np.array(setup.attacks.sensor_coefficients[:lag + 1])
-        setup = setup.with_changes(attacks__actuator_coefficients=tuple(a / a.sum()),
-                                   attacks__sensor_coefficients=tuple(b / b.sum()))
+    setup = with_lag(setup, lag)
     return theorem3_data(setup, attack_states=attack_states, rules="hover"), paper_constants(setup)
 
 

@@ -1,22 +1,13 @@
 """The closed loop (35): the matrices listed after (35) (and after (39)) for one rule.
 
-What is here
-------------
-* :class:`RuleMatrices`, :func:`rule_matrices`: every matrix of (35) for one rule
-  (i, j, l, v), plus the 'E' matrices (standard deviations delta*, beta*) that enter
-  (36)-(39), from given gains (numpy) or gain variables (cvxpy), with the index letters as
-  printed or as the error equation (15) gives them (see
-  :data:`qsec.theorem3.data.INTERPRETATIONS`).
-* :func:`uncertainty_structures`: the Delta-tilde structures of (35) from the Delta-bar
-  terms of (25).
-* :func:`closed_loop_step`: the right-hand side of (35), X-tilde((k+1)h), for one rule.
-* :func:`mean_delay_free_matrix`: A_s = A-tilde_D + A-tilde^{d1}_D + A-tilde^{d2}_D, the
-  matrix of the test vector [x, x, x, 0, 0, 0, 0] of (36)/(76) used by
-  :mod:`qsec.theorem3.obstruction`.
+:func:`rule_matrices` builds every matrix of (35) for one rule (i, j, l, v) and the 'E'
+matrices (delta*, beta*) of (36)-(39), from numeric gains (numpy) or gain variables (cvxpy),
+with the index letters as printed or as the error equation (15) gives them
+(:data:`qsec.theorem3.data.INTERPRETATIONS`). :func:`uncertainty_structures` gives the
+Delta-tilde structures of (35), :func:`closed_loop_step` its right-hand side, and
+:func:`mean_delay_free_matrix` the matrix A_s of the test vector of (36)/(76).
 
-Notation as in :mod:`qsec.theorem3.data`: n = 3 n-bar, n_v = n_w + n_r,
-n_x = 2 n-bar + m. The matrices are numpy arrays for numeric gains and cvxpy expressions
-for gain variables (:func:`_bmat` picks); cvxpy is imported only in the second case.
+Notation as in :mod:`qsec.theorem3.data`: n = 3 n-bar, n_v = n_w + n_r, n_x = 2 n-bar + m.
 """
 
 from __future__ import annotations
@@ -45,11 +36,9 @@ def _bmat(rows):
 class RuleMatrices:
     """The matrices of (35) for one rule (i, j, l, v), plus the 'E' matrices of (36)-(39).
 
-    Time-varying matrices are stored as their coefficient: A_R(kh) = delta-tilde(kh) *
-    ``A_R_delta`` + beta-tilde(kh) * ``A_R_beta``; every other ``*_R`` is the coefficient
-    of delta-tilde (``A_d1_R``, ``G1_R``, ``G2_R``) or beta-tilde (the rest).
-    Shapes (n = 3 n-bar, n_v = n_w + n_r, n_x = 2 n-bar + m): A_*: n x n; D_*: n x n_v;
-    G1_*, G2_*: 3 n_u x n; Dx_*, C_*: n x n_x; E_tilde: n x n.
+    A_R(kh) = delta-tilde(kh) ``A_R_delta`` + beta-tilde(kh) ``A_R_beta``; every other ``*_R``
+    is the coefficient of delta-tilde (``A_d1_R``, ``G1_R``, ``G2_R``) or beta-tilde (the rest).
+    Shapes: A_*, E_tilde: n x n; D_*: n x n_v; G1_*, G2_*: 3 n_u x n; Dx_*, C_*: n x n_x.
     """
 
     A_D: object
@@ -109,7 +98,8 @@ def _gain_lists(gains, data: Theorem3Data):
             lst = [arr] if arr.ndim == 2 else [arr[k] for k in range(arr.shape[0])]
         for x in lst:
             if tuple(x.shape) != shape:
-                raise ValueError(f"gains.{name}: each rule's gain must be {shape}, got {tuple(x.shape)}")
+                raise ValueError(f"gains.{name}: each rule's gain must be {shape}, "
+                                 f"got {tuple(x.shape)}")
         if len(lst) not in (1, data.n_rules):
             raise ValueError(f"gains.{name}: need 1 or M={data.n_rules} rules, got {len(lst)}")
         out.append(lst)
@@ -117,11 +107,7 @@ def _gain_lists(gains, data: Theorem3Data):
 
 
 class _Blocks:
-    """Per-rule gain look-ups and the block patterns of the matrices after (35).
-
-    A gain list of length 1 is common to all rules. Shapes: n-bar = ``nb``; every pattern
-    is n x (something) with n = 3 n-bar.
-    """
+    """Per-rule gain look-ups (a list of length 1 is common) and the block patterns after (35)."""
 
     def __init__(self, data: Theorem3Data, gains):
         self.K1s, self.K2s, self.Ls = _gain_lists(gains, data)
@@ -150,8 +136,7 @@ class _Blocks:
 
     def T2(self, k):
         """[[Kb_k, -Kb_k, -K2_k], same, [0, 0, 0]] (G-tilde pattern, 3 n_u rows)."""
-        a, b = self.Kb(k), self.K2(k)
-        z = np.zeros((self.nu, self.nb))
+        a, b, z = self.Kb(k), self.K2(k), np.zeros((self.nu, self.nb))
         return _bmat([[a, -a, -b], [a, -a, -b], [z, z, z]])
 
     def lower_left(self, X):
@@ -161,15 +146,13 @@ class _Blocks:
 
     def dist_mid(self, X):
         """[[0, 0], [X, 0], [0, 0]] with X n-bar x n_w: n x n_v."""
-        nb, nw, nr = self.nb, self.nw, self.nr
-        return _bmat([[np.zeros((nb, nw)), np.zeros((nb, nr))], [X, np.zeros((nb, nr))],
-                      [np.zeros((nb, nw)), np.zeros((nb, nr))]])
+        zw, zr = np.zeros((self.nb, self.nw)), np.zeros((self.nb, self.nr))
+        return _bmat([[zw, zr], [X, zr], [zw, zr]])
 
     def diag_mid(self, X):
         """diag{0_{nb x nb}, X (n-bar x m), 0_{nb x nb}}: n x (2 n-bar + m)."""
-        Z, nb, m = self.Z, self.nb, self.m
-        return _bmat([[Z, np.zeros((nb, m)), Z], [np.zeros((nb, nb)), X, np.zeros((nb, nb))],
-                      [Z, np.zeros((nb, m)), Z]])
+        Z, zm = self.Z, np.zeros((self.nb, self.m))
+        return _bmat([[Z, zm, Z], [Z, X, Z], [Z, zm, Z]])
 
 
 def _check_rule(data: Theorem3Data, i, j, l, v, indices: str):
@@ -182,8 +165,7 @@ def _check_rule(data: Theorem3Data, i, j, l, v, indices: str):
 
 
 def _state_matrices(data: Theorem3Data, b: _Blocks, i, j, constants: Theorem3Constants):
-    """A-tilde_D, the coefficients A-tilde_R of delta-tilde and beta-tilde, A-tilde_E,
-    E-tilde and D-tilde_D of (35), written out block by block; also L_j D-bar."""
+    """A-tilde_D, A-tilde_R, A-tilde_E, E-tilde, D-tilde_D of (35) block by block, and L_j D-bar."""
     Kb, K2, L, Z = b.Kb, b.K2, b.L, b.Z
     Ai, Aj, Bi, Bj = data.A[i], data.A[j], data.B[i], data.B[j]
     Ci, Cj = data.C[i], data.C[j]
@@ -212,8 +194,7 @@ def _state_matrices(data: Theorem3Data, b: _Blocks, i, j, constants: Theorem3Con
 
 def _pattern_matrices(data: Theorem3Data, b: _Blocks, i, j, l, v, j_Dd2, LjD,
                       constants: Theorem3Constants) -> dict:
-    """The delayed, disturbance, input-uncertainty and output-uncertainty matrices of (35):
-    mean parts (_D) and the coefficients of delta-tilde or beta-tilde (_R)."""
+    """The delayed, disturbance and uncertainty matrices of (35): mean (_D) and random (_R)."""
     Bi, Cv, L = data.B[i], data.C[v], b.L
     db, bb = constants.delta_bar, constants.beta_bar
     LdD = L(j_Dd2) @ data.D
@@ -231,8 +212,7 @@ def _pattern_matrices(data: Theorem3Data, b: _Blocks, i, j, l, v, j_Dd2, LjD,
 
 def _deviation_matrices(data: Theorem3Data, b: _Blocks, i, j, j_d1E, v_d2E, LjD,
                         constants: Theorem3Constants) -> dict:
-    """The 'E' matrices of (36)-(39) (delta*, beta* in place of the random parts) and the
-    rule-i matrices C-tilde_{i,D}, C-tilde^d_{i,D} of (38)."""
+    """The 'E' matrices of (36)-(39) and C-tilde_{i,D}, C-tilde^d_{i,D} of (38)."""
     Bi, L = data.B[i], b.L
     bb = constants.beta_bar
     ds, bs = constants.delta_star, constants.beta_star
@@ -248,26 +228,19 @@ def _deviation_matrices(data: Theorem3Data, b: _Blocks, i, j, j_d1E, v_d2E, LjD,
 
 def rule_matrices(data: Theorem3Data, gains, i: int, j: int, l: int, v: int,
                   constants: Theorem3Constants, indices: str = "printed") -> RuleMatrices:
-    """Every matrix listed after (35) and after (39) for rule (i, j, l, v).
-
-    Built in the order of the print, in three steps: the state matrices written out block
-    by block (:func:`_state_matrices`), the matrices that follow a block pattern
-    (:func:`_pattern_matrices`), the 'E' matrices of (36)-(39) (:func:`_deviation_matrices`).
+    """Every matrix listed after (35) and after (39) for rule (i, j, l, v), in the print's order.
 
     Parameters
     ----------
     data : Theorem3Data
     gains : ObserverBasedDesign or (K1, K2, L)
-        Per-rule numpy gains or cvxpy variables (lists of length M, or single/common).
+        Per-rule numpy gains or cvxpy variables (lists of length M, or common).
     i, j, l, v : int
-        Rule indices (0-based): plant i, controller/observer j, delayed controller l,
-        delayed output v, as in (35).
+        Rules (0-based) of the plant, controller/observer, delayed controller, delayed output.
     constants : Theorem3Constants
-        delta-bar, beta-bar (delta*, beta*).
     indices : {'printed', 'derived'}
-        'printed': the index letters as printed after (35)/(39); 'derived': as the error
-        equation (15) gives them (see :data:`~qsec.theorem3.data.INTERPRETATIONS`).
-        Identical when M = 1.
+        The index letters as printed after (35)/(39), or as (15) gives them (identical for
+        M = 1).
 
     Returns
     -------
@@ -302,16 +275,14 @@ def uncertainty_structures(data: Theorem3Data, delta_f=None, delta_g=None, delta
     delta_D : ndarray (m, nb), optional
         Delta-D-bar(X-bar).
     delta_j : ndarray (nb,), optional
-        Delta-j-bar(X-bar). Missing terms are zero. Delta-g-bar_2 (nb x nb) is lifted by
-        the returned function 'g2'.
+        Delta-j-bar(X-bar). Missing terms are zero.
 
     Returns
     -------
     dict
-        'f': [Df; Df; 0] (n,), 'g1': diag{Dg, Dg, 0_{nb x nu}} (n x 3 nu),
-        'C': [0; DC; 0] (2 nb + m,), 'D': [[0,0,0],[DD,0,0],[0,0,0]] ((2 nb + m) x n),
-        'j': [Dj; Dj; 0] (n,), and the function 'g2' mapping Delta-g-bar_2 (nb x nb) to
-        [[Dg2, 0, 0], [Dg2, 0, 0], [0, 0, 0]] (n x n).
+        'f': [Df; Df; 0], 'g1': diag{Dg, Dg, 0}, 'C': [0; DC; 0], 'D': [[0,0,0],[DD,0,0],
+        [0,0,0]], 'j': [Dj; Dj; 0], and the function 'g2' mapping Delta-g-bar_2 (nb x nb) to
+        [[Dg2, 0, 0], [Dg2, 0, 0], [0, 0, 0]].
     """
     nb, nu, m = data.nb, data.nu, data.m
     z = np.zeros(nb)
@@ -343,9 +314,9 @@ def closed_loop_step(rm: RuleMatrices, X, X_d1, X_d2, v1, v1_d2, delta: float, b
     ----------
     rm : RuleMatrices (numeric)
     X, X_d1, X_d2 : ndarray (n,)
-        X-tilde(kh), X-tilde(kh - tau_1), X-tilde(kh - tau_2).
+        X-tilde at kh, kh - tau_1, kh - tau_2.
     v1, v1_d2 : ndarray (n_v,)
-        v-tilde_1(kh), v-tilde_1(kh - tau_2).
+        v-tilde_1 at kh and kh - tau_2.
     delta, beta : float
         Realized delta(kh), beta(k) (0 or 1).
     constants : Theorem3Constants
@@ -381,6 +352,6 @@ def closed_loop_step(rm: RuleMatrices, X, X_d1, X_d2, v1, v1_d2, delta: float, b
 
 
 def mean_delay_free_matrix(rm: RuleMatrices):
-    """A_s = A-tilde_D + A-tilde^{d1}_D + A-tilde^{d2}_D: the matrix of the test vector
-    [x, x, x, 0, 0, 0, 0] in (36)/(76) (the mean closed loop with the delays set to zero)."""
+    """A_s = A-tilde_D + A-tilde^{d1}_D + A-tilde^{d2}_D: the mean loop with zero delays, the
+    matrix of the test vector [x, x, x, 0, 0, 0, 0] in (36)/(76)."""
     return rm.A_D + rm.A_d1_D + rm.A_d2_D

@@ -1,15 +1,13 @@
 """Theorem 3's data: the matrices of (16), (18), (25), the given scalars, our readings.
 
-What is here
-------------
-* :class:`Theorem3Data`, :func:`theorem3_data`: the augmented local models (25)
-  (A-bar_i, B-bar_i, C-bar_i, G-bar, D-bar, E-bar), the reference model (16)
-  (A-bar_r, B-bar_r) and the weights Q1, Q2 of (14) that make Q-tilde of (18), for any M
-  and any d; :func:`synthetic_data`: a small system of the same structure.
-* :class:`Theorem3Constants`, :func:`paper_constants`: the given scalars of Theorem 3
-  (Theta_1..Theta_8, Theta_P, epsilon_1..epsilon_6 of Assumption 5, rho), the delay
-  probabilities and bounds of (4)-(5), and delta*, beta* (after (39)); Section V's values.
-* :data:`INTERPRETATIONS`: every reading we had to make to build (35)-(39) as printed.
+:class:`Theorem3Data` holds the augmented local models (25) (A-bar_i, B-bar_i, C-bar_i, G-bar,
+D-bar, E-bar), the reference model (16) (A-bar_r, B-bar_r) and the weights Q1, Q2 of (14)
+that make Q-tilde of (18), for any M and d (:func:`theorem3_data`: the paper's example,
+:func:`synthetic_data`: a small system of the same structure). :class:`Theorem3Constants`
+holds the given scalars (Theta_1..Theta_8, Theta_P, epsilon_1..epsilon_6 of Assumption 5,
+rho), the delay probabilities and bounds of (4)-(5) and delta*, beta* (after (39));
+:func:`paper_constants` gives Section V's. :data:`INTERPRETATIONS` lists every reading we
+made to build (35)-(39) as printed.
 
 Notation: n-bar = dim X-bar, n = 3 n-bar = dim X-tilde = [X-bar; e; X-bar_r], m outputs,
 n_u inputs, n_w = dim v-bar (23), n_r = dim r (12), n_v = n_w + n_r = dim v-tilde_1.
@@ -30,8 +28,9 @@ __all__ = ["INTERPRETATIONS", "Theorem3Data", "theorem3_data", "synthetic_data",
            "Theorem3Constants", "paper_constants"]
 
 INTERPRETATIONS = (
-    "Dimensions: X-tilde = [X-bar; e; X-bar_r] with X-bar_r = [X_r; 0] of size n-bar (eq. (16)), so "
-    "A-bar_r = diag(A_r, 0), B-bar_r = [I - A_r; 0]; v-tilde_1 = [v-bar (23); r (12)], n_v = 35.",
+    "Dimensions: X-tilde = [X-bar; e; X-bar_r] with X-bar_r = [X_r; 0] of size n-bar (eq. (16)), "
+    "so A-bar_r = diag(A_r, 0), B-bar_r = [I - A_r; 0]; v-tilde_1 = [v-bar (23); r (12)], "
+    "n_v = 35.",
     "Q-tilde of (18) = [[Q2, 0, -Q2], [0, Q1, 0], [-Q2, 0, Q2]] with Q1, Q2 extended to n-bar "
     "(WeightParams: attack_estimation_weight, tracking_attack_weight).",
     "The 'deterministic' matrices A-tilde^{d2}_D, D-tilde^{d2}_D, D-tilde^{d2}_{x,D}, "
@@ -79,8 +78,8 @@ class Theorem3Data:
     Q1, Q2 : ndarray (nb, nb)
         Weights of (14) on the estimation error and the tracking error.
     controlled : slice
-        States that B-bar reaches directly (the plant X); the rest (attack models) must have
-        zero rows in B-bar and zero entries of A-bar below the controlled block (checked).
+        States that B-bar reaches (the plant X); B-bar vanishes on the rest (attack models)
+        and A-bar below the controlled block (checked).
     label : str
     """
 
@@ -106,13 +105,15 @@ class Theorem3Data:
                   "E": (nb, nb), "Ar": (nb, nb), "Br": (nb, None), "Q1": (nb, nb), "Q2": (nb, nb)}
         for name, want in checks.items():
             arr = np.asarray(getattr(self, name), float)
-            if arr.ndim != len(want) or any(w is not None and s != w for s, w in zip(arr.shape, want)):
+            if arr.ndim != len(want) or any(w is not None and s != w
+                                            for s, w in zip(arr.shape, want)):
                 raise ValueError(f"Theorem3Data.{name}: shape {arr.shape} does not fit {want} "
                                  f"(M={M}, nb={nb})")
             object.__setattr__(self, name, arr)
         object.__setattr__(self, "A", A)
         if self.D.shape != (self.C.shape[1], self.G.shape[1]):
-            raise ValueError(f"Theorem3Data.D: must be (m, nw) = {(self.C.shape[1], self.G.shape[1])}")
+            raise ValueError("Theorem3Data.D: must be (m, nw) = "
+                             f"{(self.C.shape[1], self.G.shape[1])}")
         for name in ("Q1", "Q2"):
             q = getattr(self, name)
             if not np.allclose(q, q.T) or np.linalg.eigvalsh((q + q.T) / 2)[0] < -1e-12:
@@ -201,9 +202,8 @@ def theorem3_data(setup: Setup, models: AugmentedModels | None = None,
 
 def synthetic_data(plant_pole: float = 0.2, attack_mode: float | None = None,
                    reference_pole: float = 0.1, label: str = "") -> Theorem3Data:
-    """A two-state plant (x+ = plant_pole x + u), optionally with one attack-like mode.
-
-    The smallest system on which (36)-(39) can be built; used in tests and CI.
+    """A two-state plant (x+ = plant_pole x + u), optionally with one attack-like mode: the
+    smallest system on which (36)-(39) can be built.
 
     Parameters
     ----------
@@ -301,6 +301,20 @@ class Theorem3Constants:
                 raise ValueError(f"{o}.{name}: need integers 0 <= d_m <= d_M, got {(lo, hi)}")
 
     @property
+    def epsilon_terms(self) -> tuple:
+        """(c1, c3a, c3b): the epsilon-Theta multiples of I in Lambda*_1 and (c3a + c3b) Lambda*_3.
+
+        c1 = 16(Theta_P eps1^2 + Theta_5 eps5^2 + Theta_P eps3^2 + Theta_7 eps4^2)
+        + 12(Theta_1 eps5^2 + Theta_3 eps4^2) + 2h eps6^2 Theta_P,
+        c3a = 16(Theta_6 eps5^2 + Theta_8 eps4^2), c3b = 12(Theta_2 eps5^2 + Theta_4 eps4^2).
+        """
+        th, tp, e = self.theta, self.theta_p, self.epsilon
+        c1 = (16 * (tp * e[0] ** 2 + th[4] * e[4] ** 2 + tp * e[2] ** 2 + th[6] * e[3] ** 2)
+              + 12 * (th[0] * e[4] ** 2 + th[2] * e[3] ** 2) + 2 * self.h * e[5] ** 2 * tp)
+        return (c1, 16 * (th[5] * e[4] ** 2 + th[7] * e[3] ** 2),
+                12 * (th[1] * e[4] ** 2 + th[3] * e[3] ** 2))
+
+    @property
     def delta_star(self) -> float:
         """delta* = sqrt(delta-bar (1 - delta-bar)), after (39)."""
         return math.sqrt(self.delta_bar * (1 - self.delta_bar))
@@ -319,8 +333,12 @@ def paper_constants(setup: Setup, epsilon=None) -> Theorem3Constants:
     setup : Setup
         Supplies rho, delta-bar, beta-bar, the delay bounds and h.
     epsilon : sequence of 6 floats, optional
-        Default the printed (0.05, 0.08, 0.05, 0, 0, 0); pass the measured values of
-        :func:`qsec.model.fuzzy.approximation_errors` to use those.
+        Default the printed (0.05, 0.08, 0.05, 0, 0, 0); or the measured values of
+        :func:`qsec.model.fuzzy.approximation_errors`.
+
+    Returns
+    -------
+    Theorem3Constants
     """
     net = setup.network
     return Theorem3Constants(theta=(1.0,) * 8, theta_p=10.0,

@@ -1,19 +1,14 @@
 """The LMIs (36)-(39) of Theorem 3, exactly as printed, in cvxpy.
 
-:func:`build_theorem3_lmis` builds, for M rules, the M^4 LMIs (36) (one per rule
-(i, j, l, v), from the matrices of (35) in :mod:`qsec.theorem3.closed_loop`), the
-bounds (37)-(38) on the slacks M1..M8 and W (one rule index each), the M^4 pairs of (39)
-on Y1, Y2, Y3, and the positivity of every matrix variable, as one feasibility problem
-(:class:`Theorem3Program`). Every reading of the print is listed in
-:data:`qsec.theorem3.data.INTERPRETATIONS`; strict inequalities are relaxed to >= 0 (an
-infeasible relaxation proves the strict LMIs infeasible). Before building anything it
-refuses (ValueError naming the size) a problem whose SCS memory estimate
-(:func:`qsec.theorem3.size.theorem3_size`) exceeds the budget.
-
-The order in which variables and constraints are created is the order SCS sees; it
-decides SCS's iterates, so it is part of the behaviour (:func:`build_theorem3_lmis`
-lists it). cvxpy is imported inside the functions that need it, so that importing
-:mod:`qsec.theorem3` stays light.
+:func:`build_theorem3_lmis` builds, for M rules, the M^4 LMIs (36) (one per rule (i, j, l, v),
+from the matrices of (35), :mod:`qsec.theorem3.closed_loop`), the bounds (37)-(38) on the
+slacks M1..M8 and W (one rule index each), the M^4 pairs of (39) on Y1, Y2, Y3 and the
+positivity of every matrix variable, as one feasibility problem (:class:`Theorem3Program`).
+Readings of the print: :data:`qsec.theorem3.data.INTERPRETATIONS`; strict inequalities are
+relaxed to >= 0 (an infeasible relaxation proves the strict LMIs infeasible). A problem whose
+SCS memory estimate (:func:`qsec.theorem3.size.theorem3_size`) exceeds the budget is refused
+before anything is built. The order in which variables and constraints are created decides
+SCS's iterates, so it is part of the behaviour.
 """
 
 from __future__ import annotations
@@ -55,9 +50,8 @@ class Theorem3Program:
     constants: Theorem3Constants
 
     def max_violation(self) -> dict:
-        """After a solve: worst eigenvalue violation of every LMI group at the returned point
-        (max eigenvalue for '<= 0', -min eigenvalue for '>= 0'), from the assembled
-        numeric matrices (our re-check; SCS's own residuals are not used)."""
+        """After a solve: the worst eigenvalue violation of every LMI group at the returned
+        point, from the assembled numeric matrices (not SCS's residuals)."""
         out = {}
         for name, items in self.lmis.items():
             worst = -math.inf
@@ -87,9 +81,8 @@ def _slack_sides(data: Theorem3Data) -> list:
 
 
 def _shared_variables(data: Theorem3Data) -> dict:
-    """The variables common to all rules: W, S1..S4, M1..M8 and the gains K1, K2, L (one
-    per rule), created in this order."""
-    import cvxpy as cp  # lazy: importing cvxpy costs about 1.5 s; only building needs it
+    """The variables common to all rules, in this order: W, S1..S4, M1..M8, K1, K2, L."""
+    import cvxpy as cp  # lazy: only building needs it
 
     M, nb, nu, m, n = data.n_rules, data.nb, data.nu, data.m, data.n
     W = cp.Variable((n, n), symmetric=True, name="W")
@@ -104,7 +97,7 @@ def _shared_variables(data: Theorem3Data) -> dict:
 
 def _rule_variables(n: int, key: tuple) -> dict:
     """The per-rule variables N1, N2, O1, O2, Y1, Y2, Y3 of rule ``key`` = (i, j, l, v)."""
-    import cvxpy as cp  # lazy: importing cvxpy costs about 1.5 s; only building needs it
+    import cvxpy as cp  # lazy: only building needs it
 
     i, j, l, v = key
     return {s: cp.Variable((n, n), symmetric=True, name=f"{s}_{i}{j}{l}{v}")
@@ -114,12 +107,10 @@ def _rule_variables(n: int, key: tuple) -> dict:
 def _lambda_constants(data: Theorem3Data, c: Theorem3Constants) -> dict:
     """The rule-free scalars of Lambda*_1, Lambda*_3: the delay-bound factors
     d_M - d_m + 1, the epsilon-Theta sums, and Q-tilde."""
-    th, tp, e = c.theta, c.theta_p, c.epsilon
     d1 = c.downlink_bounds[1] - c.downlink_bounds[0] + 1
     d2 = c.uplink_bounds[1] - c.uplink_bounds[0] + 1
-    const1 = (16 * (tp * e[0] ** 2 + th[4] * e[4] ** 2 + tp * e[2] ** 2 + th[6] * e[3] ** 2)
-              + 12 * (th[0] * e[4] ** 2 + th[2] * e[3] ** 2) + 2 * c.h * e[5] ** 2 * tp)
-    const3 = 16 * (th[5] * e[4] ** 2 + th[7] * e[3] ** 2) + 12 * (th[1] * e[4] ** 2 + th[3] * e[3] ** 2)
+    const1, c3a, c3b = c.epsilon_terms
+    const3 = c3a + c3b
     return {"d1": d1, "d2": d2, "const1": const1, "const3": const3, "Qt": data.Q_tilde}
 
 
@@ -190,12 +181,8 @@ def _lmis39(rm: RuleMatrices, rv: dict, W, data: Theorem3Data, c: Theorem3Consta
 
 def _schur_lmis(pairs, W, n: int) -> list:
     """[[M_k, T^T], [T, W]] >= 0 for each (M_k, T): the Schur forms of (37)-(38)."""
-    out = []
-    for Mk, T in pairs:
-        s = Mk.shape[0]
-        out.append((lmi.symmetric_block_matrix({(0, 0): Mk, (0, 1): T.T, (1, 1): W},
-                                               [s, n]), ">=0"))
-    return out
+    return [(lmi.symmetric_block_matrix({(0, 0): Mk, (0, 1): T.T, (1, 1): W},
+                                        [Mk.shape[0], n]), ">=0") for Mk, T in pairs]
 
 
 def _lmis37_38(data: Theorem3Data, gains, shared: dict, c: Theorem3Constants,
@@ -218,22 +205,17 @@ def _lmis37_38(data: Theorem3Data, gains, shared: dict, c: Theorem3Constants,
                               (Mv[7], rm.Cd_iD)), W, n)
     out37.append((lmi.symmetric_block_matrix({(0, 0): tp * I, (0, 1): I, (1, 1): W},
                                              [n, n]), ">=0"))
-    msides = _slack_sides(data)
-    for k in range(8):
-        s = msides[k]
+    for k, s in enumerate(_slack_sides(data)):
         (out37 if k < 4 else out38).append((th[k] * np.eye(s) - Mv[k], ">=0"))
     return out37, out38
 
 
 def _feasibility_problem(lmis: dict):
-    """The cvxpy problem 'find a point with every LMI': constraints in the order of
-    ``lmis`` ('<= 0' imposed as -F >= 0)."""
-    import cvxpy as cp  # lazy: importing cvxpy costs about 1.5 s; only building needs it
+    """The cvxpy problem 'find a point with every LMI', constraints in the order of ``lmis``."""
+    import cvxpy as cp  # lazy: only building needs it
 
-    constraints = []
-    for items in lmis.values():
-        for F, sense in items:
-            constraints.append((-F if sense == "<=0" else F) >> 0)
+    constraints = [(-F if sense == "<=0" else F) >> 0
+                   for items in lmis.values() for F, sense in items]
     return cp.Problem(cp.Minimize(0), constraints)
 
 
@@ -242,16 +224,11 @@ def build_theorem3_lmis(data: Theorem3Data, constants: Theorem3Constants,
                         budget_fraction: float = 0.5) -> Theorem3Program:
     """Build the LMIs (36)-(39) of Theorem 3, exactly as printed, as a cvxpy problem.
 
-    The block matrix of (36) has the Gamma_2 block order [X, X_tau1, X_tau2, v1, v1_tau2,
-    sum eta_1, sum eta_2] (Lambda-tilde*), then the seven W's of W-tilde_1 and the three
-    blocks of W-tilde_2 = diag{W/2, W, W}; it is assembled from its upper triangle by
-    :func:`qsec.lmi.symmetric_block_matrix`. Every reading is listed in
-    :data:`~qsec.theorem3.data.INTERPRETATIONS`.
-
-    Steps, in this order (the order of variables and constraints is the order SCS sees):
-    the budget check, the shared variables, then for every rule (i, j, l, v) its variables,
-    (36), (39) and the positivity of N1, N2, O1, O2; then (37)-(38), the positivity of W,
-    S1..S4, M1..M8, and the problem.
+    The block order of (36) is Gamma_2's [X, X_tau1, X_tau2, v1, v1_tau2, sum eta_1,
+    sum eta_2] (Lambda-tilde*), the seven W's of W-tilde_1, then W-tilde_2 = diag{W/2, W, W}.
+    Steps, in the order SCS sees them: the budget check, the shared variables, then per rule
+    (i, j, l, v) its variables, (36), (39) and N1, N2, O1, O2 >= 0; then (37)-(38) and the
+    positivity of W, S1..S4, M1..M8.
 
     Parameters
     ----------
@@ -260,7 +237,7 @@ def build_theorem3_lmis(data: Theorem3Data, constants: Theorem3Constants,
     memory_budget : float, optional
         Bytes; default ``budget_fraction`` of this machine's available memory.
     indices : {'printed', 'derived'}
-        Index letters of the rule matrices (:func:`~qsec.theorem3.closed_loop.rule_matrices`).
+        Of :func:`~qsec.theorem3.closed_loop.rule_matrices`.
     budget_fraction : float
 
     Returns
@@ -271,7 +248,7 @@ def build_theorem3_lmis(data: Theorem3Data, constants: Theorem3Constants,
     ------
     ValueError
         If the SCS memory estimate of :func:`~qsec.theorem3.size.theorem3_size` exceeds the
-        budget (the message names the number and side of the LMIs), before anything is built.
+        budget (naming the number and side of the LMIs), before anything is built.
     """
     size = _checked_size(data, memory_budget, budget_fraction)
     shared = _shared_variables(data)

@@ -1,49 +1,25 @@
 """Why (36)-(39) cannot hold for the paper's example: a solver-free argument (App. C).
 
-:func:`infeasibility_test` tests (36) on the vector of (76), z = [x, x, x, 0, 0, 0, 0],
-and combines it with (37)-(39); the result (:class:`ObstructionResult`) says which
-argument proves infeasibility for every gain, every W and every rho, and says so when
-*none* applies (the test then proves nothing either way). It needs no solver: the matrices
-are those of (35) (:mod:`qsec.theorem3.closed_loop`), the gain-invariant eigenvalues come
-from the PBH test and are confirmed on random gains.
+:func:`infeasibility_test` tests (36) on the vector of (76), z = [x, x, x, 0, 0, 0, 0], and
+combines it with (37)-(39); :class:`ObstructionResult` says which argument proves
+infeasibility for every gain, every W and every rho, or that none applies (the test then
+proves nothing either way). The matrices are those of (35) (:mod:`qsec.theorem3.closed_loop`);
+no solver is needed. (76) prints P-tilde_1 and P-tilde_2 swapped against (75); the argument
+uses (36) itself (:data:`qsec.theorem3.data.INTERPRETATIONS`).
 
-Readings: (76) prints P-tilde_1 and P-tilde_2 swapped against (75); the LMI (79) = (36) is
-the Schur complement of (75) (see :data:`qsec.theorem3.data.INTERPRETATIONS`); the
-argument uses (36) itself.
+Derivation (ours; in full in docs/reproduction/details/theorem3.md). With P = W^{-1}, the
+Schur complement of (36) on z leaves, with A_s = A_D + A^{d1}_D + A^{d2}_D
+(:func:`~qsec.theorem3.closed_loop.mean_delay_free_matrix`) and c of :func:`_constant_term`::
 
-Derivation (our own, from (36) directly). Let F be the matrix of (36) and P = W^{-1}.
-By the Schur complement (W > 0), F <= 0 gives
-Lambda* + Pi~^T W~_1^{-1} Pi~ + Xi~^T W~_2^{-1} Xi~ <= 0 with W~_2^{-1} = diag{2P, P, P}.
-Test it on z = [x, x, x, 0, 0, 0, 0] (x on X, X_tau1, X_tau2). Then Xi~ z = [A_s x; 0; 0]
-with A_s = A_D + A^{d1}_D + A^{d2}_D; the N terms cancel (-2N1 in Lambda*_1 against
-2 Lambda*_8 = 2 N1, same for N2), S1 and S2 cancel between Lambda*_1 and Lambda*_2,
-Lambda*_3, and Y1, Y2, Y3, S3, S4, Q~ and the Pi~ term are >= 0. What is left:
+    2 x*A_s^T P A_s x + x*(W - 2I)x + c |x|^2 <= 0.
 
-    2 x*A_s^T P A_s x + x*(W - 2I)x + c |x|^2 <= 0,
-    c = 16(Theta_P eps1^2 + Theta_5 eps5^2 + Theta_P eps3^2 + Theta_7 eps4^2)
-        + 12(Theta_1 eps5^2 + Theta_3 eps4^2) + 2h eps6^2 Theta_P
-        + 16(Theta_6 eps5^2 + Theta_8 eps4^2) + 12(Theta_2 eps5^2 + Theta_4 eps4^2).
-
-(i) For an eigenpair A_s x = lam x, with a = x*Px/|x|^2 and x*Wx >= |x|^2/a
-(Cauchy-Schwarz), 2|lam|^2 a + 1/a <= 2 - c, whose left side is >= 2 sqrt(2)|lam|:
-every eigenvalue of A_s needs |lam| <= r = (2 - c)/(2 sqrt 2). (With x*Wx >= -x*Px +
-2|x|^2 ... i.e. W - 2I >= -P from (77) one gets FINDINGS.md's weaker
-(2|lam|^2 - 1) x*Px + c|x|^2 <= 0, hence |lam| < 1/sqrt 2.)
-(ii) For every x: W <= (2 - c) I, so P >= I/(2 - c); with W >= I/Theta_P ((37)) this needs
-1/Theta_P <= 2 - c.
-(iii) With Y1 > Theta_P eps2^2 (16 G1D^T G1D + 12 G1E^T G1E) and the same for Y2 ((39)),
-on x = [xi, 0, 0]: Theta_P eps2^2 (32((1-db)^2 + db^2) + 48 db(1-db)) |K-bar xi|^2 <=
-(2 - c - 1/Theta_P)|xi|^2 (diagonal rule): a cap on ||K-bar||.
-(iv) (38): (1-bb)^2 L^T P_ee L <= M5 <= Theta_5 I and P >= I/(2 - c) cap ||L|| (also M7;
-M1, M3 with beta*^2, M6 with bb^2).
-Required gains: all eigenvalues of the controlled block F_c + B_c K-bar_c of A-bar_i +
-B-bar_i K-bar (an eigenvalue block of A_s(i,i,i,i), which is block triangular with
-blocks A-bar_i + B-bar_i K-bar, A-bar_i - L C-bar_i, A-bar_r) lie in |z| <= r only if
-|tr F_c + tr(B_c K_c)| <= n_c r, and |tr(B_c K_c)| <= rank(B_c) ||B_c|| ||K-bar||; same for
-A-bar_i - L C-bar_i.
-Gain-invariant eigenvalues: for rule (i,i,i,i), a left eigenvector w of A-bar_i with
-w B-bar_i = 0 gives [w, 0, 0] A_s = lam [w, 0, 0] for all gains (likewise unobservable
-modes, and A-bar_r); they are found by PBH and confirmed on random gains.
+(i) Every eigenvalue of A_s needs |lam| <= r = (2 - c)/(2 sqrt 2) (Cauchy-Schwarz on
+x*Wx >= |x|^2 / a, a = x*Px/|x|^2). (ii) W <= (2 - c) I, with W >= I/Theta_P of (37):
+1/Theta_P <= 2 - c. (iii) (39) caps ||K-bar||, (iv) (38) caps ||L|| (P >= I/(2 - c));
+the eigenvalues of the controlled block of A-bar_i + B-bar_i K-bar (resp. A-bar_i -
+L C-bar_i) lie in |z| <= r only if a trace bound holds, which needs a least gain norm.
+Gain-invariant eigenvalues of A_s(i,i,i,i) (uncontrollable or unobservable modes,
+spec A-bar_r) are found by PBH and confirmed on random gains.
 """
 
 from __future__ import annotations
@@ -66,24 +42,21 @@ class ObstructionResult:
     Attributes
     ----------
     infeasible : bool
-        True only if one of the arguments below *proves* that (36)-(39) have no solution
-        for any gains, any W, any slack variables and any rho.
+        True only if an argument *proves* that (36)-(39) have no solution for any gains, W,
+        slack variables and rho.
     arguments : tuple of str
-        Which arguments apply: 'constant' (c >= 2), 'theta_p' (1/Theta_P > 2 - c),
-        'eigenvalue' (a gain-invariant eigenvalue of A_s has modulus > the bound),
-        'gain_cap_K', 'gain_cap_L' (the gains needed to bring A_s inside the bound exceed
-        the caps of (37)-(39)). Empty: the test is inconclusive (it proves nothing either way).
+        'constant' (c >= 2), 'theta_p' (1/Theta_P > 2 - c), 'eigenvalue' (a gain-invariant
+        eigenvalue of A_s beyond r), 'gain_cap_K', 'gain_cap_L' (the gains needed exceed the
+        caps of (37)-(39)). Empty: inconclusive (it proves nothing either way).
     eigenvalue_bound : float
         r = (2 - c) / (2 sqrt 2): every eigenvalue of A_s must satisfy |lambda| <= r.
     constant_term : float
-        c: the scalar multiple of I on the test vector (16 Theta_P (eps1^2 + eps3^2) + ...).
+        c of the module docstring.
     fixed_eigenvalues : tuple of complex
-        Eigenvalues of A_s(i,i,i,i) that no K, L moves (uncontrollable modes of (A_i, B_i),
-        unobservable modes of (A_i, C_i), eigenvalues of A-bar_r), worst rule.
+        Eigenvalues of A_s(i,i,i,i) that no K, L moves, worst rule.
     fixed_spectral_radius : float
     invariance_check : float
-        max over random and given gains of the distance from each fixed eigenvalue to the
-        spectrum of A_s (numerical confirmation that they are gain-invariant; ~1e-12).
+        Largest distance from a fixed eigenvalue to spec A_s over random and given gains.
     K_cap, K_required : float
         Bound ||K-bar||_2 < K_cap from (39) with (36); ||K-bar||_2 >= K_required for all
         eigenvalues of the controlled block of A-bar_i + B-bar_i K-bar to lie in |z| <= r.
@@ -113,7 +86,8 @@ class ObstructionResult:
                  f"||K-bar|| cap {self.K_cap:.4g} vs needed {self.K_required:.4g}; "
                  f"||L|| cap {self.L_cap:.4g} vs needed {self.L_required:.4g}"]
         if self.infeasible:
-            lines.append("INFEASIBLE for every gain, W and rho; arguments: " + ", ".join(self.arguments))
+            lines.append("INFEASIBLE for every gain, W and rho; arguments: "
+                         + ", ".join(self.arguments))
         else:
             lines.append("inconclusive: no argument applies (this does not prove feasibility)")
         return "\n".join(lines)
@@ -132,11 +106,10 @@ def _pbh_fixed(A, Bc, tol):
 
 
 def _constant_term(c: Theorem3Constants) -> float:
-    """c: the multiple of |x|^2 that (36) leaves on the test vector (module docstring)."""
-    th, tp, e = c.theta, c.theta_p, c.epsilon
-    return (16 * (tp * e[0] ** 2 + th[4] * e[4] ** 2 + tp * e[2] ** 2 + th[6] * e[3] ** 2)
-            + 12 * (th[0] * e[4] ** 2 + th[2] * e[3] ** 2) + 2 * c.h * e[5] ** 2 * tp
-            + 16 * (th[5] * e[4] ** 2 + th[7] * e[3] ** 2) + 12 * (th[1] * e[4] ** 2 + th[3] * e[3] ** 2))
+    """c: the multiple of |x|^2 that (36) leaves on the test vector, the sum of
+    :attr:`~qsec.theorem3.data.Theorem3Constants.epsilon_terms` (Lambda*_1 and Lambda*_3)."""
+    c1, c3a, c3b = c.epsilon_terms
+    return c1 + c3a + c3b
 
 
 def _fixed_eigenvalues(data: Theorem3Data, r: float, pbh_tol: float):
@@ -227,10 +200,7 @@ def infeasibility_test(data: Theorem3Data, constants: Theorem3Constants,
                        pbh_tol: float = 1e-9) -> ObstructionResult:
     """Solver-free test whether (36)-(39) can have a solution, from the test vector of (76).
 
-    The derivation (our own, from (36) directly) is in the module docstring: (i) every
-    eigenvalue of A_s needs |lambda| <= r = (2 - c)/(2 sqrt 2); (ii) 1/Theta_P <= 2 - c;
-    (iii), (iv) caps on ||K-bar|| and ||L|| against the gains that a trace bound requires;
-    gain-invariant eigenvalues by PBH, confirmed on random gains.
+    The arguments (i)-(iv) of the module docstring, each applied where it proves infeasibility.
 
     Parameters
     ----------
@@ -267,8 +237,9 @@ def infeasibility_test(data: Theorem3Data, constants: Theorem3Constants,
     if L_req > L_cap:
         args.append("gain_cap_L")
     sl = data.controlled
-    details = {"worst_rule": worst_rule, "pbh_sigma_min_above_bound": pbh, "findings_bound_1_over_sqrt2": 1 / math.sqrt(2),
-               "K_cap_coefficient": coefK, "room_2_minus_c_minus_1_over_thetaP": room,
+    details = {"worst_rule": worst_rule, "pbh_sigma_min_above_bound": pbh,
+               "findings_bound_1_over_sqrt2": 1 / math.sqrt(2), "K_cap_coefficient": coefK,
+               "room_2_minus_c_minus_1_over_thetaP": room,
                "L_caps_M5_M7_M1_M3_M6_M4": caps, "controlled_states": [sl.start, sl.stop],
                "W_upper_bound": 2 - cterm, "W_lower_bound": 1 / tp}
     return ObstructionResult(infeasible=bool(args), arguments=tuple(args), eigenvalue_bound=r,

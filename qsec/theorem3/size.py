@@ -2,14 +2,11 @@
 
 :func:`theorem3_size` counts the side and number of every LMI of Theorem 3, the scalar
 variables and the memory a solver needs. (36) has side 5n + 2 n_v (Lambda-tilde*) + 7n
-(W-tilde_1) + 3n (W-tilde_2) = 15 n + 2 n_v and is imposed for every rule (i, j, l, v),
-M^4 times; so are the slacks N1, N2, O1, O2, Y1, Y2, Y3 and (39). (37)-(38) depend on one
-rule index each (see :data:`qsec.theorem3.data.INTERPRETATIONS`). :func:`paper_size` is
-the paper's example (n-bar = 12 + 5(d+1) with attack states), :func:`data_size` any
-:class:`~qsec.theorem3.data.Theorem3Data`. The SCS memory estimate is what
-:func:`qsec.theorem3.lmis.build_theorem3_lmis` checks against its budget.
-
-Notation as in :mod:`qsec.theorem3.data` (n = 3 n-bar, n_v = n_w + n_r).
+(W-tilde_1) + 3n (W-tilde_2) = 15 n + 2 n_v and is imposed M^4 times, once per rule
+(i, j, l, v), like the slacks N1, N2, O1, O2, Y1, Y2, Y3 and (39); (37)-(38) depend on one
+rule index each. :func:`paper_size` is the paper's example (n-bar = 12 + 5(d+1) with attack
+states), :func:`data_size` any :class:`~qsec.theorem3.data.Theorem3Data`. Notation as in
+:mod:`qsec.theorem3.data`.
 """
 
 from __future__ import annotations
@@ -27,11 +24,8 @@ _tri = lmi.psd_cone_entries          # s (s + 1) / 2 entries of a symmetric cone
 
 @dataclass(frozen=True)
 class Theorem3Size:
-    """Size of (36)-(39) for one (M, n-bar, ...), computed without building anything.
-
-    ``lmis`` maps a name to (side, count); ``scalar_variables`` counts W, S1..S4, M1..M8,
-    the per-rule N1, N2, O1, O2, Y1, Y2, Y3 (symmetric) and the gains K1, K2, L.
-    """
+    """Size of (36)-(39) for one (M, n-bar, ...): ``lmis`` maps a name to (side, count);
+    ``scalar_variables`` counts W, S1..S4, M1..M8, the per-rule slacks and the gains."""
 
     n_rules: int
     nb: int
@@ -62,8 +56,6 @@ def theorem3_size(n_rules: int, nb: int, nu: int = 4, m: int = 6, nw: int = 23,
     Returns
     -------
     Theorem3Size
-        (36) has side 5n + 2 n_v (Lambda-tilde*) + 7n (W-tilde_1) + 3n (W-tilde_2)
-        = 15 n + 2 n_v with n = 3 n-bar.
     """
     for name, val in (("n_rules", n_rules), ("nb", nb), ("nu", nu), ("m", m), ("nw", nw),
                       ("nr", nr)):
@@ -90,17 +82,9 @@ def theorem3_size(n_rules: int, nb: int, nu: int = 4, m: int = 6, nw: int = 23,
         "N1, N2, O1, O2 > 0": (n, 4 * M4),
     }
     msides = [nx, nv, nx, nx, nx, nv, nx, nx]
-    entries = 0
-    for name, (side, count) in lmis.items():
-        if side is None:
-            if "k=1..4" in name:
-                entries += sum(_tri(s) for s in msides[:4])
-            elif "k=5..8" in name:
-                entries += sum(_tri(s) for s in msides[4:])
-            else:
-                entries += sum(_tri(s) for s in msides)
-        else:
-            entries += count * _tri(side)
+    # the M_k rows (side None): M_k <= Theta_k I and M_k > 0, each M_k twice
+    entries = (sum(count * _tri(side) for side, count in lmis.values() if side is not None)
+               + 2 * sum(_tri(s) for s in msides))
     variables = (5 * _tri(n) + sum(_tri(s) for s in msides) + 7 * M4 * _tri(n)
                  + M * (2 * nu * nb + nb * m))
     lmis_out = {k: (v[0] if v[0] is not None else "M_k side", v[1]) for k, v in lmis.items()}

@@ -1,13 +1,9 @@
 """The numerical confirmation: (36)-(39) solved by SCS, the answer re-checked by us.
 
 :func:`solve_with_scs` hands cvxpy's conic data of a
-:class:`~qsec.theorem3.lmis.Theorem3Program` to SCS directly and re-checks what comes
-back: the certificate y of an 'infeasible' status by
-:func:`qsec.lmi.recheck_infeasibility_certificate` (b^T y, ||A^T y||, the eigenvalues of
-y's PSD blocks), a 'solved' status by the eigenvalues of every assembled LMI of (36)-(39)
-at the returned point. The record is JSON-able (status, iterations, times, peak memory,
-versions); ``qsec theorem3`` (:mod:`qsec.cli.theorem3`) writes it, with the solver-free
-argument of :mod:`qsec.theorem3.obstruction` next to it.
+:class:`~qsec.theorem3.lmis.Theorem3Program` to SCS directly, re-checks what comes back and
+returns a JSON-able record, which ``qsec theorem3`` (:mod:`qsec.cli.theorem3`) writes next to
+the solver-free argument of :mod:`qsec.theorem3.obstruction`.
 """
 
 from __future__ import annotations
@@ -27,8 +23,7 @@ __all__ = ["solve_with_scs"]
 
 
 def _versions() -> dict:
-    # lazy: importing cvxpy costs about 1.5 s; only a solve needs these
-    import cvxpy
+    import cvxpy  # lazy: only a solve needs these
     import scipy
     import scs
     return {"python": platform.python_version(), "numpy": np.__version__,
@@ -42,10 +37,9 @@ def _peak_rss_bytes() -> float:
 def solve_with_scs(program: Theorem3Program, settings: dict | None = None) -> dict:
     """Solve the feasibility problem with SCS directly on cvxpy's conic data and re-check.
 
-    The certificate y of an 'infeasible' status is re-checked by
-    :func:`qsec.lmi.recheck_infeasibility_certificate` (b^T y, ||A^T y||, eigenvalues of y's
-    PSD blocks). A 'solved' status is re-checked by the eigenvalues of every assembled LMI
-    at the returned point (:meth:`Theorem3Program.max_violation`).
+    An 'infeasible' certificate y is re-checked by
+    :func:`qsec.lmi.recheck_infeasibility_certificate`, a 'solved' point by
+    :meth:`Theorem3Program.max_violation`.
 
     Parameters
     ----------
@@ -58,7 +52,7 @@ def solve_with_scs(program: Theorem3Program, settings: dict | None = None) -> di
     dict
         JSON-able: status, iterations, times, peak memory, the re-check, versions.
     """
-    import cvxpy as cp  # lazy: importing cvxpy costs about 1.5 s; only a solve needs it
+    import cvxpy as cp  # lazy: only a solve needs it
     import scs
 
     t0 = time.perf_counter()
@@ -82,8 +76,8 @@ def solve_with_scs(program: Theorem3Program, settings: dict | None = None) -> di
                                                     "res_infeas", "res_unbdd_a", "res_unbdd_p")
                          if k in info},
         "conic_problem": {"rows": int(data["A"].shape[0]), "columns": int(data["A"].shape[1]),
-                          "nonzeros": int(data["A"].nnz), "psd_cone_sides": sorted(cone["s"],
-                                                                                   reverse=True)[:5],
+                          "nonzeros": int(data["A"].nnz),
+                          "psd_cone_sides": sorted(cone["s"], reverse=True)[:5],
                           "n_psd_cones": len(cone["s"])},
         "settings": opts, "versions": _versions(),
     }
@@ -103,23 +97,24 @@ def solve_with_scs(program: Theorem3Program, settings: dict | None = None) -> di
 def _certificate_summary(y, cone, names=None, top: int = 6) -> dict:
     """Where the dual ray y lives: per PSD cone its side, trace, rank (eigenvalues above
     1e-6 of the largest) and share of ||y||^2, the largest cones first."""
-    pos = cone["z"] + cone["l"]
+    lin = cone["z"] + cone["l"]
+    pos = lin
     rows = []
     total = float(y @ y)
+    named = names and len(names) == len(cone["s"])
     for k, side in enumerate(cone["s"]):
         e = lmi.psd_cone_entries(side)
         Z = lmi.unvec_scs_psd(y[pos:pos + e], side)
         w = np.linalg.eigvalsh(Z)
         pos += e
         share = float(np.sum(Z * Z)) / total if total > 0 else 0.0
-        rows.append({"cone": k, "lmi": names[k] if names and len(names) == len(cone["s"]) else None,
+        rows.append({"cone": k, "lmi": names[k] if named else None,
                      "side": int(side), "trace": float(np.trace(Z)),
                      "numerical_rank": int(np.sum(w > 1e-6 * max(w[-1], 1e-300))),
                      "share_of_norm2": share})
     rows.sort(key=lambda r: -r["share_of_norm2"])
     return {"n_cones": len(rows), "largest_shares": rows[:top],
-            "linear_part_norm2_share": float(y[:cone["z"] + cone["l"]] @ y[:cone["z"] + cone["l"]])
-            / total if total > 0 else 0.0}
+            "linear_part_norm2_share": float(y[:lin] @ y[:lin]) / total if total > 0 else 0.0}
 
 
 def _jsonable(obj):
