@@ -37,3 +37,10 @@ def _check_finite(owner, name, value):
             or not isinstance(value, (int, float, np.floating, np.integer))
             or not math.isfinite(value)):
         _fail(owner, name, f"must be a finite real number, got {value!r}")
+
+
+def _check_sign(owner, name, value, strict: bool = False, rule: str | None = None):
+    """A finite real number > 0 (``strict``) or >= 0, else ValueError ``<rule>, got <value>``."""
+    _check_finite(owner, name, value)
+    if value <= 0 if strict else value < 0:
+        _fail(owner, name, f"{rule or ('must be > 0' if strict else 'must be >= 0')}, got {value}")

@@ -18,8 +18,7 @@ __all__ = ["SmoothedAttackModel", "smoothed_attack_model", "actuator_attack_mode
            "sensor_attack_model", "thrust_attack", "sensor_attack", "actuator_attack",
            "extrapolation_error", "stack_lags", "N_ACTUATOR_ATTACKS", "N_SENSOR_ATTACKS"]
 
-N_ACTUATOR_ATTACKS = 4
-N_SENSOR_ATTACKS = 1
+N_ACTUATOR_ATTACKS, N_SENSOR_ATTACKS = 4, 1
 
 
 @dataclass(frozen=True)
@@ -36,10 +35,8 @@ class SmoothedAttackModel:
 
 
 def smoothed_attack_model(coefficients, n: int) -> SmoothedAttackModel:
-    """Smoothed attack model, eqs. (7)-(10), for any lag d and coefficients.
-
-    First block row [c_0 I, c_1 I, ..., c_d I] (the printed (8) ends its first row in 0:
-    a typo, (10) ends in b_d I), then the shift I below the diagonal.
+    """Smoothed attack model, eqs. (7)-(10): first block row [c_0 I, ..., c_d I] (D3: the printed
+    (8) ends in 0), then the shift I below the diagonal.
 
     Parameters
     ----------
@@ -65,16 +62,11 @@ def smoothed_attack_model(coefficients, n: int) -> SmoothedAttackModel:
     if int(n) != n or n < 1:
         raise ValueError(f"n: attack dimension must be a positive integer, got {n}")
     d = c.size - 1
-    eye = np.eye(n)
-    A = np.zeros((n * (d + 1), n * (d + 1)))
-    for i, ci in enumerate(c):
-        A[:n, i * n:(i + 1) * n] = ci * eye
-    for i in range(d):
-        A[(i + 1) * n:(i + 2) * n, i * n:(i + 1) * n] = eye
+    A = np.kron(np.eye(d + 1, k=-1), np.eye(n))           # the shift below the diagonal
+    A[:n] = np.kron(c, np.eye(n))
     M = np.zeros((n * (d + 1), n))
-    M[:n] = eye
-    C = M.T.copy()
-    return SmoothedAttackModel(A=A, M=M, C=C)
+    M[:n] = np.eye(n)
+    return SmoothedAttackModel(A=A, M=M, C=M.T.copy())
 
 
 def actuator_attack_model(attacks: AttackParams) -> SmoothedAttackModel:
@@ -88,14 +80,12 @@ def sensor_attack_model(attacks: AttackParams) -> SmoothedAttackModel:
 
 
 def _sample_index(t_edge: float, h: float) -> int:
+    """The sample of time ``t_edge``: edges are compared on the integer grid, not on k h."""
     return int(round(t_edge / h))
 
 
 def thrust_attack(steps: int, h: float, attacks: AttackParams) -> np.ndarray:
     """f_a,1(kh) of Section V: pulses of 15 N on (13, 18] s and 22.5 N on (30, 35] s.
-
-    Interval ends are compared on the integer sample grid, so the edges do not
-    depend on floating-point rounding of k h.
 
     Returns
     -------
@@ -141,16 +131,11 @@ def sensor_attack(steps: int, h: float, attacks: AttackParams) -> np.ndarray:
     ndarray, shape (steps, 1)
     """
     k = np.arange(steps)
-    t = k * h
     out = np.zeros(steps)
-    if not attacks.sensor_attack_enabled:
-        return out[:, None]
-    segs = attacks.sensor_attack_segments
+    segs = attacks.sensor_attack_segments if attacks.sensor_attack_enabled else ()
     for n_seg, (t0, t1, amp, off) in enumerate(segs):
-        lo, hi = _sample_index(t0, h), _sample_index(t1, h)
-        last = n_seg == len(segs) - 1
-        on = (k >= lo) & ((k < hi) | last)
-        out[on] = amp * np.sin(attacks.sensor_attack_frequency * t[on]) + off
+        on = (k >= _sample_index(t0, h)) & ((k < _sample_index(t1, h)) | (n_seg == len(segs) - 1))
+        out[on] = amp * np.sin(attacks.sensor_attack_frequency * (k * h)[on]) + off
     return out[:, None]
 
 
@@ -167,12 +152,9 @@ def stack_lags(f, d: int) -> np.ndarray:
     ndarray, shape (..., steps, n (d + 1))
     """
     f = np.asarray(f, dtype=float)
-    steps = f.shape[-2]
-    parts = []
-    for i in range(d + 1):
-        shifted = np.zeros_like(f)
-        shifted[..., i:, :] = f[..., :steps - i, :]
-        parts.append(shifted)
+    parts = [np.zeros_like(f) for _ in range(d + 1)]
+    for i, shifted in enumerate(parts):
+        shifted[..., i:, :] = f[..., :f.shape[-2] - i, :]
     return np.concatenate(parts, axis=-1)
 
 

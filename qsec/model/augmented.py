@@ -9,13 +9,9 @@ X-bar = [X (12); F_a (4(d+1)); F_s (d+1)], v-bar = [v (12); n (6); delta_a (4); 
     D-bar   = [0, I_6, 0, 0]
     E-bar_i = diag(E_i, 0, 0)
 
-With ``attack_states=False`` (the conventional observer of [43]) X-bar = X and
-A-bar_i = I + h A_i, B-bar_i = h B_i, C-bar_i = C; G-bar keeps 23 columns, with zero
-columns for delta_a, delta_s, so that v-bar has the same meaning for both designs.
-
-The plant rows come from the T-S model of :func:`qsec.model.fuzzy.ts_model` and the attack
-rows from the generic :func:`qsec.ts.augment.augment_with_attacks`; only the disturbance
-layout G-bar, D-bar and the Wiener term are the quadrotor's.
+With ``attack_states=False`` (the conventional observer of [43]) X-bar = X; G-bar keeps its 23
+columns (zero for delta_a, delta_s), so v-bar means the same for both designs. The attack rows
+come from the generic :func:`qsec.ts.augment.augment_with_attacks`.
 """
 
 from __future__ import annotations
@@ -56,7 +52,7 @@ class AugmentedModels:
     attack_states : bool
     lag : int
     plant, actuator_attack, sensor_attack : slice
-        Index ranges of X, F_a, F_s in X-bar (the attack slices are empty without attack states).
+        Index ranges of X, F_a, F_s in X-bar (empty attack slices without attack states).
     """
 
     A: np.ndarray
@@ -119,11 +115,11 @@ def _assemble(plant: TSModel, setup: Setup, attack_states: bool):
     """Augmented arrays (A, B, C, G, D, E) of (25) from the discrete plant T-S model."""
     h = setup.h
     E = quadrotor.diffusion_matrix(setup.quadrotor)
+    D = np.zeros((6, N_DISTURBANCES))
+    D[:, 12:18] = np.eye(6)
     if not attack_states:
         G = np.zeros((12, N_DISTURBANCES))
         G[:12, :12] = h * np.eye(12)
-        D = np.zeros((6, N_DISTURBANCES))
-        D[:, 12:18] = np.eye(6)
         return plant.A, plant.B, plant.C, G, D, E
     fa = attacks.actuator_attack_model(setup.attacks)
     fs = attacks.sensor_attack_model(setup.attacks)
@@ -134,8 +130,6 @@ def _assemble(plant: TSModel, setup: Setup, attack_states: bool):
     G[:12, :12] = h * np.eye(12)
     G[12:12 + na, 18:22] = fa.M
     G[12 + na:, 22:23] = fs.M
-    D = np.zeros((6, N_DISTURBANCES))
-    D[:, 12:18] = np.eye(6)
     Ebar = np.zeros((n, n))
     Ebar[:12, :12] = E
     return aug.A, np.ascontiguousarray(aug.B[:, :, :4]), aug.C, G, D, Ebar
@@ -154,8 +148,7 @@ def augmented_models(setup: Setup, attack_states: bool = True, rules: str = "fuz
     rules : {'fuzzy', 'hover'}
         'fuzzy': the 32 local models; 'hover': one model at hover (premises zero).
     plant : TSModel, optional
-        ``fuzzy.ts_model(setup, rules=rules)``, already built for this setup; default built
-        here. Lets :func:`qsec.model.models.design_models` linearize once for every model.
+        ``fuzzy.ts_model(setup, rules=rules)`` if already built (default: built here).
 
     Returns
     -------

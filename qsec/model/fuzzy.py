@@ -1,35 +1,18 @@
 """T-S fuzzy model of the quadrotor, eqs. (23)-(24).
 
-Premise variables (Section V): z = [z2, phi1, phi2, theta1, theta2] = state indices
-(5, 6, 7, 8, 9), each with two operating points, so M = 2^5 = 32 rules. Rule i is the
-binary number (q_z2 q_phi q_phidot q_theta q_thetadot), z2 most significant, where
-q = 0 picks the lower and q = 1 the upper operating point.
+Premises (Section V): z = [z2, phi1, phi2, theta1, theta2] (states 5-9), two operating points
+each, M = 2^5 = 32 rules; rule i is the binary number (q_z2 .. q_thetadot), z2 most
+significant, q = 1 the upper point. Memberships (not printed) are linear between the points,
+saturating outside. Linearizations (``FuzzyParams.linearization``): ``'trim'`` (default)
+A_i = d(f + g U0)/dX about the hover thrust U0 = [m g, 0, 0, 0], model input u = U - U0;
+``'paper'`` A_i = df/dX as (24) reads, tilt reaching x'', y'' only through B_i = g(X_i).
+z2 enters f only through the drag, so 16 of the 32 local models are distinct.
 
-Membership functions are not printed; we use linear interpolation between the two
-operating points, saturating outside (``FuzzyParams.membership = 'linear'``).
-
-Two linearizations are offered (``FuzzyParams.linearization``):
-
-* ``'trim'`` (default): A_i = d(f + g U0)/dX and B_i = g(X_i) at each operating
-  point, with the hover thrust U0 = [m g, 0, 0, 0]. The model input is u = U - U0.
-  In these models phi and theta drive x'' and y'' through A_i.
-* ``'paper'``: A_i = df/dX and B_i = g(X_i), the reading of (24) where f is
-  interpolated by A_i X. The tilt-to-translation coupling enters through B_i only
-  (the lateral thrust component at +-0.05 rad), x/y modes are nearly uncontrollable.
-
-Either way z2 enters f only through the linear drag, so rules that differ only in z2
-coincide: 16 distinct local models (measured).
-
-Yaw is frozen at ``local_model_yaw`` (its Jacobian column is dropped; a linear model in
-absolute coordinates cannot carry the offset psi = pi/2). With ``FuzzyParams.yaw_points`` set
-(ours, not the paper's) psi = x[10] is a sixth premise, last in the numbering: 64 rules, each
-local model built at its rule's yaw point, 32 distinct (:func:`premise_indices`,
-:func:`n_rules`); the yaw column stays dropped, the yaw enters through the premise.
-
-The premise grades and their products h_i(z) have one implementation, the compiled kernels
-:func:`premise_grade`, :func:`kron_pair` and :func:`bases_at` (numba, cached on disk):
-:class:`FuzzyBases` runs them on batches and the simulator's step loop
-(:mod:`qsec.simulation.kernel`) calls :func:`bases_at` at every step.
+Yaw is frozen at ``local_model_yaw`` (its Jacobian column dropped). With
+``FuzzyParams.yaw_points`` (ours) psi = x[10] is a sixth premise, last in the numbering: 64
+rules, each built at its yaw point. The grades and bases have one implementation, the
+compiled kernels :func:`premise_grade`, :func:`kron_pair`, :func:`bases_at`, run by
+:class:`FuzzyBases` and by the simulator's step loop (:mod:`qsec.simulation.kernel`).
 """
 
 from __future__ import annotations
@@ -62,19 +45,18 @@ PAPER_EPSILON = (0.05, 0.08, 0.05, 0.0, 0.0, 0.0)
 """epsilon_1..epsilon_6 assumed in Section V."""
 
 
+def _has_yaw(setup) -> bool:
+    return setup is not None and setup.fuzzy.yaw_points is not None
+
+
 def premise_names(setup: Setup | None = None) -> tuple:
     """Names of the premise variables of ``setup`` (default the paper's five)."""
-    if setup is not None and setup.fuzzy.yaw_points is not None:
-        return PREMISE_NAMES + (YAW_PREMISE[0],)
-    return PREMISE_NAMES
+    return PREMISE_NAMES + (YAW_PREMISE[0],) if _has_yaw(setup) else PREMISE_NAMES
 
 
 def premise_indices(setup: Setup | None = None) -> tuple:
-    """State indices of the premise variables of ``setup``: (5, 6, 7, 8, 9), then 10 (psi)
-    with ``FuzzyParams.yaw_points``."""
-    if setup is not None and setup.fuzzy.yaw_points is not None:
-        return PREMISE_INDICES + (YAW_PREMISE[1],)
-    return PREMISE_INDICES
+    """State indices of the premises: (5, 6, 7, 8, 9), then 10 (psi) with the yaw premise."""
+    return PREMISE_INDICES + (YAW_PREMISE[1],) if _has_yaw(setup) else PREMISE_INDICES
 
 
 def n_rules(setup: Setup | None = None) -> int:
@@ -96,19 +78,13 @@ def premise_variables(x, setup: Setup | None = None) -> np.ndarray:
 
 
 class FuzzyBases:
-    """The fuzzy bases h_i(z) of (24) for one setup, with the grade constants precomputed
-    (the simulator evaluates them at every step; :func:`memberships` is the one-off form).
+    """The fuzzy bases h_i(z) of (24) for one setup, grade constants precomputed.
 
     h_i(z) = prod_q G_q^{(i)}(z_q), G^2_q(z) = clip((z - z^1_op) / (z^2_op - z^1_op), 0, 1),
-    G^1_q = 1 - G^2_q; rule i picks G^1 or G^2 per premise as in :func:`rule_table`.
-
-    In double precision :meth:`grades`, :meth:`from_grades` and calls run the compiled kernels
-    :func:`premise_grade` and :func:`kron_pair` of this module, the same code the simulator's
-    step loop calls (:func:`bases_at`), so the engine's bases and these are one implementation.
-    :meth:`from_grades` in another dtype (numpy's longdouble for the extended-precision
-    certificate; numba has no longdouble) takes :meth:`vectorized_from_grades`, the same
-    products in the same order written with numpy (equal to the kernel bit for bit in double,
-    tested).
+    G^1_q = 1 - G^2_q; rule i picks G^1 or G^2 per premise as in :func:`rule_table`. In double
+    precision the methods run the compiled kernels the simulator runs; :meth:`from_grades` in
+    another dtype (longdouble, for the extended-precision certificate) takes
+    :meth:`vectorized_from_grades`, the same products in the same order in numpy.
     """
 
     def __init__(self, setup: Setup):
@@ -124,11 +100,15 @@ class FuzzyBases:
             raise ValueError("fuzzy.rule_table: rules must be numbered in binary, first premise "
                              "most significant")
 
-    def grades(self, z) -> np.ndarray:
-        """G^2_q(z_q), shape (..., 5): the grade of each premise's second operating point."""
+    def _rows(self, z):
+        """(z broadcast to (..., P), its rows as a contiguous (N, P) array)."""
         z = np.asarray(z, dtype=float)
         z = np.broadcast_to(z, np.broadcast_shapes(z.shape, self.lower.shape))
-        rows = np.ascontiguousarray(z.reshape(-1, self.lower.size))
+        return z, np.ascontiguousarray(z.reshape(-1, self.lower.size))
+
+    def grades(self, z) -> np.ndarray:
+        """G^2_q(z_q), shape (..., P): the grade of each premise's second operating point."""
+        z, rows = self._rows(z)
         out = np.empty(rows.shape)
         _grade_rows(rows, self.lower, self.inverse_span, out)
         return out.reshape(z.shape)
@@ -144,18 +124,12 @@ class FuzzyBases:
         return out.reshape(g2.shape[:-1] + (out.shape[1],))
 
     def vectorized_from_grades(self, g2) -> np.ndarray:
-        """:meth:`from_grades` written with numpy, in the dtype of ``g2``.
-
-        The same formula as :func:`kron_pair`: the columns [G^1, G^2] picked per rule and
-        multiplied left to right, G_1 G_2 ... G_5 (numpy's product reduction is sequential).
-        """
+        """:meth:`from_grades` in numpy, in the dtype of ``g2``: G_1 G_2 ... G_P left to right."""
         g2 = np.asarray(g2)
         return np.concatenate([1.0 - g2, g2], axis=-1)[..., self.pick].prod(axis=-1)
 
     def __call__(self, z) -> np.ndarray:
-        z = np.asarray(z, dtype=float)
-        z = np.broadcast_to(z, np.broadcast_shapes(z.shape, self.lower.shape))
-        rows = np.ascontiguousarray(z.reshape(-1, self.lower.size))
+        z, rows = self._rows(z)
         out = np.empty((rows.shape[0], self.n_rules))
         _basis_rows(rows, self.lower, self.inverse_span, out)
         return out.reshape(z.shape[:-1] + (self.n_rules,))
@@ -184,11 +158,8 @@ def premise_grade(value, lower, inverse_span):
 def kron_pair(w, size, g2):
     """w[:2 size] = kron(w[:size], [1 - g2, g2]) in place; returns 2 size.
 
-    With ``size`` 1 the pair is written as is (the first grade is not multiplied by 1.0).
-    Applied premise by premise, w_i is the left-to-right product G_1 G_2 ... G_P of the
-    grades rule i picks, rules numbered in binary with the first premise most significant
-    (:func:`rule_table`): the products of :meth:`FuzzyBases.vectorized_from_grades`, at half
-    the multiplications.
+    Premise by premise, w_i is the left-to-right product G_1 ... G_P of rule i's grades (the
+    products of :meth:`FuzzyBases.vectorized_from_grades`); size 1 writes the pair as is.
     """
     g1 = 1.0 - g2
     if size == 1:
@@ -242,8 +213,7 @@ def memberships(z, setup: Setup) -> np.ndarray:
     Returns
     -------
     ndarray, shape (..., M)
-        h_i >= 0 with sum_i h_i = 1 (the linear grades of the two points sum to 1, so
-        the products already sum to 1).
+        h_i >= 0 with sum_i h_i = 1.
 
     Examples
     --------
@@ -296,7 +266,8 @@ def _drift_jacobian(x, quad):
 def _thrust_jacobian(x, thrust, quad):
     """d(g(X) [thrust, 0, 0, 0])/d(phi, theta); the yaw column is frozen (not returned)."""
     phi, th, psi = x[6], x[8], x[10]
-    cf, sf, ct, st, cp, sp = np.cos(phi), np.sin(phi), np.cos(th), np.sin(th), np.cos(psi), np.sin(psi)
+    cf, sf, ct, st = np.cos(phi), np.sin(phi), np.cos(th), np.sin(th)
+    cp, sp = np.cos(psi), np.sin(psi)
     k = thrust / quad.mass
     J = np.zeros((12, 12))
     J[1, 6] = k * (-sf * st * cp + cf * sp)
@@ -334,9 +305,8 @@ def linearize(x_op, setup: Setup):
 
 def local_linearizations(setup: Setup):
     """(A_i, B_i) of (23) for all M rules, continuous time: arrays (M, 12, 12), (M, 12, 4)."""
-    X = operating_points(setup)
-    pairs = [linearize(x, setup) for x in X]
-    return np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
+    A, B = zip(*(linearize(x, setup) for x in operating_points(setup)))
+    return np.array(A), np.array(B)
 
 
 def hover_linearization(setup: Setup):
@@ -347,11 +317,7 @@ def hover_linearization(setup: Setup):
 
 
 def local_models(setup: Setup) -> list:
-    """The M discrete local models of (23) as ``control.StateSpace(dt=h)`` (32, or 64 with the
-    yaw premise): the rules of :func:`ts_model`.
-
-    Each is X(k+1) = (I + h A_i) X(k) + h B_i u(k), Y = C X (noise, attacks and the
-    Wiener term E_i X dW enter the augmented models, see :mod:`qsec.model.augmented`).
+    """The M discrete local models X(k+1) = (I + h A_i) X + h B_i u, Y = C X of (23).
 
     Returns
     -------
@@ -364,10 +330,8 @@ def ts_model(setup: Setup, discrete: bool = True, rules: str = "fuzzy",
              linearizations=None) -> TSModel:
     """The paper's T-S model (23)-(24) as a :class:`qsec.ts.TSModel`.
 
-    Built from the local matrices of :func:`local_linearizations` (exact Jacobians; a
-    ``TSModel.from_linearization`` of a ``control.NonlinearIOSystem`` would take numerical
-    ones) with the premises :func:`premise_names`, the grades of :class:`FuzzyBases` and
-    :func:`rule_table`, so ``weights(z)`` is :func:`memberships` at z.
+    The exact Jacobians of :func:`local_linearizations`, the grades of :class:`FuzzyBases`
+    and :func:`rule_table`, so ``weights(z)`` is :func:`memberships` at z.
 
     Parameters
     ----------
@@ -420,11 +384,7 @@ def ts_model(setup: Setup, discrete: bool = True, rules: str = "fuzzy",
 
 @dataclass(frozen=True)
 class ApproximationErrors:
-    """Measured fuzzy approximation errors of Assumption 5 beside the paper's values.
-
-    ``measured[q]`` is epsilon_{q+1}: the largest ratio found over ``samples`` random states
-    of the operating region (see :func:`approximation_errors`).
-    """
+    """Measured epsilon_1..6 of Assumption 5 (``measured[q]`` = eps_{q+1}) beside the paper's."""
 
     measured: tuple
     paper: tuple
@@ -439,11 +399,7 @@ class ApproximationErrors:
 
 
 def _approximation_ratios(X, setup: Setup):
-    """Per-sample ratios of Assumption 5 at states X (samples, 12): (Delta f ratio, ||Delta g||).
-
-    Delta f = (f~(X) - sum h_i A_i X) h / |X| with f~ = f + g U0 ('trim') or f ('paper');
-    Delta g = ||g(X) - sum h_i B_i||_2 h. Memberships h_i from the premises of X itself.
-    """
+    """Per-sample |Delta f| / |X| and ||Delta g||_2 of Assumption 5 at states X (samples, 12)."""
     quad, h = setup.quadrotor, setup.h
     A, B = local_linearizations(setup)
     w = memberships(premise_variables(X, setup), setup)
@@ -461,18 +417,12 @@ def _approximation_ratios(X, setup: Setup):
 def approximation_errors(setup: Setup, samples: int = 20000, seed: int = 0) -> ApproximationErrors:
     """Measure epsilon_1..epsilon_6 of Assumption 5 over the operating region.
 
-    Definitions (24)-(25), with h as printed:
-    Delta f = (f~(X) - sum h_i A_i X) h, where f~ = f + g U0 for 'trim' and f for 'paper';
-    Delta g = (g(X) - sum h_i B_i) h; Delta g2 = Delta g C_fa (same norm);
-    Delta C = C(X) - sum h_i C_i X = 0 and Delta D = 0 (C, D are constant);
-    Delta j = (sigma(X) - sum h_i E_i X) h = 0 (sigma is linear in X).
-
-    Region: premise variables uniform between their operating points; x2, y2 uniform in
-    +-error_region_velocity; psi within +-error_region_yaw_halfwidth of local_model_yaw
-    (uniform between the yaw points with the yaw premise);
-    psi2 within +-0.05 error_region_velocity; positions zero (f does not depend on them,
-    and nonzero positions only lower the ratios). :func:`approximation_errors_along` measures
-    the same ratios along flown trajectories.
+    Definitions (24)-(25): Delta f = (f~(X) - sum h_i A_i X) h with f~ = f + g U0 ('trim') or
+    f ('paper'); Delta g = (g(X) - sum h_i B_i) h, and Delta g2 = Delta g C_fa has its norm;
+    Delta C = Delta D = Delta j = 0 (C, D constant, sigma linear in X). Region: premises
+    uniform between their points, x2, y2 in +-error_region_velocity, psi within
+    +-error_region_yaw_halfwidth of local_model_yaw (between the yaw points with the yaw
+    premise), psi2 in +-0.05 error_region_velocity, positions zero (they only lower the ratios).
 
     Returns
     -------
@@ -500,10 +450,8 @@ def approximation_errors(setup: Setup, samples: int = 20000, seed: int = 0) -> A
 
 def approximation_errors_along(states, setup: Setup, quantile: float = 1.0,
                                max_samples: int = 200000) -> ApproximationErrors:
-    """epsilon_1..epsilon_6 of Assumption 5 measured along flown trajectories.
-
-    The ratios of :func:`approximation_errors` evaluated at the visited states (positions
-    included: f does not depend on them, but |X| in the ratio does, as in (24)).
+    """epsilon_1..epsilon_6 of Assumption 5, the ratios of :func:`approximation_errors` at the
+    visited states (positions included: |X| in the ratio depends on them).
 
     Parameters
     ----------
@@ -529,7 +477,8 @@ def approximation_errors_along(states, setup: Setup, quantile: float = 1.0,
     if X.shape[0] > max_samples:
         X = X[np.linspace(0, X.shape[0] - 1, max_samples).astype(int)]
     df, dg = _approximation_ratios(X, setup)
-    q = (lambda a: float(a.max())) if quantile == 1.0 else (lambda a: float(np.quantile(a, quantile)))
+    q = (lambda a: float(a.max())) if quantile == 1.0 else (
+        lambda a: float(np.quantile(a, quantile)))
     eps = (q(df), q(dg), q(dg), 0.0, 0.0, 0.0)
     region = {"flown": True, "states": int(X.shape[0]), "quantile": float(quantile),
               "premise_points": [list(p) for p in setup.fuzzy.premise_points]}

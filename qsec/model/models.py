@@ -1,10 +1,8 @@
 """The models a design needs, built once from a :class:`~qsec.model.params.Setup`.
 
-Linearizing the plant at the 32 operating points (23) is the expensive part of every model
-of the package; :func:`design_models` does it once and assembles from it the augmented
-models (25) of both observers, the hover models of the stand-in and the delay modes of
-(4)-(5). The design, the certificate, the ablation and the scorecard take this value and
-pass it down instead of rebuilding from the setup.
+:func:`design_models` linearizes the plant at the operating points (23) once (the expensive
+part) and assembles the augmented models (25) of both observers, the hover models and the
+delay modes of (4)-(5); designs and certificates take this value instead of the setup.
 """
 
 from __future__ import annotations
@@ -27,15 +25,13 @@ class DesignModels:
     Attributes
     ----------
     setup : Setup
-        The setup the models were built from (the design's model, not necessarily the
-        plant that is flown).
+        The setup the models were built from (the design's model, not necessarily the plant).
     linearizations : tuple of ndarray
-        (A_i, B_i) of (23), shapes (32, 12, 12) and (32, 12, 4), continuous time.
+        (A_i, B_i) of (23), shapes (M, 12, 12) and (M, 12, 4), continuous time.
     ts_model : TSModel
-        The discrete T-S model (23)-(24) of :func:`qsec.model.fuzzy.ts_model` (32 rules, 64
-        with the yaw premise), from which the augmented models are built.
+        The discrete T-S model (23)-(24) of :func:`qsec.model.fuzzy.ts_model`.
     security, conventional : AugmentedModels
-        The 32 augmented models (25) with and without the smoothed attack states.
+        The augmented models (25) with and without the smoothed attack states.
     hover_security, hover_conventional : AugmentedModels
         One model at hover (premises zero), with and without attack states.
     delay_modes : tuple of (int, int, float)
@@ -71,8 +67,7 @@ class DesignModels:
         raise ValueError(f"rules: must be 'fuzzy' or 'hover', got {rules!r}")
 
     def check_setup(self, setup: Setup) -> "DesignModels":
-        """Raise ``ValueError`` unless ``setup`` is the setup these models were built from;
-        return the models (``models.check_setup(setup)`` is the checked value)."""
+        """The models, checked: ``ValueError`` unless they were built from ``setup``."""
         if setup is not self.setup and setup.hash() != self.setup.hash():
             raise ValueError("models: built from another setup (setup hash "
                              f"{self.setup.hash()[:12]}, given {setup.hash()[:12]})")

@@ -19,7 +19,7 @@ __all__ = ["ChannelRealization", "draw_channel", "apply_channel", "delay_modes"]
 
 @dataclass(frozen=True)
 class ChannelRealization:
-    """One channel's random draws: ``delayed`` (bool) and ``delay`` (samples), shape (..., steps)."""
+    """One channel's draws: ``delayed`` (bool) and ``delay`` (samples), shape (..., steps)."""
 
     delayed: np.ndarray
     delay: np.ndarray

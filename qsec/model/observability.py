@@ -1,14 +1,10 @@
 """Observability of the augmented local models: Theorem 2 (26)-(30) and the PBH test (52).
 
-Theorem 2 gives sufficient conditions for the observability of (A-bar_i, C-bar_i);
-the direct test is the PBH rank of [zI - A-bar_i; C-bar_i] at every eigenvalue z of
-A-bar_i (eq. (52)); its smallest singular value over the eigenvalues measures how
-close the pair is to losing observability.
-
-The rank tests at "z in Z_1" only matter where the matrix can drop rank, i.e. at
-eigenvalues; we evaluate them at the eigenvalues of the matrix in question inside
-the closed unit disk ('z_set="disk"', as Theorem 2 reads) or at all eigenvalues
-('z_set="all"', plain observability).
+Theorem 2 gives sufficient conditions for the observability of (A-bar_i, C-bar_i); the direct
+test is the PBH rank of [zI - A-bar_i; C-bar_i] at every eigenvalue z (52), whose smallest
+singular value measures how close the pair is to losing observability. The rank tests at
+"z in Z_1" matter only at eigenvalues: those in the closed unit disk (``z_set='disk'``, as
+Theorem 2 reads) or all of them (``z_set='all'``, plain observability).
 """
 
 from __future__ import annotations
@@ -36,10 +32,6 @@ class PBHResult:
     min_singular_value: float
     worst_eigenvalue: complex
     n: int
-
-
-def _min_sv(M):
-    return float(np.linalg.svd(M, compute_uv=False)[-1])
 
 
 def pbh_test(A, C, tol: float = 1e-10, z_set: str = "all") -> PBHResult:
@@ -75,11 +67,9 @@ def pbh_test(A, C, tol: float = 1e-10, z_set: str = "all") -> PBHResult:
     scale = max(1.0, np.linalg.norm(np.vstack([A, C]), 2))
     best, worst = np.inf, 0j
     for z in eig:
-        s = _min_sv(np.vstack([z * np.eye(n) - A, C]))
+        s = float(np.linalg.svd(np.vstack([z * np.eye(n) - A, C]), compute_uv=False)[-1])
         if s < best:
             best, worst = s, complex(z)
-    if eig.size == 0:
-        best = np.inf
     return PBHResult(full_rank=bool(best > tol * scale), min_singular_value=float(best),
                      worst_eigenvalue=worst, n=n)
 
@@ -122,11 +112,11 @@ def theorem2_conditions(Ad, Bd, setup: Setup, tol: float = 1e-9) -> dict:
     out = {}
     r26 = pbh_test(Ad, C, z_set="disk")
     out["c26"], out["c26_min_sv"] = r26.full_rank, r26.min_singular_value
-    ok1, d1 = _spectra_disjoint(Ad, fa.A, tol)
-    ok2, d2 = _spectra_disjoint(Ad, fs.A, tol)
-    ok3, d3 = _spectra_disjoint(fa.A, fs.A, tol)
-    out["c27"] = ok1 and ok2 and ok3
-    out["eig_distance_plant_fa"], out["eig_distance_plant_fs"], out["eig_distance_fa_fs"] = d1, d2, d3
+    c27 = True
+    for name, a, b in (("plant_fa", Ad, fa.A), ("plant_fs", Ad, fs.A), ("fa_fs", fa.A, fs.A)):
+        ok, out[f"eig_distance_{name}"] = _spectra_disjoint(a, b, tol)
+        c27 = c27 and ok
+    out["c27"] = c27
     left = np.vstack([-Bd @ fa.C, np.zeros((6, fa.n_states))])
     ok28 = True
     for z in np.linalg.eigvals(fa.A):
@@ -137,7 +127,7 @@ def theorem2_conditions(Ad, Bd, setup: Setup, tol: float = 1e-9) -> dict:
     out["c29"], out["c29_min_sv"] = r29.full_rank, r29.min_singular_value
     r30 = pbh_test(fs.A, D @ fs.C, z_set="disk")
     out["c30"], out["c30_min_sv"] = r30.full_rank, r30.min_singular_value
-    out["holds"] = bool(out["c26"] and out["c27"] and out["c28"] and out["c29"] and out["c30"])
+    out["holds"] = bool(all(out[f"c{i}"] for i in range(26, 31)))
     return out
 
 
@@ -149,10 +139,11 @@ class ObservabilityReport:
     models: AugmentedModels
 
     def summary(self) -> dict:
+        """Counts over the rules: Theorem 2 holds, failures per condition, PBH, ranks."""
         t = self.table
         return {"rules": int(len(t)),
                 "theorem2_holds_for": int(t["theorem2"].sum()),
-                "condition_failures": {c: int((~t[c]).sum()) for c in ("c26", "c27", "c28", "c29", "c30")},
+                "condition_failures": {f"c{i}": int((~t[f"c{i}"]).sum()) for i in range(26, 31)},
                 "pbh_full_rank_for": int(t["pbh_full_rank"].sum()),
                 "pbh_min_singular_value": float(t["pbh_min_sv"].min()),
                 "obsv_rank_min": int(t["obsv_rank"].min()), "n": int(self.models.n_states)}
@@ -179,9 +170,8 @@ def observability_report(setup: Setup, tol: float = 1e-10) -> ObservabilityRepor
         c = theorem2_conditions(np.eye(12) + h * A[i], h * B[i], setup)
         pbh = pbh_test(models.A[i], models.C[i], tol=tol)
         O = control.obsv(models.A[i], models.C[i])
-        rows.append({"rule": i, "c26": c["c26"], "c27": c["c27"], "c28": c["c28"],
-                     "c29": c["c29"], "c30": c["c30"], "theorem2": c["holds"],
-                     "eig_distance_plant_fa": c["eig_distance_plant_fa"],
+        rows.append({"rule": i, **{f"c{j}": c[f"c{j}"] for j in range(26, 31)},
+                     "theorem2": c["holds"], "eig_distance_plant_fa": c["eig_distance_plant_fa"],
                      "pbh_full_rank": pbh.full_rank, "pbh_min_sv": pbh.min_singular_value,
                      "pbh_worst_eigenvalue": pbh.worst_eigenvalue,
                      "obsv_rank": int(np.linalg.matrix_rank(O))})

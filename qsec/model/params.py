@@ -1,15 +1,10 @@
 """Frozen, validated parameters of the paper's example (Section V).
 
-Every value the paper prints carries its equation or page in the field's
-docstring. Every value we had to choose (the paper leaves it open, prints
-something inconsistent, or prints something that cannot work) is a named field
-whose docstring starts with ``Deviation:`` and gives the paper's printed value;
-each of these has a line in REPRODUCTION.md.
-
-The top-level object is :class:`Setup`; :func:`paper_setup` returns the paper's
-Section V configuration. Change any field with :meth:`Setup.with_changes`::
-
-    setup = paper_setup().with_changes(network__uplink_delay_probability=0.2)
+Every printed value carries its equation or page in the field's docstring; every value we had
+to choose is a named field whose docstring starts with ``Deviation`` and gives the printed
+value (the D-numbers of REPRODUCTION.md's 'Deviations'). :func:`paper_setup` returns the
+Section V :class:`Setup`; change fields with :meth:`Setup.with_changes`, e.g.
+``paper_setup().with_changes(network__uplink_delay_probability=0.2)``.
 """
 
 from __future__ import annotations
@@ -23,7 +18,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from qsec.model._checks import _as_tuple, _check_finite, _fail, _rows
+from qsec.model._checks import _as_tuple, _check_finite, _check_sign, _fail, _rows
 
 __all__ = [
     "QuadrotorParams",
@@ -58,40 +53,25 @@ class QuadrotorParams:
     rotational_damping: tuple = (0.01, 0.01, 0.01)
     """(d_phi, d_theta, d_psi), Section V."""
     wiener_gain: float = 0.05
-    """Deviation (reading): sigma(X) = wiener_gain * [0, x2, 0, x4, 0, x6, 0, ..., 0]
-    (the three velocities, one scalar Wiener process). The paper prints an
-    11-entry vector 0.05[0 x2 0 x4 0 x6 0 0 0 0 0]^T on p. 12 (Section V)."""
+    """Deviation (reading, D5): sigma(X) = wiener_gain [0, x2, 0, x4, 0, x6, 0, ..., 0], one
+    Wiener process; printed with 11 entries, 0.05[0 x2 0 x4 0 x6 0 0 0 0 0]^T (Section V)."""
     thrust_limits: tuple | None = field(default=None, metadata={"omit_when": None})
-    """Deviation (off by default): (F_min, F_max) in N, the thrust the rotors can produce; the
-    input F_p + f_a,1 that reaches the plant (after the downlink and the actuator attack) is
-    clipped to it. The paper's actuators are unlimited (None, the default, so every stored
-    number stays as it was). A physical choice is (0, 2 m g) = (0, 39.2 N)
-    (:meth:`physical_thrust_limits`): rotors push only (F >= 0), and a thrust-to-weight ratio
-    of 2 is the usual margin of a multirotor (hover at half throttle, room to climb and to
-    reject disturbances). With it the second thrust-attack pulse (22.5 N on top of the hover
-    thrust m g = 19.6 N) saturates, so limits change the Section V flight. Left out of
-    :meth:`Setup.hash` while None."""
+    """Deviation (off by default, D20): (F_min, F_max) in N clipping the thrust F_p + f_a,1
+    that reaches the plant; the paper's actuators are unlimited (None). A physical choice is
+    (0, 2 m g) = (0, 39.2 N) (:meth:`physical_thrust_limits`). Out of Setup.hash() while None."""
     torque_limit: float | None = field(default=None, metadata={"omit_when": None})
-    """Deviation (off by default): |tau_phi|, |tau_theta|, |tau_psi| <= torque_limit (N m), clipped
-    like :attr:`thrust_limits`. The paper's actuators are unlimited (None, the default); it
-    prints no arm length or rotor constant to derive one from. Left out of
-    :meth:`Setup.hash` while None."""
+    """Deviation (off by default, D20): |tau_phi|, |tau_theta|, |tau_psi| <= torque_limit (N m);
+    the paper's actuators are unlimited (None). Out of Setup.hash() while None."""
     euler_step: ClassVar[str] = "X + h (f(X) + g(X) (U_p + f_a) + v) + sigma(X) dW"
-    """Deviation (reading): the plant step of (6) as implemented (``quadrotor.euler_maruyama_step``),
-    X((k+1)h) = X(kh) + h (f(X) + g(X) (U_p + f_a) + v) + sigma(X) dW, as in (3), (4) and (11).
-    The paper prints (6) as X(kh) + h f(X) + g(X) (U_p + f_a) + v + sigma(X) dW (h on f only):
-    a misplaced bracket, since (3)-(4) scale g U and v by h. A reading, not a switch (no other
-    is implemented): a class constant, so it stays out of Setup.hash() and the stored
-    designs keep their setup hash."""
+    """Deviation (reading, D17): the plant step of (6) as implemented, X((k+1)h) = X(kh) + h (f(X)
+    + g(X) (U_p + f_a) + v) + sigma(X) dW, as in (3), (4), (11). The paper prints X(kh) +
+    h f(X) + g(X) (U_p + f_a) + v + sigma(X) dW (h on f only), a misplaced bracket. A class
+    constant (no other reading is implemented), so it stays out of Setup.hash()."""
 
     def __post_init__(self):
         o = "QuadrotorParams"
-        _check_finite(o, "mass", self.mass)
-        if self.mass <= 0:
-            _fail(o, "mass", f"must be > 0, got {self.mass}")
-        _check_finite(o, "gravity", self.gravity)
-        if self.gravity < 0:
-            _fail(o, "gravity", f"must be >= 0, got {self.gravity}")
+        _check_sign(o, "mass", self.mass, strict=True)
+        _check_sign(o, "gravity", self.gravity)
         object.__setattr__(self, "inertia", _as_tuple(self.inertia, o, "inertia", 3))
         if min(self.inertia) <= 0:
             _fail(o, "inertia", f"moments of inertia must be > 0, got {self.inertia}")
@@ -100,9 +80,7 @@ class QuadrotorParams:
             if min(val) < 0:
                 _fail(o, name, f"damping coefficients must be >= 0, got {val}")
             object.__setattr__(self, name, val)
-        _check_finite(o, "wiener_gain", self.wiener_gain)
-        if self.wiener_gain < 0:
-            _fail(o, "wiener_gain", f"must be >= 0 (a noise gain), got {self.wiener_gain}")
+        _check_sign(o, "wiener_gain", self.wiener_gain, rule="must be >= 0 (a noise gain)")
         if self.thrust_limits is not None:
             lim = _as_tuple(self.thrust_limits, o, "thrust_limits", 2)
             if not lim[0] < lim[1]:
@@ -112,9 +90,8 @@ class QuadrotorParams:
                       f"{self.mass * self.gravity:.4g} N, got {lim[1]}")
             object.__setattr__(self, "thrust_limits", lim)
         if self.torque_limit is not None:
-            _check_finite(o, "torque_limit", self.torque_limit)
-            if self.torque_limit <= 0:
-                _fail(o, "torque_limit", f"must be > 0 (or None: unlimited), got {self.torque_limit}")
+            _check_sign(o, "torque_limit", self.torque_limit, strict=True,
+                        rule="must be > 0 (or None: unlimited)")
             object.__setattr__(self, "torque_limit", float(self.torque_limit))
 
     def physical_thrust_limits(self, thrust_to_weight: float = 2.0) -> tuple:
@@ -147,22 +124,15 @@ class NetworkParams:
     uplink_delay_probability: float = 0.05
     """beta-bar: probability that the sensor-to-observer packet is delayed (Section V)."""
     downlink_delay_bounds: tuple = (0, 2)
-    """Deviation (reading): (d_1m, d_1M) in samples. The paper prints d_1m = 0 and
-    d_1M = 0.02 although Assumption 1 defines them as integers; 0.02 s is 2 samples
-    of h = 0.01 s."""
+    """Deviation (reading, D1): (d_1m, d_1M) in samples; printed d_1m = 0, d_1M = 0.02
+    (Assumption 1 asks for integers; 0.02 s is 2 samples of h = 0.01 s)."""
     uplink_delay_bounds: tuple = (0, 2)
-    """Deviation (reading): (d_2m, d_2M) in samples; printed d_2M = 0.02, read as 2 samples."""
+    """Deviation (reading, D1): (d_2m, d_2M) in samples; printed d_2M = 0.02, read as 2 samples."""
     pre_flight_history: str = field(default="zero", metadata={"hash_neutral_default": True})
-    """Switch (default 'zero' = the paper; 'first_packet' is deviation D19 of REPRODUCTION.md): what
-    a packet delayed back to before the flight (tau(k) > k) delivers. 'zero' (default, the paper's Assumption 2 and the behaviour
-    every stored table was made with): the zero signal, so the plant can receive U_p = 0
-    while the observer, fed the undelayed command (Remark 9), integrates U(0) (37 N, 27 N m
-    at X-hat(0)); about 2 delta-bar^2/9 = 5.6e-4 of the runs are lost this way
-    (REPRODUCTION.md, 'Run 359'). 'first_packet': a start-up hold, the channels carry their
-    first packet (U(0), Y(0)) during the d_M samples before the flight, i.e. tau(k) is
-    clipped to k; plant and observer then start from the same command (the mismatch is
-    U(1) - U(0) for one step at most). Both channels. Kept out of Setup.hash() at its
-    default, so the stored designs and tables keep their setup hash."""
+    """Switch (default 'zero' = the paper's Assumption 2; 'first_packet' is D19): what a packet
+    delayed to before the flight (tau(k) > k) delivers on both channels. 'zero': the zero
+    signal; 'first_packet': the channel's first packet (tau(k) clipped to k), so plant and
+    observer start from the same command. Out of Setup.hash() at its default."""
 
     def __post_init__(self):
         o = "NetworkParams"
@@ -199,12 +169,11 @@ class AttackParams:
     """Attack signals of Section V and their smoothed models, eqs. (7)-(10)."""
 
     actuator_coefficients: tuple = (0.9, 0.06, 0.03, 0.01)
-    """Deviation (reading): (a_0, ..., a_d) of (7)-(8). Section V prints a_1..a_4 = 0.9, 0.06,
-    0.03, 0.01; with d = 3 they are a_0..a_3 of (7). They sum to 1 (Remark 5 (ii)); they
-    decrease, against Remark 5 (i)'s printed 'a_i >= a_(i-1)'. The first row of the printed
-    (8) ends in 0; we use a_d I as in (10)."""
+    """Deviation (reading, D2-D4): (a_0, ..., a_d) of (7)-(8); Section V prints a_1..a_4 = 0.9,
+    0.06, 0.03, 0.01 (d = 3). They sum to 1 (Remark 5 (ii)) and decrease, against Remark 5
+    (i)'s 'a_i >= a_(i-1)'; the printed (8) ends its first row in 0, we use a_d I as in (10)."""
     sensor_coefficients: tuple = (0.96, 0.02, 0.01, 0.01)
-    """Deviation (reading): (b_0, ..., b_d) of (9)-(10); printed as b_1..b_4 in Section V."""
+    """Deviation (reading, D2): (b_0, ..., b_d) of (9)-(10); printed as b_1..b_4 in Section V."""
     allow_unnormalized: bool = False
     """Allow coefficients that do not sum to 1 (Remark 5 (ii) asks for sum = 1)."""
     sensor_attack_gain: tuple = (5.0, 5.0, 5.0, 0.5, 0.5, 0.5)
@@ -212,8 +181,8 @@ class AttackParams:
     thrust_attack_pulses: tuple = ((13.0, 18.0, 15.0), (30.0, 35.0, 22.5))
     """f_a,1: (t_start, t_end, value) with f_a,1 = value for t in (t_start, t_end], Section V."""
     torque_attack_std: tuple = (1e-4, 1e-4, 1e-5)
-    """Deviation (reading): std of f_a,2, f_a,3, f_a,4. Section V prints 10^-3 N(0, 0.01) and 10^-4 N(0, 0.01):
-    N(0, 0.01) has variance 0.01 (std 0.1), so the stds are 1e-4, 1e-4, 1e-5."""
+    """Deviation (reading, D16): std of f_a,2, f_a,3, f_a,4; Section V prints 10^-3 N(0, 0.01)
+    and 10^-4 N(0, 0.01), and N(0, 0.01) has std 0.1."""
     sensor_attack_frequency: float = 5.0
     """f_s = A sin(5 t) + offset, Section V."""
     sensor_attack_segments: tuple = (
@@ -243,8 +212,8 @@ class AttackParams:
         if not self.allow_unnormalized:
             for name, c in (("actuator_coefficients", a), ("sensor_coefficients", b)):
                 if abs(sum(c) - 1.0) > 1e-9:
-                    _fail(o, name, f"coefficients must sum to 1 (Remark 5 (ii)), sum is {sum(c):.6g};"
-                          " pass allow_unnormalized=True to override")
+                    _fail(o, name, "coefficients must sum to 1 (Remark 5 (ii)), sum is "
+                          f"{sum(c):.6g}; pass allow_unnormalized=True to override")
         object.__setattr__(self, "actuator_coefficients", a)
         object.__setattr__(self, "sensor_coefficients", b)
         object.__setattr__(self, "sensor_attack_gain",
@@ -253,18 +222,13 @@ class AttackParams:
         if min(std) < 0:
             _fail(o, "torque_attack_std", f"standard deviations must be >= 0, got {std}")
         object.__setattr__(self, "torque_attack_std", std)
-        pulses = tuple(_as_tuple(p, o, "thrust_attack_pulses", 3)
-                       for p in _rows(self.thrust_attack_pulses, o, "thrust_attack_pulses"))
-        for p in pulses:
-            if p[1] < p[0]:
-                _fail(o, "thrust_attack_pulses", f"each pulse needs t_start <= t_end, got {p}")
-        object.__setattr__(self, "thrust_attack_pulses", pulses)
-        segs = tuple(_as_tuple(s, o, "sensor_attack_segments", 4)
-                     for s in _rows(self.sensor_attack_segments, o, "sensor_attack_segments"))
-        for s in segs:
-            if s[1] < s[0]:
-                _fail(o, "sensor_attack_segments", f"each segment needs t_start <= t_end, got {s}")
-        object.__setattr__(self, "sensor_attack_segments", segs)
+        for name, width, what in (("thrust_attack_pulses", 3, "pulse"),
+                                  ("sensor_attack_segments", 4, "segment")):
+            rows = tuple(_as_tuple(r, o, name, width) for r in _rows(getattr(self, name), o, name))
+            for r in rows:
+                if r[1] < r[0]:
+                    _fail(o, name, f"each {what} needs t_start <= t_end, got {r}")
+            object.__setattr__(self, name, rows)
         _check_finite(o, "sensor_attack_frequency", self.sensor_attack_frequency)
 
     @property
@@ -290,16 +254,14 @@ class ReferenceParams:
     reference_model_matrix: np.ndarray = field(default_factory=lambda: 0.05 * np.eye(12))
     """A_r = 0.05 I_12 of (13), Section V. Must be Schur stable (Remark 10)."""
     use_reference_thrust: bool = True
-    """Deviation: phi_d uses the reference thrust F_d = m sqrt(xdd^2 + ydd^2 + (zdd + g)^2).
-    The paper writes the controller's F(kh), which would make the reference depend on
-    the loop (an algebraic loop). Must stay True (no other option is implemented)."""
+    """Deviation (D8): phi_d uses the reference thrust F_d = m sqrt(xdd^2 + ydd^2 + (zdd + g)^2),
+    not the printed controller's F(kh) (an algebraic loop). Must stay True."""
 
     def __post_init__(self):
         o = "ReferenceParams"
         for name in ("radius", "angular_rate", "climb_rate", "initial_altitude", "yaw"):
             _check_finite(o, name, getattr(self, name))
-        if self.radius < 0:
-            _fail(o, "radius", f"must be >= 0 (the spiral's radius in m), got {self.radius}")
+        _check_sign(o, "radius", self.radius, rule="must be >= 0 (the spiral's radius in m)")
         Ar = np.array(self.reference_model_matrix, dtype=float)
         if Ar.shape != (12, 12):
             _fail(o, "reference_model_matrix", f"must be 12x12, got shape {Ar.shape}")
@@ -307,8 +269,8 @@ class ReferenceParams:
             _fail(o, "reference_model_matrix", "entries must be finite")
         rho = max(abs(np.linalg.eigvals(Ar)))
         if rho >= 1.0:
-            _fail(o, "reference_model_matrix",
-                  f"A_r must be Schur stable (all |eig| < 1, Remark 10), spectral radius is {rho:.4g}")
+            _fail(o, "reference_model_matrix", "A_r must be Schur stable (all |eig| < 1, "
+                  f"Remark 10), spectral radius is {rho:.4g}")
         Ar.setflags(write=False)
         object.__setattr__(self, "reference_model_matrix", Ar)
         if not self.use_reference_thrust:
@@ -320,15 +282,13 @@ class NoiseParams:
     """External disturbance v(kh) and measurement noise n(kh), Section V."""
 
     measurement_noise_std: float = 0.01
-    """Deviation: std of the white measurement noise n(kh) on every output. The paper
-    prints 'zero mean white noise with unit variance' (std 1.0: 1 m on positions,
-    1 rad on angles), with which no observer recovers f_s and loops diverge in many
-    runs. REPRODUCTION.md gives the sweep over this value."""
+    """Deviation (D7): std of the white measurement noise n(kh) on every output; the paper
+    prints 'zero mean white noise with unit variance' (std 1.0)."""
     disturbance_amplitude: float = 0.01
     """v(kh) = 0.01[0, sin, 0, sin, 0, sin, 0, 0.01 cos, 0, 0.01 cos, 0, 0.01 cos], Section V."""
     angular_disturbance_factor: float = 0.01
-    """Deviation (reading): the extra factor 0.01 on the angular-rate entries of v(kh).
-    The paper prints a 13-entry v with an extra 0; we read it as the 12-entry vector above."""
+    """Deviation (reading, D6): the factor 0.01 on the angular-rate entries of v(kh); the paper
+    prints a 13-entry v with an extra 0."""
     disturbance_frequency: float = 1.0
     """sin(kh), cos(kh): 1 rad/s, Section V."""
 
@@ -337,8 +297,7 @@ class NoiseParams:
         for name in ("measurement_noise_std", "disturbance_amplitude",
                      "angular_disturbance_factor", "disturbance_frequency"):
             _check_finite(o, name, getattr(self, name))
-        if self.measurement_noise_std < 0:
-            _fail(o, "measurement_noise_std", f"must be >= 0, got {self.measurement_noise_std}")
+        _check_sign(o, "measurement_noise_std", self.measurement_noise_std)
 
 
 PAPER_PREMISE_POINTS = ((0.499, 9.8), (-0.05, 0.05), (-0.015, 0.015), (-0.05, 0.05),
@@ -351,47 +310,34 @@ class FuzzyParams:
     """T-S fuzzy model, eqs. (23)-(24) and the Section V operating points."""
 
     z_dot_points: tuple = (-2.5, 9.8)
-    """Deviation (widened box): z_op,2^1, z_op,2^2. Section V prints (0.499, 9.8); the
-    reference climbs at exactly 0.5 m/s, so half of every flight lies below 0.499. We use
-    (-2.5, 9.8), which covers the flown envelope (REPRODUCTION.md, 'Design'). z2 enters f only
-    through the linear drag, so the local models do not change; only the grades do."""
+    """Deviation (widened box, D18): z_op,2^1, z_op,2^2. Section V prints (0.499, 9.8), below
+    which half of every flight (climbing at 0.5 m/s) lies; z2 enters f only through the drag,
+    so only the grades change."""
     phi_points: tuple = (-0.25, 0.25)
-    """Deviation (widened box): phi_op,1^1, phi_op,1^2. Section V prints (-0.05, 0.05), which
-    the attitude reference alone nearly fills (|phi_d| <= 0.046) and every flight leaves at
-    once; we use the flown envelope of the shipped design, rounded up (REPRODUCTION.md)."""
+    """Deviation (widened box, D18): phi_op,1^1, phi_op,1^2. Section V prints (-0.05, 0.05),
+    which every flight leaves at once; the shipped design's flown envelope, rounded up."""
     phi_dot_points: tuple = (-0.6, 0.6)
-    """Deviation (widened box): phi_op,2^1, phi_op,2^2. Section V prints (-0.015, 0.015)
-    (below the rate noise of any observer at n = 0.01); flown envelope, rounded up."""
+    """Deviation (widened box, D18): phi_op,2^1, phi_op,2^2. Section V prints (-0.015, 0.015)."""
     theta_points: tuple = (-0.25, 0.25)
-    """Deviation (widened box): theta_op,1^1, theta_op,1^2. Section V prints (-0.05, 0.05)."""
+    """Deviation (widened box, D18): theta_op,1^1, theta_op,1^2. Section V prints (-0.05, 0.05)."""
     theta_dot_points: tuple = (-0.6, 0.6)
-    """Deviation (widened box): theta_op,2^1, theta_op,2^2. Section V prints (-0.015, 0.015)."""
+    """Deviation (widened box, D18): theta_op,2^1, theta_op,2^2. Section V prints
+    (-0.015, 0.015)."""
     membership: str = "linear"
-    """Deviation (choice): membership functions are not printed. 'linear': G^1(z) =
-    (z^2_op - z)/(z^2_op - z^1_op) clipped to [0, 1], G^2 = 1 - G^1 (triangular
-    interpolation between the two operating points, saturating outside)."""
+    """Deviation (choice, D10): memberships are not printed. 'linear': G^2(z) = (z - z^1_op) /
+    (z^2_op - z^1_op) clipped to [0, 1], G^1 = 1 - G^2."""
     linearization: str = "trim"
-    """Deviation (choice): 'trim' (default) linearizes f(X) + g(X) U0 about each operating
-    point with the hover thrust U0 = [m g, 0, 0, 0] (A_i = d(f + g U0)/dX, B_i = g(X_i));
-    'paper' takes A_i = df/dX, B_i = g(X_i) as (24) suggests, in which tilt reaches x'', y''
-    only through B_i (nearly uncontrollable x/y modes). Both give 16 distinct models (z2
-    enters only through the linear drag). The controller sends U = U0 + u."""
+    """Deviation (choice, D11): 'trim' (default) A_i = d(f + g U0)/dX about the hover thrust
+    U0 = [m g, 0, 0, 0], B_i = g(X_i), the controller sending U = U0 + u; 'paper' A_i = df/dX
+    as (24) suggests (tilt reaches x'', y'' only through B_i)."""
     local_model_yaw: float = math.pi / 2
-    """Deviation (choice): the yaw at which the local models are built. The paper does not
-    say; psi_d = pi/2 swaps the roles of phi and theta in x'' and y'' against psi = 0.
-    Yaw is frozen (its Jacobian column is not used): a linear model in absolute
-    coordinates cannot carry the yaw offset."""
+    """Deviation (choice, D12): the yaw of the local models (not printed; psi_d = pi/2). Yaw is
+    frozen (its Jacobian column unused): a linear model cannot carry the yaw offset."""
     yaw_points: tuple | None = field(default=None, metadata={"hash_neutral_default": True})
-    """Switch (default None = the paper's five premises; a pair is deviation D21 of
-    REPRODUCTION.md, ours): None keeps the paper's model, yaw frozen at ``local_model_yaw``;
-    two increasing yaw angles (psi^1, psi^2), e.g. ``(0, pi/2)``, make the yaw psi = x[10] a
-    sixth premise (last in the rule numbering, least significant bit): M = 64 rules, each
-    local model built at its own yaw point, so that the T-S model describes the flight from
-    psi(0) = 0 to psi_d = pi/2, not only near local_model_yaw (issue 14, item 2). The yaw grade is
-    linear in psi like the others: between the points the model's tilt-to-translation
-    direction is (1 - g) R(psi^1) + g R(psi^2), measured as an approximation error
-    (:func:`qsec.model.fuzzy.approximation_errors_along`). Kept out of Setup.hash() at its
-    default, so the stored designs keep their setup hash."""
+    """Switch (default None = the paper's five premises; a pair is D21, ours): two increasing
+    yaw angles (psi^1, psi^2), e.g. ``(0, pi/2)``, make psi = x[10] a sixth premise (least
+    significant bit): 64 rules, each built at its own yaw point, so that the model covers the
+    flight from psi(0) = 0 to psi_d = pi/2. Out of Setup.hash() at its default."""
     error_region_yaw_halfwidth: float = 0.1
     """Half-width (rad) of the yaw interval around local_model_yaw over which the fuzzy
     approximation errors of Assumption 5 are measured (our choice)."""
@@ -418,10 +364,8 @@ class FuzzyParams:
                 _fail(o, "yaw_points", f"must be None or increasing (psi^1 < psi^2), got {val}")
             object.__setattr__(self, "yaw_points", val)
         for name in ("error_region_yaw_halfwidth", "error_region_velocity"):
-            _check_finite(o, name, getattr(self, name))
-            if getattr(self, name) <= 0:
-                _fail(o, name, f"must be > 0 (a half-width of the sampled region), "
-                      f"got {getattr(self, name)}")
+            _check_sign(o, name, getattr(self, name), strict=True,
+                        rule="must be > 0 (a half-width of the sampled region)")
 
     @classmethod
     def printed(cls, **changes) -> "FuzzyParams":
@@ -450,9 +394,8 @@ class HorizonParams:
 
     def __post_init__(self):
         o = "HorizonParams"
-        _check_finite(o, "sampling_period", self.sampling_period)
-        if self.sampling_period <= 0:
-            _fail(o, "sampling_period", f"h must be > 0, got {self.sampling_period}")
+        _check_sign(o, "sampling_period", self.sampling_period, strict=True,
+                    rule="h must be > 0")
         _check_finite(o, "final_time", self.final_time)
         if self.final_time < self.sampling_period:
             _fail(o, "final_time", f"must be >= h, got {self.final_time}")
@@ -483,25 +426,17 @@ class InitialParams:
     observer_state: tuple = (0.5, 0, 4.9, 0, 2.0, 0, 0, 0, 0, 0, 0, 0)
     """X-hat(0) plant part: the first 12 entries of the printed X-hat(0) (17 entries)."""
     pad_attack_states_with_zero: bool = True
-    """Deviation: the printed X-bar(0) (16) and X-hat(0) (17) fit no dimension; attack
-    states start at zero (Assumption 2) and the remaining entries are padded with zeros."""
+    """Deviation (D13): the printed X-bar(0) (16) and X-hat(0) (17) fit no dimension; attack
+    states start at zero (Assumption 2), the rest is padded with zeros."""
     reference_state: str = "reference_input"
-    """Deviation (choice): X_r(0) is not printed. 'reference_input': X_r(0) = r(0);
+    """Deviation (choice, D14): X_r(0) is not printed. 'reference_input': X_r(0) = r(0);
     'zero': X_r(0) = 0."""
     observer_velocity: str = field(default="reference", metadata={"hash_neutral_default": True})
     """Deviation D22 (ours; the paper prints 'printed'): the velocities (x2, y2, z2) of X-hat(0).
-    'printed' (the paper): those of :attr:`observer_state`, i.e. of the printed X-hat(0),
-    (0, 0, 0) m/s, while the plant starts at (1.44, 0.025, 0.5) and the reference at
-    (1.5, 0, 0.5). The controller's first commands then carry K2 times the 1.5 m/s velocity
-    error (33 N m of roll torque for ``ours_lmi``); when the downlink delivers Assumption 2's
-    zero history instead, the observer integrates commands the plant never got while the yaw
-    still turns, and 48 of 40,000 runs of ``ours_lmi`` are lost (seeds 0 and 1, legacy draws).
-    'reference' (default, ours): the reference's initial velocities, those of r(0) of (40)
-    (1.5, 0, 0.5 m/s: the controller knows them, not the plant's); the first command is then
-    hover plus 4 N down, 2 N m roll and 6.5 N m yaw torque, and none of the same 40,000 runs is
-    lost. The positions, attitudes and attack states of X-hat(0) stay as printed; models,
-    gains and certificates do not depend on it. Kept out of Setup.hash() at its default, so the
-    stored designs keep their setup hash."""
+    'printed': those of the printed X-hat(0), (0, 0, 0) m/s, while the plant starts at
+    (1.44, 0.025, 0.5); 'reference' (default): those of r(0) of (40), (1.5, 0, 0.5) m/s, which
+    the controller knows. The rest of X-hat(0) stays as printed. Out of Setup.hash() at its
+    default."""
 
     def __post_init__(self):
         o = "InitialParams"
@@ -511,7 +446,8 @@ class InitialParams:
         if not self.pad_attack_states_with_zero:
             _fail(o, "pad_attack_states_with_zero", "only zero padding is implemented (True)")
         if self.reference_state not in ("reference_input", "zero"):
-            _fail(o, "reference_state", f"must be 'reference_input' or 'zero', got {self.reference_state!r}")
+            _fail(o, "reference_state",
+                  f"must be 'reference_input' or 'zero', got {self.reference_state!r}")
         if self.observer_velocity not in OBSERVER_VELOCITIES:
             _fail(o, "observer_velocity", f"must be one of {OBSERVER_VELOCITIES}, "
                   f"got {self.observer_velocity!r}")
@@ -524,12 +460,12 @@ class WeightParams:
     estimation_weights: tuple = (3e-4,) * 6 + (10e-4,) * 6
     """Diagonal of Q1 on the 12 plant states: 1e-4 diag{3 I_6, 10 I_6, ...}, Section V."""
     attack_estimation_weight: float = 6e-4
-    """Deviation: the printed Q1 = 1e-4 diag{3I_6, 10I_6, 6I_8} is 20x20; we extend its
-    last block, 6e-4, to all 4(d+1) + (d+1) attack states (20 at d = 3)."""
+    """Deviation (D15): the printed Q1 = 1e-4 diag{3I_6, 10I_6, 6I_8} is 20x20; its last block,
+    6e-4, extended to all 4(d+1) + (d+1) attack states."""
     tracking_weights: tuple = (1e-4,) * 12
     """Diagonal of Q2 on the 12 plant states: 1e-4 I_12, Section V."""
     tracking_attack_weight: float = 0.0
-    """Deviation: printed Q2 = 1e-4 diag{I_12, 0_8x8}; extended with zeros on all attack states."""
+    """Deviation (D15): printed Q2 = 1e-4 diag{I_12, 0_8x8}; zeros on all attack states."""
     prescribed_attenuation: float = 10.0
     """rho = 10, Section V ('By solving the LMIs in Theorem 3 with ... rho = 10')."""
 
@@ -545,26 +481,27 @@ class WeightParams:
             if getattr(self, name) < 0:
                 _fail(o, name, "weight must be >= 0")
         if not self.prescribed_attenuation > 0:
-            _fail(o, "prescribed_attenuation", f"rho must be > 0, got {self.prescribed_attenuation}")
+            _fail(o, "prescribed_attenuation",
+                  f"rho must be > 0, got {self.prescribed_attenuation}")
 
     def estimation_diagonal(self, n: int) -> np.ndarray:
         """Diagonal of Q1 extended to an n-state X-bar (12 plant states, then attack states)."""
-        q = np.full(n, self.attack_estimation_weight)
-        q[:12] = self.estimation_weights
-        return q
+        return _extended(self.estimation_weights, self.attack_estimation_weight, n)
 
     def tracking_diagonal(self, n: int = 12) -> np.ndarray:
         """Diagonal of Q2 extended to n states (zero weight on attack states as printed)."""
-        q = np.full(n, self.tracking_attack_weight)
-        q[:12] = self.tracking_weights
-        return q
+        return _extended(self.tracking_weights, self.tracking_attack_weight, n)
+
+
+def _extended(plant_weights, attack_weight, n: int) -> np.ndarray:
+    q = np.full(n, attack_weight)
+    q[:12] = plant_weights
+    return q
 
 
 def _jsonable(obj, hashing: bool = False):
     if dataclasses.is_dataclass(obj):
-        # fields added after designs were stored stay out at their "off" value, so the setup
-        # hash of every stored design does not move: "omit_when" (always omitted at that
-        # value) and "hash_neutral_default" (omitted from the hash at the default)
+        # fields added after data was stored stay out at their "off" value (hash unchanged)
         return {f.name: _jsonable(getattr(obj, f.name), hashing) for f in fields(obj)
                 if not (("omit_when" in f.metadata
                          and getattr(obj, f.name) == f.metadata["omit_when"])
@@ -587,8 +524,8 @@ def _jsonable(obj, hashing: bool = False):
 
 @dataclass(frozen=True, eq=False)
 class Setup:
-    """The whole configuration: plant, network, attacks, reference, noise, T-S model,
-    horizon, initial states and H-infinity weights."""
+    """The whole configuration: plant, network, attacks, reference, noise, T-S model, horizon,
+    initial states and H-infinity weights."""
 
     quadrotor: QuadrotorParams = field(default_factory=QuadrotorParams)
     network: NetworkParams = field(default_factory=NetworkParams)
@@ -601,16 +538,11 @@ class Setup:
     weights: WeightParams = field(default_factory=WeightParams)
 
     def __post_init__(self):
-        expected = {f.name: f.type for f in fields(self)}
-        classes = {"quadrotor": QuadrotorParams, "network": NetworkParams,
-                   "attacks": AttackParams, "reference": ReferenceParams,
-                   "noise": NoiseParams, "fuzzy": FuzzyParams, "horizon": HorizonParams,
-                   "initial": InitialParams, "weights": WeightParams}
-        for name in expected:
-            if not isinstance(getattr(self, name), classes[name]):
-                _fail("Setup", name, f"must be a {classes[name].__name__}")
-        # a delay longer than the flight is no delay law of it (and a ring buffer of d_M + 1
-        # samples per run: (0, 10**8) would ask for gigabytes)
+        for f in fields(self):
+            cls = f.default_factory
+            if not isinstance(getattr(self, f.name), cls):
+                _fail("Setup", f.name, f"must be a {cls.__name__}")
+        # a delay longer than the flight is no delay law of it (and would ask for gigabytes)
         steps = self.horizon.steps
         for name in ("downlink_delay_bounds", "uplink_delay_bounds"):
             d_max = getattr(self.network, name)[1]
@@ -633,11 +565,8 @@ class Setup:
         return _jsonable(self)
 
     def hash(self) -> str:
-        """SHA-256 of the canonical JSON of all parameters (stored in data manifests).
-
-        Fields marked ``hash_neutral_default`` (added after data was stored, e.g.
-        ``network.pre_flight_history``) enter only when they differ from their default.
-        """
+        """SHA-256 of the canonical JSON of all parameters (``hash_neutral_default`` fields
+        enter only off their default)."""
         text = json.dumps(_jsonable(self, hashing=True), sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()
 
@@ -652,23 +581,23 @@ class Setup:
         """
         groups: dict[str, dict] = {}
         top: dict = {}
+        known = {f.name for f in fields(self)}
         for key, value in changes.items():
             if "__" in key:
                 group, name = key.split("__", 1)
-                if group not in {f.name for f in fields(self)}:
+                if group not in known:
                     raise ValueError(f"Setup.{group}: no such parameter group")
                 groups.setdefault(group, {})[name] = value
-            elif key in {f.name for f in fields(self)}:
+            elif key in known:
                 top[key] = value
             else:
                 raise ValueError(f"Setup.{key}: no such parameter group; name a field as "
                                  "group__field, e.g. quadrotor__mass")
         for group, vals in groups.items():
             sub = getattr(self, group)
-            names = {f.name for f in fields(sub)}
-            for n in vals:
-                if n not in names:
-                    raise ValueError(f"{type(sub).__name__}.{n}: no such parameter")
+            unknown = [n for n in vals if n not in {f.name for f in fields(sub)}]
+            if unknown:
+                raise ValueError(f"{type(sub).__name__}.{unknown[0]}: no such parameter")
             top[group] = dataclasses.replace(sub, **vals)
         return dataclasses.replace(self, **top)
 

@@ -84,14 +84,11 @@ def input_matrix(x, quad: QuadrotorParams) -> np.ndarray:
     ndarray, shape (..., 12, 4)
     """
     x = np.asarray(x, dtype=float)
-    gx, gy, gz = _thrust_directions(x, quad)
     out = np.zeros(x.shape[:-1] + (12, 4))
-    out[..., 1, 0] = gx
-    out[..., 3, 0] = gy
-    out[..., 5, 0] = gz
-    out[..., 7, 1] = 1.0 / quad.inertia[0]
-    out[..., 9, 2] = 1.0 / quad.inertia[1]
-    out[..., 11, 3] = 1.0 / quad.inertia[2]
+    for i, g in zip((1, 3, 5), _thrust_directions(x, quad)):
+        out[..., i, 0] = g
+    for j in range(3):
+        out[..., 7 + 2 * j, 1 + j] = 1.0 / quad.inertia[j]
     return out
 
 
@@ -99,14 +96,11 @@ def input_effect(x, u, quad: QuadrotorParams) -> np.ndarray:
     """g(X) U without forming g: shape (..., 12). Same numbers as ``input_matrix(x) @ u``."""
     x = np.asarray(x, dtype=float)
     u = np.asarray(u, dtype=float)
-    gx, gy, gz = _thrust_directions(x, quad)
     out = np.zeros(np.broadcast_shapes(x.shape, u.shape[:-1] + (12,)))
-    out[..., 1] = gx * u[..., 0]
-    out[..., 3] = gy * u[..., 0]
-    out[..., 5] = gz * u[..., 0]
-    out[..., 7] = u[..., 1] / quad.inertia[0]
-    out[..., 9] = u[..., 2] / quad.inertia[1]
-    out[..., 11] = u[..., 3] / quad.inertia[2]
+    for i, g in zip((1, 3, 5), _thrust_directions(x, quad)):
+        out[..., i] = g * u[..., 0]
+    for j in range(3):
+        out[..., 7 + 2 * j] = u[..., 1 + j] / quad.inertia[j]
     return out
 
 
@@ -122,9 +116,7 @@ def diffusion(x, quad: QuadrotorParams) -> np.ndarray:
     """sigma(X) = 0.05 [0, x2, 0, x4, 0, x6, 0, ..., 0]^T of Section V, shape (..., 12)."""
     x = np.asarray(x, dtype=float)
     out = np.zeros_like(x)
-    out[..., 1] = quad.wiener_gain * x[..., 1]
-    out[..., 3] = quad.wiener_gain * x[..., 3]
-    out[..., 5] = quad.wiener_gain * x[..., 5]
+    out[..., 1:6:2] = quad.wiener_gain * x[..., 1:6:2]      # the velocities x2, y2, z2
     return out
 
 

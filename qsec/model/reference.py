@@ -1,6 +1,5 @@
-"""The spiral reference (40), the attitude references of Section V, the 12-entry
-reference input r(kh) and the reference model (13).
-"""
+"""The spiral reference (40), the attitude references of Section V, the 12-entry reference
+input r(kh) and the reference model (13)."""
 
 from __future__ import annotations
 
@@ -81,11 +80,8 @@ def reference_input(steps: int, setup: Setup) -> np.ndarray:
     pos, vel, _, _ = spiral(t, ref)
     phi, phi_dot, theta, theta_dot = attitude_reference(t, ref, quad)
     r = np.zeros((steps, 12))
-    r[:, 0], r[:, 1] = pos[:, 0], vel[:, 0]
-    r[:, 2], r[:, 3] = pos[:, 1], vel[:, 1]
-    r[:, 4], r[:, 5] = pos[:, 2], vel[:, 2]
-    r[:, 6], r[:, 7] = phi, phi_dot
-    r[:, 8], r[:, 9] = theta, theta_dot
+    r[:, 0:6:2], r[:, 1:6:2] = pos, vel
+    r[:, 6:10] = np.stack([phi, phi_dot, theta, theta_dot], axis=1)
     r[:, 10] = ref.yaw
     return r
 

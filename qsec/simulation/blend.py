@@ -19,27 +19,19 @@ __all__ = ["BlendedOperator"]
 class BlendedOperator:
     """y = sum_i h_i M_i z for a stack M (rules, p, q), packed for the compiled engine.
 
-    M_i = M_0 + Delta_i: M_0 is applied once (its non-zero entries), and only the entries
-    where some Delta_i is non-zero are blended (Delta is taken against M_0, not a rounded
-    mean, so entries equal across rules are exact). Identical stacks cost one product.
+    M_i = M_0 + Delta_i: M_0 is applied once (its non-zero entries, column by column), and
+    only the entries where some Delta_i is non-zero are blended, in one of three forms:
 
-    The varying entries are blended in one of three forms:
-
-    * exact (default): sum_{i >= 1} h_i Delta_i[e] over the rules in ascending order from 0.0.
-      These are the numbers of the engine before issue 16, bit for bit.
-    * by premise (``compress=True``): the membership h_i is a product of the five premise
-      grades (24), so an entry that depends on the premises S only (flipping any other
-      premise's operating point leaves it equal) is blended with the 2^|S| marginal weights
-      prod_{q in S} G_q, which sum to the same value as the M bases (the grades of the other
-      premises sum to 1). Gains scheduled on (phi, theta) (PDC) cost 3 terms instead of 31.
-    * low rank (``compress=True``): Delta = U W from the singular value decomposition,
-      truncated where the singular values drop below ``1e-13 max |M|``; the kernel blends the
-      r coefficients c = U^T h, then sum_k c_k W_k. Since |h|_2 <= sum_i h_i = 1, every
-      blended entry differs from the exact sum by at most the first dropped singular value,
-      plus rounding.
+    * exact (default): sum_{i >= 1} h_i Delta_i[e] over the rules in ascending order from 0.0;
+    * by premise (``compress=True``): an entry that depends on the premises S only is blended
+      with the 2^|S| marginal weights prod_{q in S} G_q of (24), which sum to the same value
+      (gains scheduled on (phi, theta) cost 3 terms instead of 31);
+    * low rank (``compress=True``): Delta = U W from the SVD truncated below ``1e-13 max |M|``;
+      the kernel blends c = U^T h, then sum_k c_k W_k. Since |h|_2 <= 1, every entry differs
+      from the exact sum by at most the first dropped singular value, plus rounding.
 
     With ``compress=True`` the cheaper of the last two is taken when it saves at least a fifth
-    of the exact form's multiply-adds (both change rounding only; the engine asks for them only
+    of the exact form's multiply-adds (both change rounding; the engine asks for them only
     with rule-dependent gains, so that common gains keep their numbers bit for bit).
 
     Parameters
@@ -66,8 +58,7 @@ class BlendedOperator:
         self.n_premises = self.rules.bit_length() - 1 if self.rules > 1 else 5
         self.full_mask = int(full_mask(self.n_premises))
         base = S[0]
-        # column by column; within a column ascending rows: each row adds its terms in
-        # ascending column order (the order of the dense product it replaced)
+        # column by column, ascending rows: each row adds its terms in ascending column order
         cols, rows = np.nonzero(base.T)
         self.column_pointer = np.searchsorted(cols, np.arange(self.q + 1)).astype(np.int64)
         self.base_rows = rows.astype(np.int64)
@@ -141,9 +132,8 @@ class BlendedOperator:
         self.truncation = float(s[r]) if r < s.size else 0.0
 
     def _segments(self):
-        """Runs of consecutive rows in one column and one group (first entry, row, column,
-        length, group; group -1 in the low-rank form): the blended entries are added to the
-        output as contiguous slices, in entry order."""
+        """Runs of consecutive rows in one column and group: (first entry, row, column, length,
+        group; -1 in the low-rank form), added to the output as slices in entry order."""
         v_rows, v_cols = self.varying_rows, self.varying_cols
         group = np.full(v_rows.size, -1, dtype=np.int64)
         for g, row in enumerate(self.groups):

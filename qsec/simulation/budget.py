@@ -1,19 +1,11 @@
 """Memory a simulation needs, checked before any work (runs x steps x bytes).
 
-The engine keeps, for every run, six per-step series of float64 (tracking, estimation,
-attack, weighted error, disturbance and reference energy: 48 bytes a step) until the
-results are merged, when they are copied once more; each chunk of runs also holds its
-drawn realization (six measurement noises, one Wiener increment and three torque
-attacks of float64, two delay flags and two delays of int64: 98 bytes a step and run);
-kept trajectories add X, X-hat, U, U_p, Y, Y_p (8 (12 + n + 20) bytes a step and run).
-Without series (``simulate(..., series=False)``) a chunk's series (six of them, with the
-reference energy, 48 bytes a step and run) live only until the chunk is reduced to its
-per-run sums, so only the chunks in flight (one per thread) hold series; what is kept is
-:data:`SUM_BYTES_PER_RUN` a run.
+Every run keeps six float64 series per step (held twice while the chunks are merged); each
+chunk in flight holds its drawn realization; kept trajectories add X, X-hat, U, U_p, Y, Y_p
+(8 (12 + n + 20) bytes a step and run). Without series only the chunks in flight (one per
+thread) hold series and every run keeps :data:`SUM_BYTES_PER_RUN`.
 :func:`check_simulation_size` refuses a simulation whose estimate exceeds the memory
-available, naming the numbers, before the first run is drawn.
-
-This module allocates nothing; the engine and the command line call it.
+available, before the first run is drawn. This module allocates nothing.
 """
 
 from __future__ import annotations
@@ -21,8 +13,7 @@ from __future__ import annotations
 import os
 
 __all__ = ["SERIES_BYTES_PER_STEP", "DRAW_BYTES_PER_STEP", "CHUNK_SERIES_BYTES_PER_STEP",
-           "SUM_BYTES_PER_RUN", "simulation_bytes",
-           "available_memory", "check_simulation_size"]
+           "SUM_BYTES_PER_RUN", "simulation_bytes", "available_memory", "check_simulation_size"]
 
 SERIES_BYTES_PER_STEP = 6 * 8 * 2
 """Six float64 series per run and step (five errors and the reference energy), held twice
@@ -60,11 +51,9 @@ def simulation_bytes(runs: int, steps: int, n_states: int = 32, trajectories: bo
     chunk : int
         Runs drawn at the same time.
     series : bool
-        Whether the per-step series are kept (``simulate(..., series=...)``); False: only
-        the chunks in flight hold series, every run keeps :data:`SUM_BYTES_PER_RUN`.
+        Whether the per-step series are kept (``simulate(..., series=...)``).
     threads : int
-        Threads of ``simulate``; without series, one chunk (cut to ``ceil(runs /
-        threads)`` as the engine cuts it) is in flight per thread.
+        Threads of ``simulate``; without series one chunk is in flight per thread.
 
     Returns
     -------

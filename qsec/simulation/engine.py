@@ -1,26 +1,13 @@
 """Monte Carlo simulation of the networked, attacked, stochastic closed loop (6), (32), (34).
 
-:func:`simulate` draws the realization of each chunk of runs (:mod:`.realization`), runs the
-compiled step loop on it (:func:`qsec.simulation.kernel.closed_loop`: fuzzy bases (24),
-controller (34), downlink (5), sensors and uplink (6), (4), Euler-Maruyama plant (6), observer
-(32)) and gathers the chunks in a :class:`~qsec.simulation.results.SimulationResult`.
-:class:`_Engine` holds what is computed once per (setup, design): the blended operators of
-(32) and (34), the plant constants, the deterministic part of the disturbance energy.
-
-The random realization (noise, Wiener increments, torque attacks, Bernoulli draws and
-delays) depends only on (seed, run), so run r is the same whether it is simulated alone or
-among 1000: with ``draws='legacy'`` one numpy generator per run
-(``SeedSequence(seed).spawn(runs)``), drawn per chunk; with ``draws='philox'``
-Philox4x32-10 keyed by the seed with the run in the counter, drawn inside the compiled loop
-when no trajectories are kept (no (runs, steps) draw arrays), else by
-:func:`draw_realization` from the same compiled function (:mod:`.realization`).
-A run diverges when a state is non-finite or leaves ``divergence_bound``; it is then
-stopped, flagged in ``diverged``/``divergence_step`` and its samples after divergence are
-NaN. Each run is computed from its own draws only, so its numbers are the same bit for bit
-whatever the chunking. With ``series=False`` each chunk's per-step series are reduced to the
-per-run sums of :meth:`SimulationResult.summary` (:func:`~qsec.simulation.results.run_sums`)
-as soon as the chunk is flown, so a Monte Carlo without trajectories holds one chunk's series
-per thread plus O(runs). This module never imports the LMI machinery.
+:func:`simulate` draws each chunk of runs (:mod:`.realization`), flies it in the compiled step
+loop (:func:`qsec.simulation.kernel.closed_loop`) and gathers the chunks in a
+:class:`~qsec.simulation.results.SimulationResult`; :class:`_Engine` holds what is computed
+once per (setup, design). The draws depend only on (seed, run) and each run is computed from
+its own draws alone, so its numbers are the same bit for bit whatever the chunking and the
+threads. A run that leaves ``divergence_bound`` (or is non-finite) is stopped, flagged and NaN
+from then on. With ``series=False`` each chunk is reduced to its per-run sums as soon as it is
+flown. This module never imports the LMI machinery.
 """
 
 from __future__ import annotations
@@ -45,12 +32,12 @@ from qsec.simulation.realization import (Realization, check_draws, concat_realiz
 from qsec.simulation.results import SERIES, SimulationResult, run_sums
 
 __all__ = ["Realization", "draw_realization", "disturbance", "SimulationResult", "simulate",
-           "flight_model_setup", "BlendedOperator", "DEFAULT_DIVERGENCE_BOUND", "initial_states", "scenario_signals"]
+           "flight_model_setup", "BlendedOperator", "DEFAULT_DIVERGENCE_BOUND", "initial_states",
+           "scenario_signals"]
 
 DEFAULT_DIVERGENCE_BOUND = np.array([1e3, 1e3, 1e3, 1e3, 1e3, 1e3,
                                      np.pi / 2, 1e3, np.pi / 2, 1e3, 1e3, 1e3])
-"""|x| beyond these (positions, velocities 1e3; |phi|, |theta| >= pi/2, where the
-model (1) stops being valid) marks a run as diverged."""
+"""|x| beyond these (1e3; |phi|, |theta| >= pi/2, where model (1) fails) marks divergence."""
 
 
 def simulate(setup: Setup, design: ObserverBasedDesign, runs: int = 1, seed: int = 0,
@@ -61,17 +48,11 @@ def simulate(setup: Setup, design: ObserverBasedDesign, runs: int = 1, seed: int
              series: bool | None = None) -> SimulationResult:
     """Simulate the networked closed loop (6), (32), (34) for ``runs`` Monte Carlo runs.
 
-    **Plant and model are two setups.** The plant that flies (mass, inertia, drag, attacks,
-    noise, channels, initial states, horizon) is always ``setup``. The observer (32) and the
-    controller (34), i.e. the augmented models (25), the fuzzy bases (24) and the hover
-    feed-forward U0, are built from the *model setup*: ``model_setup`` if given, else
-    ``design.model_setup`` (a design loaded with :func:`qsec.gains.load_design` carries the
-    setup it was designed on), else ``setup`` itself. So
+    The plant that flies (mass, drag, attacks, noise, channels, initial states, horizon) is
+    ``setup``; the observer (32) and controller (34) (augmented models (25), fuzzy bases (24),
+    hover feed-forward U0) are built from the model setup (:func:`flight_model_setup`), so
     ``simulate(paper.with_changes(quadrotor__mass=2.4), load_design(path, paper))`` flies a
-    heavier plant with the paper's models (the design does not know the mass changed), while
-    a design without a model setup (e.g. fresh from :mod:`qsec.design`) is rebuilt on the
-    flown setup as before. Pass ``model_setup="flown"`` to build the models from ``setup``
-    whatever the design carries (plant and model agree).
+    heavier plant with the paper's models.
 
     Parameters
     ----------
@@ -94,31 +75,20 @@ def simulate(setup: Setup, design: ObserverBasedDesign, runs: int = 1, seed: int
     divergence_bound : array_like (12,), optional
         Default :data:`DEFAULT_DIVERGENCE_BOUND`.
     threads : int
-        Chunks of runs drawn and simulated at the same time on this many threads (the
-        compiled kernel releases the GIL). Default 1: one core, as sweeps on dask workers
-        expect (each worker is one process of one thread). With more threads the chunk is cut
-        to ``ceil(runs / threads)`` when smaller; no number changes, every output is the same
-        bit for bit whatever ``threads`` and ``chunk``.
+        Chunks flown at the same time on this many threads (the kernel releases the GIL);
+        default 1, as dask workers expect. The chunk is cut to ``ceil(runs / threads)``.
     model_setup : Setup or 'flown', optional
-        The setup the observer/controller models are built from (see above); default
-        ``design.model_setup``, else ``setup``. Its attack-model lag must be the setup's.
+        See :func:`flight_model_setup`.
     draws : {'legacy', 'philox'}, optional
-        The generator of the draws (see :func:`draw_realization`); default
+        The generator (see :func:`draw_realization`); default
         :data:`qsec.simulation.realization.DRAWS`. Ignored when ``realization`` is given.
     first_run : int
-        Index of the first run (ignored when ``realization`` is given): ``runs`` runs from
-        ``first_run`` on are runs ``first_run ..`` of one larger Monte Carlo, so a large study
-        can be flown in chunks that each keep only their summary.
+        Index of the first run, so a large Monte Carlo can be flown in pieces (ignored when
+        ``realization`` is given).
     series : bool, optional
-        Keep the per-step series (runs, steps + 1) of the squared errors and energies
-        (``tracking_sq``, ..., ``reference_energy``; what :meth:`SimulationResult.mise`,
-        ``mitse`` and the MISE/MITSE bands need). Default None means True (8 bytes x 6 x
-        (steps + 1) a run, 0.29 MB a 6000-step run). ``False`` keeps only the per-run sums
-        that :meth:`SimulationResult.summary` reports (``result.run_sums``): each chunk is
-        reduced as soon as it is flown, memory grows with the runs, not runs x steps, and
-        ``summary()`` is the same table bit for bit; the series attributes are then None and
-        ``mise``/``mitse`` raise ``ValueError``. ``series=False`` keeps no trajectories
-        (``trajectories=True`` with it is refused).
+        Keep the per-step series (runs, steps + 1) that :meth:`SimulationResult.mise` and
+        ``mitse`` need (default None: True). ``False`` keeps only the per-run sums of
+        ``summary()`` (``result.run_sums``, the same table bit for bit), no trajectories.
 
     Returns
     -------
@@ -128,9 +98,7 @@ def simulate(setup: Setup, design: ObserverBasedDesign, runs: int = 1, seed: int
     Raises
     ------
     ValueError
-        For an invalid argument, e.g. ``series=False`` with ``trajectories=True``, or when
-        the outputs would not fit in memory
-        (:func:`~qsec.simulation.budget.check_simulation_size`).
+        For an invalid argument, or outputs that would not fit in memory.
 
     Examples
     --------
@@ -145,13 +113,13 @@ def simulate(setup: Setup, design: ObserverBasedDesign, runs: int = 1, seed: int
     """
     if not isinstance(design, ObserverBasedDesign):
         raise ValueError("design: must be an ObserverBasedDesign (load a stored one with "
-                         f"qsec.gains.load_design(path, setup)), got {type(design).__name__} {design!r}")
+                         "qsec.gains.load_design(path, setup)), got "
+                         f"{type(design).__name__} {design!r}")
     model = flight_model_setup(setup, design, model_setup)
     draws = check_draws(draws)
     if not _is_int(first_run) or first_run < 0:
         raise ValueError(f"first_run: must be an integer >= 0, got {first_run!r}")
-    if series is None:
-        series = True
+    series = True if series is None else series
     if not isinstance(series, (bool, np.bool_)):
         raise ValueError(f"series: must be True, False or None, got {series!r}")
     series = bool(series)
@@ -174,19 +142,15 @@ def simulate(setup: Setup, design: ObserverBasedDesign, runs: int = 1, seed: int
                           threads=threads if _is_int(threads) and threads >= 1 else 1)
     engine = _Engine(setup, design, models, signals, bound, model_setup=model)
     # philox without trajectories: every lane draws its own run inside the compiled loop
-    inside = None
-    if realization is None and draws == "philox" and not trajectories:
-        inside = (int(first_run), philox_key(seed), steps)
+    inside = ((int(first_run), philox_key(seed), steps)
+              if realization is None and draws == "philox" and not trajectories else None)
     t = np.arange(steps + 1) * setup.h
     parts, drawn = _run_chunks(engine, draw, total, chunk, trajectories, threads, inside,
                                None if series else t)
     # the draws behind kept trajectories stay available (Fig. 10 plots the delays)
-    if realization is not None:
-        keep_realization = realization
-    elif trajectories:
+    keep_realization = realization
+    if realization is None and trajectories:
         keep_realization = drawn[0] if len(drawn) == 1 else concat_realizations(drawn)
-    else:
-        keep_realization = None
     merged = {k: (np.concatenate([p[k] for p in parts]) if parts[0][k] is not None else None)
               for k in parts[0] if k != "run_sums"}
     if not series:
@@ -206,8 +170,8 @@ def flight_model_setup(setup: Setup, design: ObserverBasedDesign, model_setup=No
         The flown plant.
     design : ObserverBasedDesign
     model_setup : Setup, 'flown' or None
-        As in :func:`simulate`: a Setup is used as is, ``'flown'`` means ``setup``, None
-        means ``design.model_setup`` or, when the design carries none, ``setup``.
+        A Setup is used as is, ``'flown'`` means ``setup``, None means ``design.model_setup``
+        (a loaded design carries the setup it was designed on), else ``setup``.
 
     Returns
     -------
@@ -239,11 +203,8 @@ def flight_model_setup(setup: Setup, design: ObserverBasedDesign, model_setup=No
 def _run_chunks(engine, draw, total, chunk, trajectories, threads, inside=None, sums_t=None):
     """(kernel outputs, realizations if trajectories) of the chunks of runs, in run order.
 
-    Each chunk is drawn and simulated on its own (no shared state, the kernel touches only
-    its own arrays), so the threads change no number. ``inside`` = (first run, Philox key,
-    steps): the kernel draws the chunk's runs itself (no realization). ``sums_t`` = the
-    sample times: each chunk's series are reduced at once to their per-run sums
-    (``out['run_sums']``, :func:`~qsec.simulation.results.run_sums`) and dropped.
+    ``inside`` = (first run, Philox key, steps): the kernel draws the runs itself. ``sums_t``
+    = the sample times: each chunk's series are reduced at once to their per-run sums.
     """
     if not _is_int(threads) or threads < 1:
         raise ValueError(f"threads: must be an integer >= 1, got {threads!r}")
@@ -311,10 +272,8 @@ def _draws(setup, runs, seed, realization, steps, draws="legacy", first_run=0):
 
 def _actuator_limits(quad):
     """(limited, low (4,), high (4,)) of the kernel from the quadrotor's actuator limits."""
-    low = np.full(4, -np.inf)
-    high = np.full(4, np.inf)
-    thrust = getattr(quad, "thrust_limits", None)
-    torque = getattr(quad, "torque_limit", None)
+    low, high = np.full(4, -np.inf), np.full(4, np.inf)
+    thrust, torque = quad.thrust_limits, quad.torque_limit
     if thrust is not None:
         low[0], high[0] = thrust
     if torque is not None:
@@ -323,28 +282,18 @@ def _actuator_limits(quad):
 
 
 class _Engine:
-    """Precomputed operators of one (setup, design) pair; ``run`` simulates a chunk of runs.
-
-    The step loop is one compiled kernel (:func:`qsec.simulation.kernel.closed_loop`, numba,
-    cached on disk), up to :data:`~qsec.simulation.kernel.LANES` runs side by side: per step
-    and run about 620 multiply-adds with the shipped common gains (observer 553, controller
-    52, output map 12; :attr:`BlendedOperator.multiply_adds`), where the numpy engine it
-    replaced spent its time in about 40 small numpy calls. Set
-    ``NUMBA_DISABLE_JIT=1`` to run the same code as plain Python (slow; for debugging).
-    """
+    """Precomputed operators of one (setup, design) pair; ``run`` simulates a chunk of runs."""
 
     def __init__(self, setup, design, models, signals, bound, model_setup=None):
-        # model side (observer, controller: U0 and the fuzzy bases) from the model setup;
-        # everything else (plant, channels, attacks, errors) from the flown setup
+        # observer, controller, U0 and fuzzy bases from the model setup; the rest flown
         model = setup if model_setup is None else model_setup
         self.setup = setup
         self.signals = signals
         self.bound = np.ascontiguousarray(bound, dtype=float)
-        n = models.n_states
-        self.n = n
+        self.n = models.n_states
         self._operators(design, models, fuzzy.n_rules(model))
         self.u0 = quadrotor.hover_input(model.quadrotor)
-        self.q1 = setup.weights.estimation_diagonal(n)
+        self.q1 = setup.weights.estimation_diagonal(self.n)
         self.q2 = setup.weights.tracking_diagonal()
         self.lag = setup.lag
         self.plant = plant_constants(setup.quadrotor, setup.h)
@@ -384,15 +333,15 @@ class _Engine:
     def _energy_terms(self, setup, signals):
         """|v|^2 + |delta_s|^2 of the disturbance energy (deterministic, once per setup),
         the coefficients of delta_a (7) and the reference energy |r|^2."""
-        sig = signals
-        fs_ext = np.concatenate([sig["fs"], sig["fs"][-1:]])             # (T+1, 1)
+        fs_ext = np.concatenate([signals["fs"], signals["fs"][-1:]])     # (T+1, 1)
         Fs = attack_signals.stack_lags(fs_ext, self.lag)                 # (T+1, d+1)
         cS = np.asarray(setup.attacks.sensor_coefficients)
         delta_s = fs_ext[1:] - sum(cS[i] * Fs[:-1, i:i + 1] for i in range(self.lag + 1))
         delta_s[-1] = 0.0
-        self.deterministic_energy = np.sum(sig["v"]**2, axis=1) + np.sum(delta_s**2, axis=1)
+        self.deterministic_energy = (np.sum(signals["v"]**2, axis=1)
+                                     + np.sum(delta_s**2, axis=1))
         self.actuator_coefficients = np.array(setup.attacks.actuator_coefficients, dtype=float)
-        self.reference_energy = np.append(np.sum(sig["r"]**2, axis=1), 0.0)
+        self.reference_energy = np.append(np.sum(signals["r"]**2, axis=1), 0.0)
 
     def _inputs(self, T: int) -> dict:
         """The per-step inputs of the kernel for ``T`` steps."""
@@ -407,26 +356,23 @@ class _Engine:
             torque_std = np.zeros(3)
         h_gravity = np.zeros(12)
         h_gravity[5] = -h * setup.quadrotor.gravity
-        hv = np.ascontiguousarray(h * sig["v"][:T] + h_gravity)        # h v(k) plus gravity h g
+        hv = np.ascontiguousarray(h * sig["v"][:T] + h_gravity)        # h v(k) and -h g
         xr = np.ascontiguousarray(sig["xr"][:T + 1])
         if self.reference_gain.varying:
             feedforward = np.zeros((T, 4))
         else:                    # common K2: the reference feed-forward is precomputed
             feedforward = np.ascontiguousarray(xr[:T] @ self.reference_feedback.T)
         return {"sensor_offset": sensor_offset, "thrust": thrust, "torque_std": torque_std,
-                "hv": hv, "xr": xr,
-                "feedforward": feedforward}
+                "hv": hv, "xr": xr, "feedforward": feedforward}
 
     def _outputs(self, R: int, T: int, trajectories: bool) -> dict:
         """Empty output arrays of the kernel (trajectories of 0 runs when not kept)."""
-        n = self.n
         keep_R, keep_T = (R, T) if trajectories else (0, 0)
-        out = {"x": np.empty((keep_R, keep_T + 1 if trajectories else 0, 12)),
-               "xhat": np.empty((keep_R, keep_T + 1 if trajectories else 0, n)),
+        keep_T1 = T + 1 if trajectories else 0
+        out = {"x": np.empty((keep_R, keep_T1, 12)), "xhat": np.empty((keep_R, keep_T1, self.n)),
                "u": np.empty((keep_R, keep_T, 4)), "up": np.empty((keep_R, keep_T, 4)),
                "y": np.empty((keep_R, keep_T, 6)), "yp": np.empty((keep_R, keep_T, 6))}
-        for key in ("tracking_sq", "estimation_sq", "attack_sq", "weighted_error",
-                    "disturbance_energy"):
+        for key in SERIES[:5]:
             out[key] = np.empty((R, T + 1))
         out["divergence_step"] = np.empty(R, dtype=np.int64)
         return out
@@ -449,8 +395,7 @@ class _Engine:
         else:
             R, T = rz.runs, rz.steps
             key0 = key1 = np.uint64(0)
-            draws = (rz.measurement_noise, rz.wiener, rz.torque_attack_noise,
-                     rz.downlink.delayed, rz.downlink.delay, rz.uplink.delayed, rz.uplink.delay)
+            draws = rz.arrays
         f64 = lambda a: np.require(a, np.float64, ["C", "W"])  # noqa: E731 - one compiled signature
         i64 = lambda a: np.require(a, np.int64, ["C", "W"])    # noqa: E731
         b8 = lambda a: np.require(a, bool, ["C", "W"])         # noqa: E731

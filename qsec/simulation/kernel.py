@@ -1,15 +1,11 @@
 """The compiled (numba) kernels of the closed loop: plant step, blended operators, step loop.
 
 Every compiled function of the simulator lives here, so that numba's disk cache (keyed on this
-file) never mixes versions; the packing of the blended operators they apply is
-:class:`qsec.simulation.blend.BlendedOperator` (plain Python).
+file) never mixes versions; :class:`qsec.simulation.blend.BlendedOperator` packs the operators.
+Per step k, for every Monte Carlo run (:func:`closed_loop`):
 
-Per step k, for every Monte Carlo run (:func:`closed_loop`; compilation is cached on disk next
-to this module):
-
-1. fuzzy bases h(z-hat(k)) of (24) from the observer state (premises z2, phi, phi', theta,
-   theta'), the arithmetic of :func:`qsec.model.fuzzy.bases_at` (the kernel that
-   :class:`~qsec.model.fuzzy.FuzzyBases` runs too);
+1. fuzzy bases h(z-hat(k)) of (24) from the observer state, the arithmetic of
+   :func:`qsec.model.fuzzy.bases_at`;
 2. controller (34): U(k) = U0 + sum_j h_j (K1_j X-hat + K2_j (X-hat - X-bar_r));
 3. downlink (5): U_p(k) = (1 - delta) U(k) + delta U(k - tau_1);
 4. sensor (6): Y(k) = C X + n + D f_s, uplink (4): Y_p(k) = (1 - beta) Y(k) + beta Y(k - tau_2);
@@ -19,34 +15,20 @@ to this module):
    X-hat));
 7. reference model (13): X_r(k+1) = A_r X_r + (I - A_r) r(k) (precomputed, an input).
 
-**Draws.** The random inputs are either read from a realization's arrays or, with
-``draws='philox'`` and no trajectories kept, drawn per lane inside :func:`closed_loop` by
-:func:`qsec.simulation.philox.philox_run` (compiled into the step loop);
-``draw_realization(..., draws='philox')`` calls the same function.
-
-**Runs in lanes.** The step loop advances up to :data:`LANES` runs side by side: the observer,
-controller and output states are stored lane-minor (state, lane), so every multiply-add of a
-blended operator is one vector operation over the lanes. Each lane does exactly the
-arithmetic of one run alone, in the same order (elementwise vector operations round like
-scalar ones, and nothing is compiled with ``fastmath``: no contraction, no reassociation), so a
-run's numbers do not depend on its lane or on the runs beside it. Sums over rules are
-:class:`~qsec.simulation.blend.BlendedOperator` s: the rule-0 matrix once (its non-zero entries only, column by
-column, so each row adds its terms in ascending column order), plus the blended differences of
-the entries that vary. Set ``NUMBA_DISABLE_JIT=1`` to run the same code as plain Python (slow;
-for debugging).
+The random inputs are read from a realization's arrays or drawn per lane by
+:func:`qsec.simulation.philox.philox_run`. The loop advances up to :data:`LANES` runs side by
+side, states stored (state, lane), so every multiply-add is one vector operation over the
+lanes; each lane does exactly the arithmetic of one run alone, in the same order (no
+``fastmath``), so a run's numbers do not depend on its lane or its neighbours.
+``NUMBA_DISABLE_JIT=1`` runs the same code as plain Python (slow; for debugging).
 
 Notes
 -----
-Numba's disk cache of a function is keyed on its own source file only. The step loop
-compiles :func:`qsec.model.fuzzy.premise_grade` and :func:`~qsec.model.fuzzy.kron_pair` into
-itself, and :func:`~qsec.simulation.philox.philox_run` likewise, so after editing the grade
-kernels in ``qsec/model/fuzzy.py`` or the generator in ``qsec/simulation/philox.py`` delete this
-module's cache (``qsec/simulation/__pycache__/kernel.*.nb?``) or touch this file.
-``tests/test_draws.py`` compares the draws of :func:`closed_loop` (cached here) with those of
-``philox.py``'s own compiled functions, the same partial guard for the generator.
-``tests/test_fuzzy_grades.py`` compares :func:`fuzzy_bases` (compiled here, cached with this
-file) with :class:`~qsec.model.fuzzy.FuzzyBases` (compiled there): a partial guard, it sees a
-stale cache when that wrapper was cached before the edit too.
+Numba's disk cache is keyed on a function's own source file only. The step loop compiles
+:func:`qsec.model.fuzzy.premise_grade`, :func:`~qsec.model.fuzzy.kron_pair` and
+:func:`~qsec.simulation.philox.philox_run` into itself, so after editing those delete this
+module's cache (``qsec/simulation/__pycache__/kernel.*.nb?``) or touch this file
+(``tests/test_draws.py`` and ``tests/test_fuzzy_grades.py`` are partial guards).
 """
 
 from __future__ import annotations
@@ -61,18 +43,15 @@ __all__ = ["LANES", "full_mask", "plant_constants", "plant_step", "blend_lanes",
            "fuzzy_bases", "closed_loop"]
 
 LANES = 64
-"""Runs the engine advances side by side in one step loop (at most; fewer in a smaller chunk).
-Long lane loops amortize the vectorized loops' set-up; measured on this 2-core machine, the
-observer product costs per run 3.4 x less at 64 lanes than at 8."""
+"""Runs the engine advances side by side in one step loop (at most; fewer in a smaller chunk)."""
 
 SCALAR_LANES = 4
 """Fewer lanes than this run the blend lane by lane, scalar (see :func:`blend_lanes`)."""
 
+
 @njit(cache=True)
 def full_mask(n_premises):
-    """The premise mask of a blend group over all ``n_premises`` premises, whose weights are the
-    bases h_i: 31 for the paper's five, 63 with the yaw premise (the kernels take P from the
-    rows of ``grades``)."""
+    """The mask of a blend group over all premises (weights the bases h_i): 31 for five."""
     return (1 << n_premises) - 1
 
 
@@ -97,9 +76,8 @@ def plant_constants(quad, h: float) -> np.ndarray:
 def plant_step(x, u, hv, gdw, c, out):
     """out = X + h (f(X) + g(X) u + v) + sigma(X) dW for one state, eq. (6).
 
-    ``hv`` is h v + [0, .., -h g, .., 0] (gravity folded in), ``gdw`` the Wiener gain times
-    dW, ``c`` from :func:`plant_constants`. The same arithmetic as
-    :func:`qsec.model.quadrotor.euler_maruyama_step` up to rounding (tested).
+    ``hv`` is h v with -h g folded in, ``gdw`` the Wiener gain times dW, ``c`` from
+    :func:`plant_constants`; :func:`qsec.model.quadrotor.euler_maruyama_step` up to rounding.
     """
     h_over_m, h = c[0], c[14]
     for i in range(6):           # kinematics x_{2i} += h x_{2i+1}; damped velocities and rates
@@ -137,17 +115,13 @@ def fuzzy_bases(xhat, premises, lower, inverse_span, w):
 @njit(cache=True, nogil=True)
 def blend_lanes(column_pointer, base_rows, base_values, segments, v_values, basis, groups,
                 w, grades, z, out, scratch, nl):
-    """out[:, b] = M_0 z[:, b] + sum_e (blended Delta[e]) z[col e, b] for every lane b.
+    """out[:, b] = M_0 z[:, b] + sum_e (blended Delta[e]) z[col e, b] for lanes b < nl.
 
-    The packed arrays of a :class:`~qsec.simulation.blend.BlendedOperator`; ``w`` (M, lanes) the fuzzy bases,
-    ``grades`` (5, lanes) the premise grades behind them (the premise form's marginal
-    weights), ``scratch`` (:func:`scratch_rows`, lanes): the blended entries,
-    then the weights or coefficients; lanes 0 .. nl - 1 are computed. Every (row, lane) sums
-    its terms in the order of the one-run kernel it replaced; each innermost loop runs over
-    the lanes, contiguous, so that LLVM's loop vectorizer takes it (numba leaves the SLP
-    vectorizer off, so unrolled code is not vectorized). Below :data:`SCALAR_LANES` lanes
-    each lane runs the scalar form :func:`_blend_lane` (the same operations in the same
-    order: a loop of one or two iterations costs more to set up than its work).
+    The packed arrays of a :class:`~qsec.simulation.blend.BlendedOperator`; ``w`` (M, lanes)
+    the fuzzy bases, ``grades`` (P, lanes) the premise grades behind them, ``scratch``
+    (:func:`scratch_rows`, lanes). Innermost loops run over the contiguous lanes, for LLVM's
+    loop vectorizer; below :data:`SCALAR_LANES` lanes :func:`_blend_lane` does the same
+    operations in the same order lane by lane.
     """
     full, n_prem = full_mask(grades.shape[0]), grades.shape[0]
     if nl < SCALAR_LANES:
@@ -190,9 +164,7 @@ def blend_lanes(column_pointer, base_rows, base_values, segments, v_values, basi
             if mask == full:
                 _blend_group(w, v_values, e0, e1, terms, scratch, nl)
                 continue
-            # marginal weights: kron of the grade pairs, lane-inner (per lane the products of
-            # _kron_lane, so the same numbers; formed lane by lane they took 64 % of the
-            # conventional_pdc observer's blend time, issue 24)
+            # marginal weights: kron of the grade pairs, lane-inner (the products of _kron_lane)
             weights = scratch[wo:wo + terms]
             size = 1
             for q in range(n_prem):
@@ -333,6 +305,7 @@ def _kron_lane(w, size, g2, b):
         w[2 * i, b], w[2 * i + 1, b] = wi * g1, wi * g2
     return 2 * size
 
+
 @njit(cache=True)
 def _disturbance_energy(noise, fa, actuator_coefficients, lag, deterministic_energy, energy):
     """energy[k] = |v|^2 + |delta_s|^2 (given) + |n|^2 + |delta_a|^2 of one run, delta_a of (7).
@@ -390,29 +363,15 @@ def closed_loop(x0, xhat0, u0, hv, sensor_offset, xr, feedforward, true_attack_f
                 draws_inside, key0, key1, first_run, draw_params):
     """The step loop of the closed loop (6), (32), (34), ``lanes`` runs side by side.
 
-    Each run is computed from its own draws only and with the arithmetic of a run alone (see
-    the module docstring), so its numbers do not depend on which runs share the call or the
-    lanes (chunking invariance). Writes trajectories when ``keep``, and always the
-    per-sample squared errors; a diverged run gets its step in ``div_step`` and NaN from there
-    on (its lane is then idle). The arguments are flat arrays (the ``packed`` forms of the
-    :class:`BlendedOperator` s, observer ``o_*``, controller ``c_*``, output map ``y_*``) so
-    that one compiled signature serves every design. When ``limited``, the actuator input
-    U_p + f_a is clipped to [u_low, u_high] before it enters the plant (actuator limits, a
-    deviation that is off by default). The actuator attack f_a(k) = [f_a,1(k), torque_std *
-    torque_noise(k)] is formed per lane here (the product numpy formed before, the same
-    numbers), so no (runs, steps, 4) array is allocated per call.
-
-    **Draws.** With ``draws_inside`` the random inputs are not read from the arrays ``noise``
-    .. ``ul_delay`` (pass empty ones): each lane draws its run ``first_run + r`` with
-    :func:`philox_run` (key (``key0``, ``key1``), parameters ``draw_params``) into lane
-    buffers of (lanes, steps) when its group of lanes starts, the very numbers
-    :func:`qsec.simulation.realization.draw_realization` returns for that run with
-    ``draws='philox'``. Memory then grows with the lanes, not with runs x steps. Compiled with ``nogil``: the engine runs chunks of
-    runs on threads (each call touches only its own runs' arrays).
-
-    Longer than 80 lines on purpose: the per-step body (errors, controller, channels, plant,
-    observer) stays one loop; only the per-run parts are helpers (:func:`_disturbance_energy`,
-    :func:`_mark_diverged`).
+    Writes trajectories when ``keep`` and always the per-sample squared errors; a diverged run
+    gets its step in ``div_step`` and NaN from there on. The operators come as flat arrays
+    (``packed`` of the observer ``o_*``, controller ``c_*``, output map ``y_*``), so one
+    compiled signature serves every design. With ``limited`` U_p + f_a is clipped to
+    [u_low, u_high] (actuator limits, off by default); f_a(k) = [f_a,1(k), torque_std *
+    torque_noise(k)] is formed per lane. With ``draws_inside`` the draw arrays are empty and
+    each lane draws run ``first_run + r`` with :func:`philox_run` (key (key0, key1),
+    ``draw_params``) when its group of lanes starts. ``nogil``: chunks run on threads. One long
+    loop on purpose: only the per-run parts are helpers.
     """
     R, T = div_step.size, tracking.shape[1] - 1
     n = xhat0.size

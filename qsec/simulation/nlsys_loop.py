@@ -1,11 +1,8 @@
 """The same closed loop as :mod:`qsec.simulate`, written as a python-control ``nlsys``.
 
-This is the reference implementation that the batched engine is tested against: one
-run, plain per-rule sums sum_i h_i(.) (...) written as in (32) and (34), explicit
-shift registers for the channel histories (eqs. (4)-(5)), the plain Euler-Maruyama
-step :func:`qsec.quadrotor.euler_maruyama_step`, and python-control's
-``input_output_response`` to step it. It is slow by design; it is fed the
-realization of the batched engine through its inputs.
+The reference the batched engine is tested against: one run, plain per-rule sums as printed
+in (32) and (34), shift registers for the channel histories (4)-(5), the plain Euler-Maruyama
+step and ``input_output_response``; slow by design, fed the engine's realization.
 
 State:  [X (12), X-hat (n), X_r (12), U(k-1..k-d1M) (4 d1M), Y(k-1..k-d2M) (6 d2M)].
 Input:  [n (6), dW (1), f_a (4), f_s (1), v (12), r (12), delta, tau_1, beta, tau_2] (40).
@@ -48,20 +45,13 @@ def closed_loop_nlsys(setup: Setup, design: ObserverBasedDesign) -> control.Nonl
     Ar = np.array(setup.reference.reference_model_matrix)
     u0 = quadrotor.hover_input(quad)
     M = models.n_rules
+    edges = np.cumsum([12, n, 12, 4 * d1])      # of X, X-hat, X_r, U history, Y history
 
     def gain(stack, j):
         return stack[j] if stack.shape[0] > 1 else stack[0]
 
-    def split(x):
-        i = 0
-        parts = []
-        for size in (12, n, 12, 4 * d1, 6 * d2):
-            parts.append(x[i:i + size])
-            i += size
-        return parts
-
     def signals(x, u):
-        X, Xh, Xr, Uh, Yh = split(x)
+        X, Xh, Xr, Uh, Yh = np.split(x, edges)
         noise, dw, fa, fs = u[0:6], u[6], u[7:11], u[11:12]
         delta, tau1, beta, tau2 = u[36], int(round(u[37])), u[38], int(round(u[39]))
         w = fuzzy.memberships(fuzzy.premise_variables(Xh), setup)

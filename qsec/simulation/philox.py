@@ -1,11 +1,9 @@
 """Counter-based random draws compiled for the step loop: Philox4x32-10 and Box-Muller normals.
 
 :func:`philox4x32` is the generator (Salmon, Moraes, Dror & Shaw, SC11, 2011), :func:`normal_pairs`
-the normal transform on 53-bit uniforms with the package's own log/sin/cos (the bits do not depend
-on the machine's libm), :func:`philox_run` one run's draws in the block layout of
-:data:`PHILOX_BLOCKS`, :func:`philox_runs` several runs. :func:`qsec.simulation.kernel.closed_loop`
-compiles :func:`philox_run` into its step loop; ``draw_realization(..., draws='philox')`` calls
-:func:`philox_runs`: one implementation for both.
+the normal transform with the package's own log/sin/cos (bits independent of the machine's libm),
+:func:`philox_run` one run's draws, :func:`philox_runs` several: the step loop and
+``draw_realization(..., draws='philox')`` share them.
 """
 
 from __future__ import annotations
@@ -17,10 +15,8 @@ from numba import njit
 
 __all__ = ["philox4x32", "normal_pairs", "philox_run", "philox_runs", "PHILOX_BLOCKS"]
 
-# Philox4x32-10 (Salmon, Moraes, Dror & Shaw, "Parallel random numbers: as easy as 1, 2, 3",
-# SC11, 2011; Random123's philox.h): the multipliers and Weyl key increments. uint64 arithmetic
-# on values < 2**32: numba promotes uint64 mixed with int64 to float64, so every constant is a
-# uint64.
+# Random123's philox.h: the multipliers and Weyl key increments, as uint64 (numba promotes
+# uint64 mixed with int64 to float64)
 _PHILOX_M0 = np.uint64(0xD2511F53)
 _PHILOX_M1 = np.uint64(0xCD9E8D57)
 _PHILOX_W0 = np.uint64(0x9E3779B9)
@@ -30,9 +26,7 @@ _SHIFT32 = np.uint64(32)
 _TWO_M32 = 2.0 ** -32
 
 PHILOX_BLOCKS = 6
-"""Philox blocks per run and step (counter word 1 = 0 .. 5): measurement noise n_1..n_6 (blocks
-0-2), dW and the torque normal 1 (block 3), torque normals 2, 3 (block 4), the channels (block
-5). See :func:`philox_run`."""
+"""Philox blocks per run and step (counter word 1), laid out in :func:`philox_run`."""
 
 
 @njit(cache=True, inline="always")
@@ -47,11 +41,9 @@ def _philox_round(c0, c1, c2, c3, k0, k1):
 def philox4x32(c0, c1, c2, c3, k0, k1):
     """Philox4x32-10 of the counter (c0, c1, c2, c3) under the key (k0, k1): 4 words.
 
-    Words are passed and returned as uint64 values < 2**32. Ten rounds of Random123's
-    ``philox4x32round``: (hi, lo) of M0 c0 and M1 c2, then c = (hi1 ^ c1 ^ k0, lo1, hi0 ^ c3
-    ^ k1, lo0), and the key bumped by (0x9E3779B9, 0xBB67AE85) between rounds. The rounds
-    are written out and inlined: in a loop over counters LLVM then vectorizes the 32 x 32 -> 64
-    bit products (vpmuludq; measured 4.9 ns a block against 23 with a rolled loop).
+    Words are uint64 values < 2**32. Ten rounds of Random123's ``philox4x32round``, the key
+    bumped by (0x9E3779B9, 0xBB67AE85) between rounds; written out and inlined so that LLVM
+    vectorizes the 32 x 32 -> 64 bit products in a loop over counters.
 
     Examples
     --------
@@ -118,15 +110,11 @@ def normal_pairs(words, z0, z1):
     b = (w2 >> 5) 2**26 + (w3 >> 6) in [0, 2**53), u1 = a 2**-53 in (0, 1], u2 = b 2**-53 in
     [0, 1), and z0, z1 = sqrt(-2 log u1) (cos, sin)(2 pi u2); |z| <= 8.57.
 
-    The log and the sine/cosine are this function's own, from IEEE +, *, / and sqrt only (no
-    contraction: numba compiles without fastmath), so the numbers are the same bit for bit on
-    every machine and thread count, and the loops vectorize (libm calls do not): log u1 =
-    e ln 2 + 2 atanh((m - 1)/(m + 1)) with u1 = 2**e m, m in [sqrt(1/2), sqrt(2)) (series to
-    s**21); the angle is reduced exactly on the integer b to an octant o = b >> 50 and x in
-    [0, pi/4], then Taylor series of sin (to x**15) and cos (to x**16), Horner's rule. Integers
-    reach float64 as 27- and 26-bit halves (int32 conversions: AVX2 has no int64 one).
-    Measured against numpy's log, cos and sin on the same uniforms: within 4e-15
-    (``tests/test_draws.py``).
+    Log and sine/cosine from IEEE +, *, / and sqrt only, so the bits are the same on every
+    machine and the loops vectorize: log u1 = e ln 2 + 2 atanh((m - 1)/(m + 1)), u1 = 2**e m,
+    m in [sqrt(1/2), sqrt(2)) (series to s**21); the angle is reduced exactly on the integer b
+    to an octant o = b >> 50 and x in [0, pi/4], then Taylor series of sin (to x**15) and cos
+    (to x**16). Integers reach float64 as 27- and 26-bit halves (int32 conversions).
 
     Examples
     --------

@@ -1,27 +1,14 @@
-"""The random and deterministic inputs of a Monte Carlo of the closed loop: the seeded draws.
+"""The inputs of a Monte Carlo of the closed loop: the seeded draws and the scenario signals.
 
 A :class:`Realization` holds, per run, the draws that enter the plant (6) and the channels
-(4)-(5): measurement noise n(k), Wiener increments dW(k), the normals of the torque attack
-f_a,2..4 and the Bernoulli occurrences and delays of both channels. Run r is the same whether
-it is drawn alone, in chunks (``first_run``) or among 1000. Two generators (:data:`DRAWS`):
-
-- ``'legacy'``: one numpy generator per run (``SeedSequence(seed).spawn(runs)[r]``), the draws
-  behind every stored number so far;
-- ``'philox'``: the counter-based Philox4x32-10 (Salmon et al., SC11 2011; checked against
-  Random123's known-answer vectors), key = ``SeedSequence(seed).generate_state(2, uint32)``,
-  counter (step k, block j, run mod 2**32, run >> 32), normals by Box-Muller on 53-bit
-  uniforms (:func:`qsec.simulation.philox.normal_pairs`, layout in
-  :func:`qsec.simulation.philox.philox_run`). The compiled step loop draws these itself, lane by
-  lane, when no trajectories are kept; :func:`draw_realization` returns the same numbers from
-  the same compiled function.
-
-:func:`scenario_signals` gives the deterministic signals of Section V (reference r(k) and
-reference trajectory X_r of (13), disturbance v(k), the thrust attack f_a,1 and the sensor
-attack f_s), :func:`initial_states` the printed X(0), X-hat(0) (Assumption 2).
-
-References
-----------
-Eqs. (4)-(5) (channels), (6) (plant and sensors), (13) (reference model).
+(4)-(5): measurement noise n(k), Wiener increments dW(k), the torque-attack normals of f_a,2..4,
+the Bernoulli occurrences and delays of both channels. Run r is the same drawn alone, in chunks
+(``first_run``) or among 1000. Two generators (:data:`DRAWS`): ``'legacy'``, one numpy generator
+per run (``SeedSequence(seed).spawn(runs)[r]``); ``'philox'``, Philox4x32-10 (Salmon et al.,
+SC11 2011) keyed by :func:`philox_key` with (step, block, run) in the counter
+(:mod:`qsec.simulation.philox`), which the compiled step loop also draws itself.
+:func:`scenario_signals` gives the deterministic signals of Section V (r(k), X_r of (13), v(k),
+f_a,1, f_s), :func:`initial_states` X(0) and X-hat(0) (Assumption 2).
 """
 
 from __future__ import annotations
@@ -65,17 +52,33 @@ class Realization:
     downlink: ChannelRealization
     uplink: ChannelRealization
 
+    @property
+    def arrays(self) -> tuple:
+        """(noise, wiener, torque, downlink delayed, delay, uplink delayed, delay): kernel order."""
+        return (self.measurement_noise, self.wiener, self.torque_attack_noise,
+                self.downlink.delayed, self.downlink.delay, self.uplink.delayed, self.uplink.delay)
+
     def subset(self, runs) -> "Realization":
         """The realization of a slice/array of runs."""
         idx = np.arange(self.runs)[runs]
-        return Realization(seed=self.seed, runs=len(idx), steps=self.steps,
-                           measurement_noise=self.measurement_noise[idx],
-                           wiener=self.wiener[idx],
-                           torque_attack_noise=self.torque_attack_noise[idx],
-                           downlink=ChannelRealization(self.downlink.delayed[idx],
-                                                       self.downlink.delay[idx]),
-                           uplink=ChannelRealization(self.uplink.delayed[idx],
-                                                     self.uplink.delay[idx]))
+        return _from_arrays(self.seed, self.steps, [a[idx] for a in self.arrays])
+
+
+def _from_arrays(seed, steps: int, arrays) -> Realization:
+    """The Realization of the seven arrays in :attr:`Realization.arrays` order."""
+    noise, wiener, torque, dl_on, dl_tau, ul_on, ul_tau = arrays
+    return Realization(seed=seed if isinstance(seed, np.random.SeedSequence) else int(seed),
+                       runs=noise.shape[0], steps=steps, measurement_noise=noise,
+                       wiener=wiener, torque_attack_noise=torque,
+                       downlink=ChannelRealization(dl_on, dl_tau),
+                       uplink=ChannelRealization(ul_on, ul_tau))
+
+
+def _empty_arrays(runs: int, steps: int) -> tuple:
+    """Uninitialized arrays of :attr:`Realization.arrays` for ``runs`` runs of ``steps``."""
+    return (np.empty((runs, steps, 6)), np.empty((runs, steps)), np.empty((runs, steps, 3)),
+            np.empty((runs, steps), dtype=bool), np.empty((runs, steps), dtype=np.int64),
+            np.empty((runs, steps), dtype=bool), np.empty((runs, steps), dtype=np.int64))
 
 
 def draw_realization(setup: Setup, runs: int = 1, seed: int | np.random.SeedSequence = 0,
@@ -87,11 +90,8 @@ def draw_realization(setup: Setup, runs: int = 1, seed: int | np.random.SeedSequ
     first_run + runs)[r])`` and draws, in this order: measurement noise (steps, 6), Wiener
     increments (steps,), torque-attack normals (steps, 3), downlink occurrences and delays,
     uplink occurrences and delays. With ``draws='philox'``, run r is
-    :func:`qsec.simulation.philox.philox_run` under :func:`philox_key` of ``seed``: the numbers
-    the compiled loop draws for run r (module docstring). With
-    ``setup.network.pre_flight_history == 'first_packet'`` the delays are then clipped to k
-    (tau(k) <= k: each channel's history before the flight holds its first packet); the draws
-    themselves do not change.
+    :func:`qsec.simulation.philox.philox_run` under :func:`philox_key` of ``seed``. With
+    ``pre_flight_history == 'first_packet'`` the delays are clipped to k.
 
     Parameters
     ----------
@@ -127,19 +127,12 @@ def draw_realization(setup: Setup, runs: int = 1, seed: int | np.random.SeedSequ
         raise ValueError(f"steps: must be >= 1, got {steps}")
     if draws == "philox":
         return _philox_realization(setup, runs, seed, steps, int(first_run))
-    children = _children(root, first_run, runs)
-    h = setup.h
     std = setup.noise.measurement_noise_std
     net = setup.network
-    noise = np.empty((runs, steps, 6))
-    wiener = np.empty((runs, steps))
-    torque = np.empty((runs, steps, 3))
-    dl_on = np.empty((runs, steps), dtype=bool)
-    dl_tau = np.empty((runs, steps), dtype=np.int64)
-    ul_on = np.empty((runs, steps), dtype=bool)
-    ul_tau = np.empty((runs, steps), dtype=np.int64)
-    sqrt_h = np.sqrt(h)
-    for r, child in enumerate(children):
+    arrays = _empty_arrays(runs, steps)
+    noise, wiener, torque, dl_on, dl_tau, ul_on, ul_tau = arrays
+    sqrt_h = np.sqrt(setup.h)
+    for r, child in enumerate(_children(root, first_run, runs)):
         rng = np.random.default_rng(child)
         # drawn in place, then scaled in place: the numbers of std * draw, without temporaries
         rng.standard_normal(out=noise[r])
@@ -155,11 +148,7 @@ def draw_realization(setup: Setup, runs: int = 1, seed: int | np.random.SeedSequ
         k = np.arange(steps)
         np.minimum(dl_tau, k, out=dl_tau)
         np.minimum(ul_tau, k, out=ul_tau)
-    return Realization(seed=seed if isinstance(seed, np.random.SeedSequence) else int(seed),
-                       runs=runs, steps=steps, measurement_noise=noise,
-                       wiener=wiener, torque_attack_noise=torque,
-                       downlink=ChannelRealization(dl_on, dl_tau),
-                       uplink=ChannelRealization(ul_on, ul_tau))
+    return _from_arrays(seed, steps, arrays)
 
 
 def check_draws(draws) -> str:
@@ -179,8 +168,7 @@ def check_draws(draws) -> str:
 def philox_key(seed) -> tuple:
     """The Philox4x32-10 key (k0, k1) of ``seed``: ``SeedSequence(seed).generate_state(2)``.
 
-    A SeedSequence (e.g. a sweep point's child) is hashed with its spawn key, so children give
-    different keys; the runs are in the counter, so (seed, run) fixes a run's numbers.
+    A SeedSequence is hashed with its spawn key, so children give different keys.
 
     Examples
     --------
@@ -215,24 +203,13 @@ def _philox_realization(setup: Setup, runs: int, seed, steps: int, first_run: in
     from qsec.simulation.philox import philox_runs      # numba: loaded when first needed
     if first_run < 0:
         raise ValueError(f"first_run: must be >= 0, got {first_run}")
-    arrays = (np.empty((runs, steps, 6)), np.empty((runs, steps)), np.empty((runs, steps, 3)),
-              np.empty((runs, steps), dtype=bool), np.empty((runs, steps), dtype=np.int64),
-              np.empty((runs, steps), dtype=bool), np.empty((runs, steps), dtype=np.int64))
+    arrays = _empty_arrays(runs, steps)
     philox_runs(*philox_key(seed), first_run, philox_parameters(setup), *arrays)
-    noise, wiener, torque, dl_on, dl_tau, ul_on, ul_tau = arrays
-    return Realization(seed=seed if isinstance(seed, np.random.SeedSequence) else int(seed),
-                       runs=runs, steps=steps, measurement_noise=noise, wiener=wiener,
-                       torque_attack_noise=torque, downlink=ChannelRealization(dl_on, dl_tau),
-                       uplink=ChannelRealization(ul_on, ul_tau))
+    return _from_arrays(seed, steps, arrays)
 
 
 def _children(root: np.random.SeedSequence, first: int, count: int) -> list:
-    """``root.spawn(first + count)[first:]`` of a fresh ``root``, without the first children.
-
-    The children ``spawn`` makes, built directly (entropy, spawn key + (i,), pool size), so
-    drawing chunk c of a large Monte Carlo costs its own runs only, not c chunks of spawning
-    (tested equal to ``spawn``).
-    """
+    """``root.spawn(first + count)[first:]``, built directly (a chunk costs its own runs only)."""
     return [np.random.SeedSequence(root.entropy, spawn_key=root.spawn_key + (i,),
                                    pool_size=root.pool_size)
             for i in range(first, first + count)]
@@ -250,15 +227,8 @@ def _seed_sequence(seed) -> np.random.SeedSequence:
 
 def concat_realizations(parts) -> Realization:
     """The realizations ``parts`` (same seed and steps) as one, runs in order."""
-    cat = np.concatenate
-    return Realization(seed=parts[0].seed, runs=sum(p.runs for p in parts), steps=parts[0].steps,
-                       measurement_noise=cat([p.measurement_noise for p in parts]),
-                       wiener=cat([p.wiener for p in parts]),
-                       torque_attack_noise=cat([p.torque_attack_noise for p in parts]),
-                       downlink=ChannelRealization(cat([p.downlink.delayed for p in parts]),
-                                                   cat([p.downlink.delay for p in parts])),
-                       uplink=ChannelRealization(cat([p.uplink.delayed for p in parts]),
-                                                 cat([p.uplink.delay for p in parts])))
+    return _from_arrays(parts[0].seed, parts[0].steps,
+                        [np.concatenate(a) for a in zip(*(p.arrays for p in parts))])
 
 
 def disturbance(steps: int, setup: Setup) -> np.ndarray:
@@ -285,9 +255,7 @@ def scenario_signals(setup: Setup, steps: int | None = None) -> dict:
     """
     steps = setup.horizon.steps if steps is None else steps
     key = (setup.hash(), int(steps))
-    if key not in _SIGNALS:
-        # the reference model (13) is a python loop of 6000 matrix products (about 40 ms, half
-        # of a single run's time): computed once per setup, each caller gets its own copies
+    if key not in _SIGNALS:         # computed once per setup; each caller gets its own copies
         if len(_SIGNALS) >= _SIGNALS_KEPT:
             _SIGNALS.pop(next(iter(_SIGNALS)))
         _SIGNALS[key] = _scenario_signals(setup, steps)
@@ -311,8 +279,7 @@ def _scenario_signals(setup: Setup, steps: int) -> dict:
 def initial_states(setup: Setup, n_observer: int):
     """(X(0), X-hat(0)): printed plant parts, attack states padded with zero (Assumption 2).
 
-    With ``setup.initial.observer_velocity == 'reference'`` (the default, deviation D22) the
-    velocities of X-hat(0) are those of r(0); the printed X-hat(0) has zero velocities.
+    With ``observer_velocity == 'reference'`` (the default, D22) X-hat(0)'s velocities are r(0)'s.
 
     Parameters
     ----------

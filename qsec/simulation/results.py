@@ -1,17 +1,11 @@
 """The arrays of a batched closed-loop simulation and their views: MISE/MITSE, pandas tables.
 
 :class:`SimulationResult` keeps, per Monte Carlo run of the loop (6), (32), (34), the squared
-tracking error |X - X_r|^2, estimation error |X - X-hat|^2 and attack-estimation error, the
-weighted error and disturbance energies of the H-infinity ratio, the divergence flags and,
-when requested, the trajectories (X, X-hat, U, U_p of the downlink (5), Y and Y_p of the
-uplink (4), f_a). :meth:`~SimulationResult.summary` is the per-run table of the Section V
-metrics (MISE, MITSE of :mod:`qsec.simulation.metrics`), :meth:`~SimulationResult.to_pandas`
-one run with named columns.
-
-A result of ``simulate(..., series=False)`` keeps no per-step series, only the per-run sums
-of :func:`run_sums` (``run_sums``): memory grows with the runs, not runs x steps, and its
-:meth:`~SimulationResult.summary` is the same table bit for bit (the same reductions on the
-same rows).
+tracking, estimation and attack-estimation errors, the weighted error and disturbance
+energies of the H-infinity ratio, the divergence flags and, when requested, the trajectories
+(X, X-hat, U, U_p of the downlink (5), Y and Y_p of the uplink (4), f_a).
+:meth:`~SimulationResult.summary` is the per-run table of the Section V metrics (MISE, MITSE),
+:meth:`~SimulationResult.to_pandas` one run with named columns.
 """
 
 from __future__ import annotations
@@ -39,10 +33,8 @@ SUM_COLUMNS = ("MISE_T", "MITSE_T", "MISE_O", "MITSE_O", "MISE_a", "MITSE_a",
 def run_sums(series: dict, t: np.ndarray) -> dict:
     """Per-run sums of the series: the numeric columns of :meth:`SimulationResult.summary`.
 
-    Every row is reduced on its own (``sum(axis=1)`` of a C-ordered (runs, steps + 1) array
-    adds each row alone), so the sums of a chunk of runs are those of the same runs among
-    any others, bit for bit: :func:`qsec.simulate` with ``series=False`` reduces each chunk
-    with this function and keeps only the sums.
+    Every row is reduced on its own, so a chunk's sums are those of the same runs among any
+    others, bit for bit (``simulate(..., series=False)`` keeps only these).
 
     Parameters
     ----------
@@ -55,8 +47,7 @@ def run_sums(series: dict, t: np.ndarray) -> dict:
     -------
     dict
         :data:`SUM_COLUMNS` -> array (runs,): MISE = sum_k |e(k)|^2, MITSE =
-        sum_k t_k |e(k)|^2 (numpy's pairwise sums, as :meth:`SimulationResult.summary`
-        reports them), NaN where a run diverged (its series are NaN after the divergence).
+        sum_k t_k |e(k)|^2, NaN where a run diverged.
 
     Examples
     --------
@@ -66,31 +57,24 @@ def run_sums(series: dict, t: np.ndarray) -> dict:
     >>> sums["MISE_T"].tolist(), sums["MITSE_T"].tolist()
     ([3.0, 3.0], [1.5, 1.5])
     """
+    sums = {}
     with np.errstate(invalid="ignore"):
-        return {
-            "MISE_T": series["tracking_sq"].sum(axis=1),
-            "MITSE_T": (series["tracking_sq"] * t).sum(axis=1),
-            "MISE_O": series["estimation_sq"].sum(axis=1),
-            "MITSE_O": (series["estimation_sq"] * t).sum(axis=1),
-            "MISE_a": series["attack_sq"].sum(axis=1),
-            "MITSE_a": (series["attack_sq"] * t).sum(axis=1),
-            "weighted_error_energy": series["weighted_error"].sum(axis=1),
-            "disturbance_energy": series["disturbance_energy"].sum(axis=1),
-            "reference_energy": series["reference_energy"].sum(axis=1),
-        }
+        for kind, key in (("T", "tracking_sq"), ("O", "estimation_sq"), ("a", "attack_sq")):
+            sums[f"MISE_{kind}"] = series[key].sum(axis=1)
+            sums[f"MITSE_{kind}"] = (series[key] * t).sum(axis=1)
+        sums["weighted_error_energy"] = series["weighted_error"].sum(axis=1)
+        for key in ("disturbance_energy", "reference_energy"):
+            sums[key] = series[key].sum(axis=1)
+    return sums
 
 
 @dataclass(eq=False)
 class SimulationResult:
     """Arrays of a batched closed-loop simulation.
 
-    Trajectory arrays (present when ``trajectories`` was requested) have shape
-    (runs, steps + 1, ...) for states and (runs, steps, ...) for signals; ``t`` has
-    steps + 1 samples. Per-step squared errors (runs, steps + 1) are kept unless the result
-    came from ``simulate(..., series=False)``: then the series (``tracking_sq``,
-    ``estimation_sq``, ``attack_sq``, ``weighted_error``, ``disturbance_energy``,
-    ``reference_energy``) are None, ``run_sums`` holds the per-run sums of :func:`run_sums`,
-    :meth:`summary` is the same table and :meth:`mise` / :meth:`mitse` raise ``ValueError``.
+    Trajectories (when requested) have shape (runs, steps + 1, ...) for states and (runs,
+    steps, ...) for signals. The per-step series :data:`SERIES` (runs, steps + 1) are None
+    after ``simulate(..., series=False)``: ``run_sums`` then holds their per-run sums.
     """
 
     setup: Setup
@@ -200,22 +184,16 @@ class SimulationResult:
             out[:a.shape[0]] = a
             return out
 
-        for i, nm in enumerate(quadrotor.STATE_NAMES):
-            cols[nm] = self.x[run, :, i]
-        for i, nm in enumerate(quadrotor.STATE_NAMES):
-            cols[f"{nm}_hat"] = self.xhat[run, :, i]
-        for i, nm in enumerate(quadrotor.STATE_NAMES):
-            cols[f"{nm}_ref"] = self.xr[:, i]
-        for i, nm in enumerate(quadrotor.INPUT_NAMES):
-            cols[nm] = pad(self.u[run, :, i])
-        for i, nm in enumerate(quadrotor.INPUT_NAMES):
-            cols[f"{nm}_p"] = pad(self.up[run, :, i])
-        for i, nm in enumerate(quadrotor.OUTPUT_NAMES):
-            cols[f"y_{nm}"] = pad(self.y[run, :, i])
-        for i, nm in enumerate(quadrotor.OUTPUT_NAMES):
-            cols[f"yp_{nm}"] = pad(self.yp[run, :, i])
-        for i in range(4):
-            cols[f"f_a{i + 1}"] = pad(self.fa[run, :, i])
+        st, inp, out = quadrotor.STATE_NAMES, quadrotor.INPUT_NAMES, quadrotor.OUTPUT_NAMES
+        fa = [f"f_a{i + 1}" for i in range(4)]
+        for names, fmt, values in ((st, "{}", self.x[run]), (st, "{}_hat", self.xhat[run]),
+                                   (st, "{}_ref", self.xr), (inp, "{}", pad(self.u[run])),
+                                   (inp, "{}_p", pad(self.up[run])),
+                                   (out, "y_{}", pad(self.y[run])),
+                                   (out, "yp_{}", pad(self.yp[run])),
+                                   (fa, "{}", pad(self.fa[run]))):
+            for i, nm in enumerate(names):
+                cols[fmt.format(nm)] = values[:, i]
         cols["f_s"] = pad(self.fs[:, 0])
         if self.attack_states:
             na = 4 * (self.setup.lag + 1)
