@@ -1,17 +1,9 @@
 """A tiny progress line for long work: count, rate and an estimate of the time left.
 
-It writes to stderr only when a person watches: stderr is a terminal, the environment
-variable ``CI`` is not set and the code does not run in a notebook kernel. Everywhere else
-(tests, CI, notebooks, pipes, log files) :class:`Progress` does nothing, so stored outputs
-and notebook cells never change because of it.
-
-Usage (the same in the engine's chunk loop and the common-P search)::
-
-    progress = Progress(total=runs, label="simulate")
-    for chunk in chunks:
-        ...
-        progress.update(len(chunk))
-    progress.close()
+It writes to stderr only when a person watches (a terminal, ``CI`` unset, no notebook kernel);
+everywhere else (tests, CI, notebooks, pipes, logs) :class:`Progress` does nothing, so stored
+outputs and notebook cells never change because of it. Used by the engine's chunk loop, the
+common-P search and the sweeps: ``Progress(total, label)``, ``update(n)``, ``close()``.
 """
 
 from __future__ import annotations
@@ -44,9 +36,7 @@ def progress_wanted(stream=None) -> bool:
     """
     stream = sys.stderr if stream is None else stream
     isatty = getattr(stream, "isatty", None)
-    if isatty is None or not isatty():
-        return False
-    if os.environ.get("CI"):
+    if isatty is None or not isatty() or os.environ.get("CI"):
         return False
     # a notebook kernel (its streams are no terminal either, unless a user forces them)
     ipython = sys.modules.get("IPython")
@@ -57,33 +47,36 @@ def progress_wanted(stream=None) -> bool:
 class Progress:
     """A progress line ``label: done/total (pct) rate/s, about T left`` on stderr.
 
-    A no-op unless :func:`progress_wanted` (a terminal, not CI, not a notebook). The line is
-    redrawn at most every ``interval`` seconds and ended with a newline by :meth:`close`.
+    A no-op unless :func:`progress_wanted`; redrawn at most every ``interval`` seconds, ended
+    with a newline by :meth:`close`.
 
     Parameters
     ----------
     total : int or None
-        The count at which the work is done (None: unknown; no estimate is shown).
+        The count at which the work is done (None: unknown, no estimate).
     label : str
         What is counted, e.g. ``'simulate runs'``.
     unit : str
-        Name of one counted item for the rate (default ``'it'``).
+        Name of one counted item for the rate.
     stream : file-like, optional
         Default ``sys.stderr``.
     interval : float
-        Seconds between redraws (default 0.5).
-    delay : float
-        Seconds of work before the first line (default 0): work that ends sooner stays
-        silent (10 s for "long work", as the simulations and the common-P search use).
+        Seconds between redraws.
     enabled : bool or None
-        Force on or off; None (default) asks :func:`progress_wanted`.
+        Force on or off; None asks :func:`progress_wanted`.
+    clock : callable() -> float
+        Seconds (default ``time.monotonic``).
+    delay : float
+        Seconds of work before the first line: shorter work stays silent.
 
     Examples
     --------
     >>> import io
     >>> out = io.StringIO()
     >>> p = Progress(10, "runs", stream=out)     # not a terminal: silent
-    >>> p.update(4); p.update(6); p.close()
+    >>> for n in (4, 6):
+    ...     p.update(n)
+    >>> p.close()
     >>> out.getvalue(), p.done
     ('', 10)
     >>> p = Progress(10, "runs", stream=out, enabled=True, interval=0.0, clock=lambda: 2.0)
@@ -103,12 +96,10 @@ class Progress:
             raise ValueError(f"interval: must be >= 0 seconds, got {interval!r}")
         if not delay >= 0:
             raise ValueError(f"delay: must be >= 0 seconds, got {delay!r}")
-        self.delay = float(delay)
         self.total, self.label, self.unit = total, str(label), str(unit)
         self.stream = sys.stderr if stream is None else stream
         self.enabled = progress_wanted(self.stream) if enabled is None else bool(enabled)
-        self.interval = float(interval)
-        self.clock = clock
+        self.interval, self.delay, self.clock = float(interval), float(delay), clock
         self.start = clock()
         self.done = 0
         self._drawn = -float("inf")
@@ -121,10 +112,9 @@ class Progress:
         if not self.enabled:
             return
         now = self.clock()
-        if now - self.start < self.delay:
-            return
-        if now - self._drawn >= self.interval or (self.total is not None
-                                                  and self.done >= self.total):
+        if now - self.start >= self.delay and (
+                now - self._drawn >= self.interval
+                or (self.total is not None and self.done >= self.total)):
             self._drawn = now
             self._draw(now)
 

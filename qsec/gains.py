@@ -1,21 +1,16 @@
-"""The design result type, eqs. (31)-(34), and its storage as .npz plus a JSON manifest.
+"""The design type, eqs. (31)-(34), and its sealed storage as .npz plus a JSON manifest.
 
-A design is a set of fuzzy (M = 32) or common (M = 1) gains for the observer-based
-controller (33)-(34) and observer (32):
+A design holds fuzzy (M = 32) or common (M = 1) gains of the controller (33)-(34) and observer (32)
 
     U(k) = U0 + sum_j h_j (K1_j X-hat + K2_j (X-hat - X-bar_r))
     X-hat(k+1) = sum_i h_i (A-bar_i X-hat + B-bar_i (U - U0) + L_i (Y_p - C-bar_i X-hat))
 
-for an augmented model with attack states (n = 12 + 5(d+1)) or without (n = 12).
-U0 = [m g, 0, 0, 0] is the hover feed-forward of the 'trim' linearization.
-
-Files: ``<name>.npz`` (arrays only, loaded with ``allow_pickle=False``) and
-``<name>.json`` (manifest: setup hash, sha256 of the npz, versions, status, rho,
-margins, timings) and, for a certified design, ``<name>_certificate.npz`` (P, rho and what
-they prove: the sha256 of ``<name>.npz``, the design's name and setup hash;
-:func:`save_certificate`). :func:`load_design` refuses a file whose manifest does not match
-the setup, whose hash does not match its content, whose name is not its file's, or which
-says "certified" without the certificate of exactly these gains.
+on an augmented model with attack states (n = 12 + 5(d+1)) or without (n = 12); U0 = [m g, 0,
+0, 0] is the hover feed-forward. Files: ``<name>.npz`` (arrays only, no pickle), ``<name>.json``
+(the sealed manifest: setup hash, the npz's sha256, versions, status, rho, timings) and, when
+certified, ``<name>_certificate.npz`` (P, rho and what they prove). :func:`load_design` refuses a
+design stored for another setup, changed since it was written, stored under another name, or
+"certified" without the certificate of exactly these gains.
 """
 
 from __future__ import annotations
@@ -49,7 +44,7 @@ def _stack(arr, name, rows, cols):
     if a.ndim != 3 or a.shape[1:] != (rows, cols):
         raise ValueError(f"ObserverBasedDesign.{name}: must have shape (M, {rows}, {cols}) or "
                          f"({rows}, {cols}), got {np.shape(arr)}")
-    if a.shape[0] not in (1, 32) and a.shape[0] < 1:
+    if a.shape[0] < 1:
         raise ValueError(f"ObserverBasedDesign.{name}: need at least one rule")
     if not np.all(np.isfinite(a)):
         raise ValueError(f"ObserverBasedDesign.{name}: gains must be finite")
@@ -65,7 +60,7 @@ class ObserverBasedDesign:
     Parameters
     ----------
     name : str
-        Short identifier ('standin_security', 'ours_security', 'conventional', ...).
+        Short identifier ('ours_security', 'conventional', ...).
     K1, K2 : array_like, shape (M, 4, n) or (4, n)
         Controller gains (per rule j, or common when M = 1).
     L : array_like, shape (M, n, 6) or (n, 6)
@@ -73,19 +68,18 @@ class ObserverBasedDesign:
     attack_states : bool
         Whether X-bar contains the smoothed attack states (n = 12 + 5(d+1)) or not (n = 12).
     lag : int
-        Lag order d of the attack models the gains were designed for.
-    status : {'certified', 'uncertified', 'failed'}
-        'certified' only if an eigenvalue-checked certificate came with the gains.
+        Lag order d of the attack models.
+    status : {'certified', 'uncertified'}
+        'certified' only with a proven certificate ('failed' is refused: a failure has no gains).
     label : str
-        Human-readable provenance, e.g. 'stand-in (ours): dlqr/dlqe at hover'.
+        Human-readable provenance.
     info : dict
         JSON-able metadata (rho, margins, weights, timings ...).
     model_setup : Setup, optional
-        The setup whose models the gains were designed on: the observer's augmented models
-        (25), its fuzzy bases (24) and the hover feed-forward U0 of (34) are built from it when
-        the design flies (:func:`qsec.simulate`), whatever plant is flown. :func:`load_design`
-        sets it to the setup whose hash the manifest names. None (a design not tied to a
-        setup): the models are built from the flown setup, plant and model then agree.
+        The setup the gains were designed on: the observer's augmented models (25), fuzzy
+        bases (24) and the feed-forward U0 of (34) are built from it when the design flies
+        (:func:`qsec.simulate`), whatever plant is flown (:func:`load_design` sets it from
+        the manifest's setup hash). None: built from the flown setup.
     """
 
     name: str
@@ -135,7 +129,6 @@ class ObserverBasedDesign:
         Parameters
         ----------
         model_setup : Setup or None
-            The setup the observer/controller models are built from when the design flies.
 
         Returns
         -------
@@ -162,8 +155,7 @@ def _sha256(path: Path) -> str:
 
 
 SEAL_KEY = "field_sha256"
-"""Manifest entry holding the sha256 of every other entry (canonical JSON), so that an edited
-field of a stored manifest is named when it is loaded."""
+"""Manifest entry with the sha256 of every other entry (canonical JSON): names an edited field."""
 
 DESIGN_KEYS = ("name", "status", "attack_states", "lag", "setup_hash", "npz_sha256")
 """Entries every design manifest must have."""
@@ -201,14 +193,15 @@ def write_manifest(manifest: dict, path) -> Path:
     return path
 
 
-
 def _read_npz(npz: Path, keys=None) -> dict:
     """The arrays of a sealed npz (no pickle); a truncated or foreign file is one clear error."""
     try:
         with np.load(npz, allow_pickle=False) as data:
             return {k: data[k] for k in (data.files if keys is None else keys)}
     except (zipfile.BadZipFile, OSError, EOFError, KeyError, ValueError) as exc:
-        raise ValueError(f"{npz}: not a readable gains file ({type(exc).__name__}: {exc})") from None
+        raise ValueError(f"{npz}: not a readable gains file "
+                         f"({type(exc).__name__}: {exc})") from None
+
 
 def read_manifest(path, required=()) -> dict:
     """A stored JSON manifest, after checking its seal and its required entries.
@@ -217,7 +210,6 @@ def read_manifest(path, required=()) -> dict:
     ----------
     path : str or Path
     required : sequence of str
-        Entries that must be present.
 
     Returns
     -------
@@ -227,8 +219,8 @@ def read_manifest(path, required=()) -> dict:
     Raises
     ------
     ValueError
-        Naming the file and the entry: a missing file, invalid JSON, a missing seal or
-        entry, an entry added, removed or edited since the manifest was written.
+        Naming the file and the entry: a missing file, invalid JSON, a missing seal or entry,
+        an entry added, removed or edited since the manifest was written.
     """
     path = Path(path)
     if path.is_dir():
@@ -258,7 +250,7 @@ def read_manifest(path, required=()) -> dict:
 
 
 def checked_manifest(data_file, manifest_file, hash_key: str, required=()) -> dict:
-    """The JSON manifest of a stored data file, after checking the file's sha256 against it.
+    """The manifest of a stored data file, after checking the file's sha256 against it.
 
     Parameters
     ----------
@@ -266,7 +258,11 @@ def checked_manifest(data_file, manifest_file, hash_key: str, required=()) -> di
     hash_key : str
         Manifest entry holding the sha256 of ``data_file`` (e.g. ``'npz_sha256'``).
     required : sequence of str
-        Further entries the manifest must have (:func:`read_manifest`).
+        Further entries the manifest must have.
+
+    Returns
+    -------
+    dict
 
     Raises
     ------
@@ -287,8 +283,8 @@ def checked_manifest(data_file, manifest_file, hash_key: str, required=()) -> di
 
 
 CERTIFICATE_BINDING = ("gains_sha256", "name", "setup_hash")
-"""Entries of a certificate file, beside P and rho, naming what it proves: the sha256 of the
-gains file, the design's name and the hash of the setup its loop is built on."""
+"""Entries of a certificate file beside P and rho naming what it proves: the gains file's sha256,
+the design's name and the hash of the setup its loop is built on."""
 
 
 def _certificate_path(stem: Path) -> Path:
@@ -298,12 +294,10 @@ def _certificate_path(stem: Path) -> Path:
 def save_certificate(path, P, rho, name: str, setup_hash: str) -> dict:
     """Write the certificate (P, rho) of the stored gains ``path.npz``, bound to them.
 
-    The file ``<path>_certificate.npz`` holds P, rho and the entries of
-    :data:`CERTIFICATE_BINDING`: the sha256 of ``path.npz`` (which must exist), ``name`` and
-    ``setup_hash``. :func:`load_design` loads a "certified" design only when these match its
-    gains and manifest, so an edit of the gains, resealed into the manifest, or a copy under
-    another name is never certified. Used by :func:`save_design` and
-    :func:`bind_certificate`.
+    ``<path>_certificate.npz`` holds P, rho and :data:`CERTIFICATE_BINDING` (the sha256 of
+    ``path.npz``, which must exist, ``name``, ``setup_hash``); :func:`load_design` certifies
+    only gains, name and setup that match, so a resealed edit of the gains or a copy under
+    another name is never certified.
 
     Parameters
     ----------
@@ -311,7 +305,7 @@ def save_certificate(path, P, rho, name: str, setup_hash: str) -> dict:
         The design without suffix, e.g. ``data/gains/ours_security``.
     P : ndarray
     rho : float or 0-d ndarray
-        Stored as given (a 0-d float array), so rewriting a loaded certificate keeps its bytes.
+        Stored as given (0-d float array): rewriting a loaded certificate keeps its bytes.
     name, setup_hash : str
         The design's name (the file's stem) and the manifest's setup hash.
 
@@ -346,11 +340,7 @@ def save_certificate(path, P, rho, name: str, setup_hash: str) -> dict:
 
 
 def _read_certificate(path: Path, manifest: dict) -> dict:
-    """The entries of the certificate named by the checked ``manifest`` of the design ``path``.
-
-    Refuses, naming the file and the rule: no certificate named or present, a sha256 other
-    than the manifest's, no P or rho, a rho other than the manifest's.
-    """
+    """The certificate named by ``manifest``, checked against its sha256 and rho (not bound)."""
     js = path.with_suffix(".json")
     if manifest.get("certificate_file") is None:
         raise ValueError(f"{js}: certificate_file: missing; the design has no certificate")
@@ -372,11 +362,7 @@ def _read_certificate(path: Path, manifest: dict) -> dict:
 
 
 def _checked_certificate(path: Path, manifest: dict) -> tuple[np.ndarray, np.ndarray]:
-    """(P, rho as stored) of :func:`_read_certificate`, after checking what it proves.
-
-    Refuses, naming the file and the rule, a binding (:data:`CERTIFICATE_BINDING`) missing or
-    naming other gains (by sha256), another name or another setup hash than the design's.
-    """
+    """(P, rho as stored) of :func:`_read_certificate`, bound to these gains, name and setup."""
     stored = _read_certificate(path, manifest)
     cert = path.parent / str(manifest["certificate_file"])
     missing = [k for k in CERTIFICATE_BINDING if k not in stored]
@@ -394,16 +380,13 @@ def _checked_certificate(path: Path, manifest: dict) -> tuple[np.ndarray, np.nda
 
 
 def bind_certificate(path) -> Path:
-    """Rewrite a stored design's certificate bound to its gains (:func:`save_certificate`).
+    """Rewrite a stored design's unbound certificate bound to its gains (:func:`save_certificate`).
 
-    For certificates written before they named their gains: the design's manifest and gains
-    are checked (:func:`checked_manifest`), the certificate against the manifest's sha256 and
-    rho, then it is written again with the same P and rho (the same numbers, bit for bit) and
-    the :data:`CERTIFICATE_BINDING` entries, and the manifest is resealed with its new
-    ``certificate_sha256``. This trusts the manifest's pairing of certificate and gains, as
-    loading did before; run it only on designs whose certificate was proven for their gains.
-    A certificate that names its gains already is only checked (refused if they are other
-    gains), never rebound.
+    For certificates that do not name their gains: manifest, gains and certificate are checked,
+    the same P and rho (bit for bit) are written again with :data:`CERTIFICATE_BINDING` and
+    the manifest is resealed. This trusts the manifest's pairing of certificate and gains: run
+    it only on designs whose certificate was proven for their gains. A bound certificate is
+    only checked (refused if it names other gains), never rebound.
 
     Parameters
     ----------
@@ -433,9 +416,7 @@ def bind_certificate(path) -> Path:
     2.0
     """
     path = Path(path)
-    npz, js = path.with_suffix(".npz"), path.with_suffix(".json")
-    manifest = checked_manifest(npz, js, "npz_sha256", required=DESIGN_KEYS)
-    _check_name(js, manifest)
+    js, manifest = _design_manifest(path)
     stored = _read_certificate(path, manifest)
     if any(k in stored for k in CERTIFICATE_BINDING):
         # bound already: never rebound (that would certify edited gains); a certificate bound
@@ -450,16 +431,19 @@ def bind_certificate(path) -> Path:
     return write_manifest(manifest, js)
 
 
-def _check_name(js: Path, manifest: dict) -> None:
-    """A design is stored under its own name: the manifest's ``name`` is the file's stem."""
+def _design_manifest(path: Path) -> tuple[Path, dict]:
+    """(``path.json``, its manifest) checked against ``path.npz`` and the file's stem."""
+    js = path.with_suffix(".json")
+    manifest = checked_manifest(path.with_suffix(".npz"), js, "npz_sha256", required=DESIGN_KEYS)
     if manifest["name"] != js.stem:
         raise ValueError(f"{js}: name {manifest['name']!r} differs from the file's stem "
                          f"{js.stem!r}; a design is stored and loaded under its own name")
+    return js, manifest
 
 
 def save_design(design: ObserverBasedDesign, path, setup, manifest_extra: dict | None = None,
                 certificate=None) -> Path:
-    """Write ``path.npz``, ``path.json`` (manifest) and the certificate; return the manifest path.
+    """Write ``path.npz``, ``path.json`` (manifest) and the certificate.
 
     Parameters
     ----------
@@ -467,14 +451,17 @@ def save_design(design: ObserverBasedDesign, path, setup, manifest_extra: dict |
     path : str or Path
         Without suffix, e.g. ``data/gains/ours_security``; its stem must be ``design.name``.
     setup : Setup
-        The setup the design belongs to (its hash goes into the manifest, and names the
-        design's model setup: :func:`load_design` ties the loaded design to it).
+        The setup the design belongs to: its hash goes into the manifest.
     manifest_extra : dict, optional
         Solver, timings, rho ... (JSON-able).
     certificate : (P, rho), optional
-        Required with status 'certified', refused otherwise: written by
-        :func:`save_certificate`, bound to the gains just stored. Without one, a certificate
-        file of earlier gains at that path is removed (it certifies other gains).
+        Required with status 'certified', refused otherwise (:func:`save_certificate`).
+        Without one, a certificate of earlier gains at that path is removed.
+
+    Returns
+    -------
+    Path
+        The manifest.
 
     Raises
     ------
@@ -540,25 +527,22 @@ def load_design(path, setup, check_setup: bool = True) -> ObserverBasedDesign:
     setup : Setup
         The setup the design was made for: its hash must be the manifest's ``setup_hash``.
     check_setup : bool
-        Refuse a design stored for another setup (default). With False such a design loads
-        too, but without a model setup.
+        Refuse a design stored for another setup (default); with False it loads without a
+        model setup.
 
     Returns
     -------
     ObserverBasedDesign
         With ``model_setup = setup`` when the manifest's ``setup_hash`` is ``setup.hash()``
-        (the manifest names the setup the gains were designed on by its hash), so that
-        ``qsec.simulate(other_plant, design)`` flies ``other_plant`` with the design's own
-        models; ``model_setup = None`` otherwise (``check_setup=False`` and another hash).
+        (so ``qsec.simulate(other_plant, design)`` flies with the design's own models),
+        None otherwise.
 
     Raises
     ------
     ValueError
-        If the manifest is missing, the npz hash does not match its content, the manifest's
-        name is not the file's stem, the manifest's setup hash differs from ``setup.hash()``
-        (with ``check_setup``), or the status is 'certified' and the certificate is missing,
-        changed, or not bound to these gains, this name and this setup hash (a resealed edit
-        of the gains never loads as certified; see :func:`save_certificate`).
+        If the manifest is missing, the npz hash does not match, the manifest's name is not
+        the file's stem, the setup hash differs (with ``check_setup``), or a 'certified'
+        design's certificate is missing, changed or not bound to these gains, name and setup.
 
     Examples
     --------
@@ -568,18 +552,15 @@ def load_design(path, setup, check_setup: bool = True) -> ObserverBasedDesign:
     ('conventional', 'certified')
     """
     path = Path(path)
-    npz, js = path.with_suffix(".npz"), path.with_suffix(".json")
-    manifest = checked_manifest(npz, js, "npz_sha256", required=DESIGN_KEYS)
-    _check_name(js, manifest)
+    js, manifest = _design_manifest(path)
     same_setup = manifest["setup_hash"] == setup.hash()
     if check_setup and not same_setup:
         raise ValueError(f"{js}: stored for setup {str(manifest['setup_hash'])[:12]}..., "
                          f"current setup is {setup.hash()[:12]}...; recompute the design "
                          "(qsec design) or load with the setup it was made for")
-    arrays = _read_npz(npz, ("K1", "K2", "L"))
+    arrays = _read_npz(path.with_suffix(".npz"), ("K1", "K2", "L"))
     if manifest["status"] == "certified":
-        # refused rather than loaded as uncertified: every caller that relies on a certified
-        # design (figures, tables, brackets) would otherwise fly unproven gains silently
+        # refused, not loaded as uncertified: callers relying on it would fly unproven gains
         _checked_certificate(path, manifest)
     return ObserverBasedDesign(name=manifest["name"], attack_states=manifest["attack_states"],
                                lag=manifest["lag"], status=manifest["status"],
@@ -593,8 +574,7 @@ def load_certificate(path) -> tuple[np.ndarray, float]:
     Parameters
     ----------
     path : str or Path
-        The design without suffix, e.g. ``data/gains/ours_security``; the certificate is
-        the manifest's ``certificate_file`` beside it.
+        The design without suffix; the certificate is the manifest's ``certificate_file``.
 
     Returns
     -------
@@ -604,10 +584,9 @@ def load_certificate(path) -> tuple[np.ndarray, float]:
     Raises
     ------
     ValueError
-        If the design has no certificate, or the file's sha256 differs from the manifest's
-        ``certificate_sha256``, or the stored rho differs from the manifest's, or the
-        certificate is not bound to the design's gains, name and setup
-        (:data:`CERTIFICATE_BINDING`), or the gains file differs from the manifest's hash.
+        If the design has no certificate, the certificate's sha256 or rho differs from the
+        manifest's, it is not bound to the design (:data:`CERTIFICATE_BINDING`), or the gains
+        file differs from the manifest's hash.
 
     Examples
     --------
@@ -616,8 +595,5 @@ def load_certificate(path) -> tuple[np.ndarray, float]:
     ((56, 56), 1.605)
     """
     path = Path(path)
-    manifest = checked_manifest(path.with_suffix(".npz"), path.with_suffix(".json"),
-                                "npz_sha256", required=DESIGN_KEYS)
-    _check_name(path.with_suffix(".json"), manifest)
-    P, rho = _checked_certificate(path, manifest)
+    P, rho = _checked_certificate(path, _design_manifest(path)[1])
     return P, float(rho)

@@ -1,13 +1,10 @@
-"""Symmetric block-LMI helpers, size and memory estimates, certificate re-checks.
+"""Symmetric block-LMI helpers, size and memory estimates, certificate re-checks (for
+:mod:`qsec.theorem3`; imports only :mod:`qsec.ts` from ``qsec``).
 
-Imports only :mod:`qsec.ts` from ``qsec``. Used by :mod:`qsec.theorem3`.
-
-* :func:`symmetric_block_matrix` is :func:`qsec.ts.sym_block`: a symmetric block matrix from
-  its upper triangle (lower blocks the transposes, diagonal blocks ``(B + B^T)/2``), symmetric
-  by construction for numpy and cvxpy blocks alike; nothing relies on ``>>`` symmetrizing
-  its argument.
+* :func:`symmetric_block_matrix` (:func:`qsec.ts.sym_block`): a symmetric block matrix from its
+  upper triangle, symmetric by construction for numpy and cvxpy blocks alike;
 * :func:`psd_cone_entries`, :func:`machine_memory`, :func:`default_memory_budget`,
-  :func:`require_within_budget`: size before building.
+  :func:`require_within_budget`: size before building;
 * :func:`unvec_scs_psd`, :func:`recheck_infeasibility_certificate`: re-check what a solver
   claims, by our own arithmetic.
 """
@@ -27,12 +24,8 @@ __all__ = ["symmetric_block_matrix", "is_expression", "psd_cone_entries",
            "recheck_infeasibility_certificate", "format_bytes"]
 
 SCS_BYTES_PER_CONE_ENTRY = 1700.0
-"""Peak resident memory of cvxpy + SCS per entry of the vectorized PSD cone(s), in bytes.
-Calibrated on this machine: the as-printed Theorem 3 LMI at M = 1, d = 3 (one cone of
-side 1510, 1.14e6 entries) peaked at about 1.8 GiB (FINDINGS.md); our own runs are in
-``data/theorem3/``. The cost is dominated by cvxpy's canonicalization and the sparse
-LDL factorization of SCS, both roughly linear in the number of cone entries for these
-problems (the data matrix has a bounded number of nonzeros per cone entry)."""
+"""Peak resident memory of cvxpy + SCS per entry of the vectorized PSD cones, in bytes
+(calibrated: Theorem 3 at M = 1, d = 3, one cone of side 1510, peaked at 1.8 GiB; notes)."""
 
 
 def is_expression(x) -> bool:
@@ -134,11 +127,10 @@ def unvec_scs_psd(v, side: int) -> np.ndarray:
 
 @dataclass(frozen=True)
 class CertificateCheck:
-    """Our re-check of an SCS primal-infeasibility certificate y.
+    """Our re-check of an SCS primal-infeasibility certificate y, from the problem data.
 
-    SCS solves min c^T x s.t. A x + s = b, s in K. A certificate of primal
-    infeasibility is y in K* (K is self-dual here) with A^T y = 0 and b^T y < 0.
-    Attributes hold what we computed from the problem data, not what SCS reported.
+    SCS solves min c^T x s.t. A x + s = b, s in K; a certificate of primal infeasibility is
+    y in K* (K is self-dual here) with A^T y = 0 and b^T y < 0.
     """
 
     b_dot_y: float

@@ -1,14 +1,11 @@
-"""Our designs and the baselines: weights, observer and controller gains, the conventional
-design, the stand-in, results and their storage.
+"""Our designs and the baselines: weights, gains, certificates, results and their storage.
 
 Theorem 3 as printed cannot be satisfied (FINDINGS.md / REPRODUCTION.md), so the designs keep
-the paper's architecture and replace its LMIs by a two-step synthesis (LQR tracking gain K,
-Kalman or H-infinity observer gain L, common gains M = 1) followed by a joint mean-square
-analysis of the delayed loop (:mod:`qsec.certify`) with certificates proven in floating point.
-A failed step gives a :class:`DesignFailure`, never a design marked certified.
-
-The models a design needs are built once per setup (:func:`qsec.model.models.design_models`)
-and passed down as ``models``; every entry point builds them when not given.
+the paper's architecture and replace its LMIs by a synthesis of the gains (Riccati equations or
+LMIs) followed by a joint mean-square analysis of the delayed loop (:mod:`qsec.certify`) with
+certificates proven in floating point. A failed step gives a :class:`DesignFailure`, never a
+design marked certified. The models of a setup (:func:`qsec.model.models.design_models`) are
+built once and passed down as ``models``; every entry point builds them when not given.
 
 ============================  ===============================================================
 module                        contents
@@ -67,28 +64,15 @@ from qsec.design.weights import (CHECKED_GRADE_MISMATCH, CONVENTIONAL_TARGET_FAC
 from qsec.design.yaw import relaxed_yaw_loop, yaw_scheduled_gains, yaw_security_design
 
 __all__ = [
-    # the designs
-    "security_design", "conventional_design",
-    # PDC gains from LMIs
-    "lmi_security_design", "pdc_security_design", "pdc_conventional_design", "pdc_gains",
-    "pdc_tracking_gains",
-    "pdc_observer_gains", "LmiSolve", "LmiSolveError", "design_rules", "gain_rule",
-    # gains scheduled on the yaw premise
-    "yaw_security_design", "yaw_scheduled_gains", "relaxed_yaw_loop",
-    # the certificate
-    "certify_design", "standin_certificate",
-    # synthesis
+    "security_design", "conventional_design", "lmi_security_design", "pdc_security_design",
+    "pdc_conventional_design", "pdc_gains", "pdc_tracking_gains", "pdc_observer_gains",
+    "LmiSolve", "LmiSolveError", "design_rules", "gain_rule", "yaw_security_design",
+    "yaw_scheduled_gains", "relaxed_yaw_loop", "certify_design", "standin_certificate",
     "synthesize", "synthesis_objective", "tracking_gain", "observer_gain",
     "kalman_security_gains", "model_spread", "design_vertices", "DEFAULT_GRID", "QUICK_GRID",
-    # filters
     "hinf_filter_gain", "optimal_filter_level", "filter_level_bracket",
-    "architecture_lower_bound",
-    # weights and levels
-    "TRACKING_WEIGHTS", "PREVIOUS_TRACKING_WEIGHTS", "SECURITY_OBSERVER_WEIGHTS",
-    "PREVIOUS_OBSERVER_WEIGHTS", "SECURITY_TARGET_FACTOR", "CONVENTIONAL_TARGET_FACTOR",
-    "CHECKED_GRADE_MISMATCH", "tracking_weights",
-    # results
-    "DesignResult", "DesignFailure", "save_result",
-    # the stand-in baseline (module)
-    "standin",
+    "architecture_lower_bound", "TRACKING_WEIGHTS", "PREVIOUS_TRACKING_WEIGHTS",
+    "SECURITY_OBSERVER_WEIGHTS", "PREVIOUS_OBSERVER_WEIGHTS", "SECURITY_TARGET_FACTOR",
+    "CONVENTIONAL_TARGET_FACTOR", "CHECKED_GRADE_MISMATCH", "tracking_weights",
+    "DesignResult", "DesignFailure", "save_result", "standin",
 ]

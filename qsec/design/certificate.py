@@ -1,53 +1,32 @@
 """The joint analysis of a design (step 3): lower bounds, one common P, the proof, re-checks.
 
 Theorem 3 as printed cannot be satisfied (FINDINGS.md / REPRODUCTION.md), so the designs keep
-the paper's architecture and replace its LMIs by a two-step synthesis followed by a joint
-mean-square analysis of the delayed loop (:mod:`qsec.certify`): rigorous mean-system bound at
-the distinct rules, one common P (first-order search at
-:data:`~qsec.design.weights.SECURITY_TARGET_FACTOR` /
-:data:`~qsec.design.weights.CONVENTIONAL_TARGET_FACTOR` x that bound; the per-rule Riccati
-bisection is optional), a floating-point proof of the certificate at all rules
-(:func:`qsec.certify.verify_certificate`), and checks at the membership-mismatch vertices
-(:data:`~qsec.design.weights.CHECKED_GRADE_MISMATCH`) and at every plant/observer rule pair,
-reported whether or not they pass. A failed step is reported (``ok`` False, ``reason``), never
-a certificate.
+the paper's architecture, replace its LMIs by a two-step synthesis and certify the delayed loop
+by a joint mean-square analysis (:mod:`qsec.certify`). A failed step is reported (``ok``
+False, ``reason``), never a certificate. The steps of :func:`certify_design`:
 
-The steps of :func:`certify_design`:
-
-1. The rules whose lifted matrices coincide are certified once (16 distinct of 32:
-   z2 enters only through linear drag; :func:`qsec.certify.distinct_rules`). With PDC
-   gains the vertices are the (rule, controller rule) pairs
-   (:func:`qsec.certify.certificate_vertices`).
-2. Rigorous lower bound: the mean-system bound (:func:`qsec.certify.mean_system_hinf`,
-   a frequency grid; any frequency gives a valid bound) at every distinct vertex.
-3. With ``vertex_bisection``, the per-vertex optimum rho_v at the vertex of the largest
-   mean-system bound (Riccati bisection; its feasible end re-checked by eigenvalues, its
-   infeasible end a level the Riccati rejects: reported, not claimed as a proof). By
-   default rho_v is replaced by the mean-system bound (measured within 0.1 % of rho_v).
+1. Rules whose lifted matrices coincide are certified once (16 distinct of 32: z2 enters only
+   through linear drag; :func:`qsec.certify.distinct_rules`); with PDC gains the vertices are
+   the (rule, controller rule) pairs (:func:`qsec.certify.certificate_vertices`).
+2. Rigorous lower bound: the delay-mean system's H-infinity norm on a frequency grid (any
+   frequency gives a valid bound; :func:`qsec.certify.mean_system_hinf`) at every vertex.
+3. With ``vertex_bisection``, the per-vertex optimum rho_v at the vertex of the largest bound
+   (Riccati bisection: reported, not claimed as a proof); by default rho_v is that bound.
 4. One common P: first-order search (:func:`qsec.certify.first_order_common_P`) at
-   rho = target_factor * rho_v over the distinct vertices, started from the Riccati
-   solution of the vertex-averaged loop. With ``mismatch`` (a bound delta_q on the
-   difference of the premise grades of X and X-hat, per premise) the search also covers
-   the vertices of bounded plant/observer membership mismatch
-   (:func:`qsec.certify.mismatch_grade_vertices`, :class:`qsec.certify.BlendedLoops`) by
-   an active set (:func:`qsec.certify.active_set_common_P`, ``mismatch_rounds`` rounds of
-   at most ``mismatch_max_eval`` evaluations) started from the rules' solution; if that
-   fails, the rules' certificate stands and the mismatch is reported as not covered.
-   ``mismatch_rounds=1`` (default) only checks the rules' P at the mismatch vertices:
-   further rounds cost minutes each and, for ``ours_security`` at delta = 0.02, failed in
-   round 2 (64 vertices, 600 evaluations; REPRODUCTION.md, 'Design').
-5. The judge: :func:`qsec.certify.verify_certificate` (a floating-point proof with the
-   margin ``relative_margin`` relative to the norm of each assembled matrix in the
-   coordinates P^{-1/2}) at every requested rule ('ok') and, with ``mismatch``, at every
-   mismatch vertex ('mismatch' -> 'passed'). Reported beside it: the eigenvalues in the
-   original coordinates (:func:`qsec.certify.check_certificate`, margin relative to
-   ||Phi_v||), the check (``pairs``) at every ordered pair (plant rule i, observer rule j) of
-   distinct rules (the unrestricted double sum, delta = 1), and the largest perturbation of P
-   the certificate survives (:func:`qsec.certify.perturbation_radius`).
+   rho = target_factor * rho_v over the distinct vertices, started from the Riccati solution
+   of the vertex-averaged loop. With ``mismatch`` (a bound delta_q on the difference of the
+   premise grades of X and X-hat) an active set (:func:`qsec.certify.active_set_common_P`)
+   started from the rules' solution also covers the vertices of bounded membership mismatch
+   (:class:`qsec.certify.BlendedLoops`); if it fails the rules' certificate stands and the
+   mismatch is reported as not covered (``mismatch_rounds=1``: only checked).
+5. The judge: :func:`qsec.certify.verify_certificate` (a floating-point proof, margin
+   ``relative_margin`` relative to each assembled matrix's norm in the coordinates P^{-1/2})
+   at every rule ('ok') and mismatch vertex. Reported beside it: the eigenvalues in the
+   original coordinates (:func:`qsec.certify.check_certificate`), the unrestricted double sum
+   (``pairs``: every plant rule i with observer rule j != i, delta = 1) and the largest
+   perturbation of P the certificate survives (:func:`qsec.certify.perturbation_radius`).
 
-:func:`standin_certificate` certifies the stand-in of :mod:`qsec.design.standin` with the same
-machinery. Both take the models of the setup as ``models``
-(:class:`~qsec.model.models.DesignModels`, built once when not given).
+:func:`standin_certificate` certifies the stand-in of :mod:`qsec.design.standin` the same way.
 """
 
 from __future__ import annotations
@@ -67,21 +46,19 @@ from qsec.model.params import Setup, paper_setup
 __all__ = ["certify_design", "standin_certificate", "RICCATI_TOL"]
 
 RICCATI_TOL = 1e-11
-"""Default of ``certify_design(riccati_tol=...)``: the tolerance the stored certificates of the
-Kalman designs were made with (the LMI designs pass
-:data:`~qsec.design.weights.LMI_RICCATI_TOL`)."""
+"""Default ``riccati_tol`` of :func:`certify_design`: that of the stored certificates of the
+Kalman designs (the LMI designs pass :data:`~qsec.design.weights.LMI_RICCATI_TOL`)."""
 
 
 def certify_design(setup: Setup, design: ObserverBasedDesign, vertices=None,
                    target_factor: float = 1.25, max_eval: int = 3000, margin: float = 1e-9,
                    relative_margin: float = 1e-10, steps: int = 1, pairs: bool = True,
                    n_freq: int = 120, vertex_bisection: bool = False, mismatch=None,
-                   mismatch_rounds: int = 1, mismatch_max_eval: int = 600,
-                   progress=None, *, models: DesignModels | None = None,
-                   riccati_tol: float = RICCATI_TOL) -> dict:
+                   mismatch_rounds: int = 1, mismatch_max_eval: int = 600, progress=None, *,
+                   models: DesignModels | None = None, riccati_tol: float = RICCATI_TOL) -> dict:
     """Joint analysis (step 3): lower bounds, per-vertex optimum, one common P, re-checks.
 
-    Steps 1-5 of the module docstring, each a helper of this module.
+    Steps 1-5 of the module docstring.
 
     Parameters
     ----------
@@ -95,17 +72,11 @@ def certify_design(setup: Setup, design: ObserverBasedDesign, vertices=None,
     vertices : sequence of int, optional
         Rules to certify (default all); with ``mismatch`` it must be None.
     models : DesignModels, optional
-        The models of ``setup`` (:func:`qsec.model.models.design_models`); default built
-        here. Every lifted loop is assembled from them.
+        The models of ``setup`` (default built here); every lifted loop is assembled from them.
     riccati_tol : float
         Relative step at which the policy iteration of the vertex-averaged Riccati (the start
-        of the common-P search) stops. The default :data:`RICCATI_TOL` = 1e-11 gives the
-        stored certificates of the Kalman designs (``ours_security``, ``conventional``); the
-        LMI designs pass
-        :data:`~qsec.design.weights.LMI_RICCATI_TOL` = 1e-10: for ``ours_lmi`` 1e-11 lies
-        below the iteration's rounding noise (relative steps 2e-11 to 1.2e-10 from iteration 5
-        on), so all 80 iterations ran (about 300 s at one core), while 1e-10 stops it after 5
-        (17 s; ours_lmi in 197 s of CPU in all, 1209 search evaluations, the same rho).
+        of the common-P search) stops (:data:`RICCATI_TOL`;
+        :data:`~qsec.design.weights.LMI_RICCATI_TOL` says why the LMI designs pass 1e-10).
 
     Returns
     -------
@@ -114,6 +85,11 @@ def certify_design(setup: Setup, design: ObserverBasedDesign, vertices=None,
         'verified', 'mismatch', 'lower_bound' (rigorous, mean system), 'vertexwise', 'pairs'
         (the unrestricted double-sum check), 'perturbation', 'size', timings.
     """
+    if vertex_bisection and design.K1.shape[0] > 1:
+        raise ValueError("vertex_bisection: written for common gains (M = 1)")
+    if mismatch is not None and vertices is not None:
+        raise ValueError("mismatch: the mismatch vertices blend all rules; use vertices=None "
+                         "or mismatch=None")
     t0 = time.perf_counter()
     models = design_models(setup) if models is None else models.check_setup(setup)
     am = models.augmented(design.attack_states)
@@ -123,9 +99,13 @@ def certify_design(setup: Setup, design: ObserverBasedDesign, vertices=None,
         out.update(ok=False, reason="the delay-mean loop is unstable at some vertex",
                    seconds=time.perf_counter() - t0)
         return out
-    rho_base, v_star = _record_lower_bound(out, lbs, rules, progress)
-    if vertex_bisection and design.K1.shape[0] > 1:
-        raise ValueError("vertex_bisection: written for common gains (M = 1)")
+    # step 2's bound: the level of the search unless step 3 replaces it
+    rho_base, v_star = float(lbs.max()), int(np.argmax(lbs))
+    _progress(progress, f"analysis: mean-system bound {rho_base:.6g} (rule {rules[v_star]}, "
+                        "rigorous)")
+    out.update(lower_bound_mean_system=rho_base, lower_bound=rho_base,
+               lower_bound_kind="rigorous: H-infinity norm of the delay-mean system (E z "
+                                "follows it)")
     if vertex_bisection:
         rho_base = _vertex_optimum(setup, design, am, loop, rules, v_star, margin, out, progress)
         if rho_base is None:
@@ -135,9 +115,6 @@ def certify_design(setup: Setup, design: ObserverBasedDesign, vertices=None,
     t2 = time.perf_counter()
     data = certify._vertex_data(loop, None, 1e-6)
     rho = target_factor * rho_base
-    if mismatch is not None and vertices is not None:
-        raise ValueError("mismatch: the mismatch vertices blend all rules; use vertices=None "
-                         "or mismatch=None")
     blend = g = gh = None
     if mismatch is not None:
         blend, g, gh = _mismatch_vertices(setup, design, am, mismatch, progress)
@@ -152,7 +129,8 @@ def certify_design(setup: Setup, design: ObserverBasedDesign, vertices=None,
     if best is None:
         out.update(ok=False, reason="no common P over all rules passed the verified re-check "
                                     f"(tried rho = {history[0]['rho']:.5g})" if history else
-                   "the averaged Riccati equation has no solution", seconds=time.perf_counter() - t0)
+                   "the averaged Riccati equation has no solution",
+                   seconds=time.perf_counter() - t0)
         return out
     if mismatch is not None:
         best, out["mismatch"] = _extend_to_mismatch(full, loop, blend, g, gh, best, mismatch,
@@ -186,17 +164,6 @@ def _lower_bounds(setup, design, am, vertices, n_freq, margin, relative_margin, 
            "relative_margin": float(relative_margin),
            "seconds_lower_bound": time.perf_counter() - t0}
     return full, loop, rules, lbs, out
-
-
-def _record_lower_bound(out, lbs, rules, progress):
-    """Step 2's bound recorded in ``out``; returns (rho_base, index of its distinct vertex)."""
-    _progress(progress, f"analysis: mean-system bound {lbs.max():.6g} (rule "
-                        f"{rules[int(np.argmax(lbs))]}, rigorous)")
-    v_star = int(np.argmax(lbs))
-    out["lower_bound_mean_system"] = float(lbs.max())
-    out["lower_bound"] = float(lbs.max())
-    out["lower_bound_kind"] = "rigorous: H-infinity norm of the delay-mean system (E z follows it)"
-    return float(lbs.max()), v_star
 
 
 def _vertex_optimum(setup, design, am, loop, rules, v_star, margin, out, progress):

@@ -53,24 +53,17 @@ def hinf_filter_gain(A, B, C, D, Cz, rho):
     is achieved when sum |Cz e|^2 <= rho sum |w|^2 for every w in l2 (e(0) = 0).
 
     The test is the a priori filter condition of Hassibi, Sayed and Kailath ("Indefinite-
-    Quadratic Estimation and Control", SIAM 1999, the a priori against the a posteriori
-    H-infinity filter), in its dual, state-feedback form: the transposed error system is
-    zeta(k+1) = A^T zeta + C^T u + Cz^T w~, cost |B^T zeta + D^T u|^2 - rho |w~|^2,
-    u = -L^T zeta. Let X be the stabilizing solution of its game Riccati equation
-    (``scipy.linalg.solve_discrete_are`` with the indefinite weight diag(D D^T, -rho I) and
-    cross term [B D^T, 0]) and R~ = diag(D D^T, -rho I) + [C; Cz] X [C; Cz]^T. Then
-
-    * a posteriori (u(k) may see w~(k), i.e. an estimate of Cz X(k) from y(0..k)): X >= 0 and
-      the Schur complement of the output block in R~ negative definite;
-    * a priori (u(k) = -L^T zeta(k) does not see w~(k): the observer (32)): X >= 0 and
-      rho I - Cz X Cz^T > 0, the w~-block of R~ itself negative definite (Basar and Bernhard,
-      "H-infinity Optimal Control and Related Minimax Design Problems", 2nd ed., ch. 3:
-      the discrete-time game with closed-loop perfect-state information).
-
-    The a priori condition implies the a posteriori one, and is what this function tests: the
-    a posteriori test alone accepts levels the returned L does not achieve (rule 4 of the paper
-    setup at rho = 65.708: the a posteriori test passes, the returned L achieves 1.1e6).
-    In both cases the central gain is the u-part of the saddle-point feedback,
+    Quadratic Estimation and Control", SIAM 1999) in its dual, state-feedback form: the
+    transposed error system is zeta(k+1) = A^T zeta + C^T u + Cz^T w~, cost
+    |B^T zeta + D^T u|^2 - rho |w~|^2, u = -L^T zeta. With X the stabilizing solution of its game
+    Riccati equation (``scipy.linalg.solve_discrete_are``, indefinite weight
+    diag(D D^T, -rho I), cross term [B D^T, 0]) and R~ = diag(D D^T, -rho I) + [C; Cz] X [C; Cz]^T,
+    the a priori level (u(k) does not see w~(k): the observer (32)) needs X >= 0 and
+    rho I - Cz X Cz^T > 0, the w~-block of R~ itself negative definite (Basar and Bernhard,
+    "H-infinity Optimal Control and Related Minimax Design Problems", 2nd ed., ch. 3). The a
+    posteriori test (the Schur complement of the output block of R~, an estimate from y(0..k))
+    is weaker and accepts levels the returned L does not achieve (details/design.md). The
+    central gain is the u-part of the saddle-point feedback,
     [L^T; .] = R~^{-1} ([C; Cz] X A^T + [D B^T; 0]).
 
     Parameters
@@ -122,10 +115,10 @@ def optimal_filter_level(A, B, C, D, Cz, lo=1e-3, hi=1e8, rel_tol=1e-3):
 def filter_level_bracket(A, B, C, D, Cz, lo=1e-3, hi=1e8, rel_tol=1e-4):
     """(infeasible, feasible) bracket of the optimal a priori H-infinity filter level.
 
-    The level rho is achievable by some strictly causal linear estimator of Cz x(k) from
-    y(0..k-1) iff the game Riccati equation of :func:`hinf_filter_gain` has its stabilizing
-    solution X >= 0 with rho I - Cz X Cz^T > 0 (the a priori H-infinity filtering theorem; the
-    central filter has the observer form (32) and achieves every level accepted here). Bisection in log scale; the lower end is a level the Riccati test rejects.
+    rho is achievable by a strictly causal linear estimator of Cz x(k) from y(0..k-1) iff the
+    game Riccati equation of :func:`hinf_filter_gain` has its stabilizing solution X >= 0 with
+    rho I - Cz X Cz^T > 0 (the a priori H-infinity filtering theorem; the central filter has the
+    observer form (32)). Bisection in log scale; the lower end is a level the test rejects.
 
     Returns
     -------

@@ -3,9 +3,8 @@
 Theorem 3 as printed cannot be satisfied (REPRODUCTION.md), so the gains K_j, L_i of (32),
 (34) are synthesized here by the two-step convexification of the PDC literature (Tanaka &
 Wang, *Fuzzy Control Systems Design and Analysis*, 2001, ch. 2-3), controller then observer,
-each an LMI in cvxpy solved by Clarabel; the joint loop with delays and attacks is certified
-afterwards by :func:`qsec.design.certificate.certify_design` (the judge; nothing here is a
-certificate of the loop).
+each an LMI in cvxpy solved by Clarabel; the loop with delays and attacks is certified by
+:func:`qsec.design.certificate.certify_design` (nothing here is a certificate of the loop).
 
 Controller (guaranteed-cost PDC state feedback, delta form)
     u = sum_j h_j K_j (x - X_r) on the local plant models (A_i, B_i) = (I + h F_i, h G_i).
@@ -21,9 +20,8 @@ Controller (guaranteed-cost PDC state feedback, delta form)
     (the relaxation of Tanaka-Wang Theorem 2.2: sum_ij h_i h_j of these pair matrices is the
     blended closed loop). Objective: maximize trace(P_0 X), P_0 the hover Riccati solution,
     posed as maximize trace(X~) in the coordinates x = T x~ with T = P_0^{-1/2} (the symmetric
-    square root). At one rule the optimum is the LQR gain (tested against
-    ``control.dlqr``). Dividing by h is what makes the LMI well posed at h = 0.01: written in
-    x(k+1) form the same problem ends ``optimal_inaccurate`` with gains 14 % off (measured).
+    square root). At one rule the optimum is the LQR gain (tested against ``control.dlqr``).
+    Dividing by h makes the LMI well posed at h = 0.01 (the x(k+1) form is not: design.md).
 
 Observer (H2 / Kalman-type PDC filter, information form)
     e(k+1) = (A_i - L_i C) e + G w - L_i n for the augmented models (25), cov w = Q_N,
@@ -37,23 +35,18 @@ Observer (H2 / Kalman-type PDC filter, information form)
 
     at every design rule (the error dynamics are affine in the observer's grades: no pairs),
     with one common P; objective maximize trace(P). States are scaled by the hover Kalman
-    covariance (e = Sigma_0^{1/2} e~: the shipped P of the old design had cond 1.5e10, here
-    the scaled P is near I) and the outputs by R_N^{-1/2}. At one rule the optimum is the
-    Kalman predictor gain (tested against ``control.dlqe``).
+    covariance (e = Sigma_0^{1/2} e~, so the scaled P is near I) and the outputs by
+    R_N^{-1/2}. At one rule the optimum is the Kalman predictor gain (tested against
+    ``control.dlqe``).
 
-Gains are scheduled on the premises that move the local models (roll phi and pitch theta,
-:data:`GAIN_PREMISES`: the four design rules of :func:`~qsec.design.synthesis.design_vertices`);
-the other premises share the gains (rule i takes the gains of rule ``i & GAIN_RULE_MASK``),
-although the rates phi-dot and theta-dot still move the drift A_i - I by up to 6.6 % (relative,
-Frobenius; roll and pitch move it by up to 35 %, z-dot not at all; measured on the paper's
-setup, ``tests/test_pdc.py``): the certificate, not this choice, covers all 32 rules. The delays
-are not in the synthesis LMIs (both are delay-free, :data:`SYNTHESIS_DELAYS`): they are in the
-certificate (mean square, exact). Every solve goes through :func:`qsec.ts.solve_lmi` with
-:data:`CLARABEL_OPTIONS` and is recorded (:class:`~qsec.ts.LmiInfo`, alias :class:`LmiSolve`:
-solver, status, iterations, seconds, cone sides, variables, re-check margin) and re-checked by
-our own eigenvalues at the returned point; a status other than 'optimal' or a re-check below
-``-RECHECK_TOLERANCE`` raises :class:`~qsec.ts.LmiError` (alias :class:`LmiSolveError`),
-never gains.
+Gains are scheduled on roll and pitch (:data:`GAIN_PREMISES`, the four design rules of
+:func:`~qsec.design.synthesis.design_vertices`); rule i takes the gains of rule
+:func:`gain_rule` (i); the certificate, not this choice, covers all 32 rules. Both LMIs are
+delay-free (:data:`SYNTHESIS_DELAYS`); the delays are in the certificate. Every solve goes
+through :func:`qsec.ts.solve_lmi` with :data:`CLARABEL_OPTIONS`, is recorded
+(:class:`~qsec.ts.LmiInfo`, alias :class:`LmiSolve`) and re-checked by our own eigenvalues; a
+status other than 'optimal' or a re-check below ``-RECHECK_TOLERANCE`` raises
+:class:`LmiSolveError`, never gains.
 """
 
 from __future__ import annotations
@@ -65,19 +58,13 @@ from qsec.model import fuzzy
 from qsec.model.models import DesignModels
 from qsec.ts import LmiError, LmiInfo, solve_lmi, sym_block
 
-__all__ = ["LmiSolve", "LmiSolveError", "GAIN_PREMISES", "GAIN_RULE_MASK", "gain_rule",
-           "gain_premises", "gain_rule_mask", "design_rules", "pdc_tracking_gains",
-           "pdc_observer_gains", "RECHECK_TOLERANCE", "CLARABEL_OPTIONS", "SYNTHESIS_DELAYS"]
+__all__ = ["LmiSolve", "LmiSolveError", "GAIN_PREMISES", "gain_rule", "gain_premises",
+           "design_rules", "pdc_tracking_gains", "pdc_observer_gains", "RECHECK_TOLERANCE",
+           "CLARABEL_OPTIONS", "SYNTHESIS_DELAYS"]
 
 GAIN_PREMISES = ("phi", "theta")
-"""Premises the PDC gains are scheduled on (ours): roll and pitch, which move the drift A_i - I
-of the local models by up to 35 % where phi-dot and theta-dot move it by up to 6.6 % and z-dot
-not at all (relative, Frobenius; measured, ``tests/test_pdc.py``)."""
-
-GAIN_RULE_MASK = sum(1 << (len(fuzzy.PREMISE_NAMES) - 1 - fuzzy.PREMISE_NAMES.index(p))
-                     for p in GAIN_PREMISES)
-"""Bits of a rule index (z2 most significant, :func:`qsec.model.fuzzy.rule_table`) that pick
-its gains: rule i uses the gains of rule ``i & GAIN_RULE_MASK``."""
+"""Premises the PDC gains are scheduled on (ours): roll and pitch move the drift A_i - I by up
+to 35 %, phi-dot and theta-dot by 6.6 %, z-dot not at all (relative, Frobenius; test_pdc.py)."""
 
 RECHECK_TOLERANCE = 1e-7
 """Smallest eigenvalue, relative to the matrix norm, that the re-check of a returned LMI
@@ -85,19 +72,14 @@ point accepts (the interior-point tolerance is 1e-8)."""
 
 CLARABEL_OPTIONS = {"direct_solve_method": "faer", "static_regularization_constant": 1e-6,
                     "tol_gap_abs": 1e-8, "tol_gap_rel": 1e-8, "tol_feas": 1e-8}
-"""Clarabel settings (ours), passed to :func:`qsec.ts.solve_lmi` over its own: the supernodal
-'faer' factorization was 1.6 x faster than 'qdldl' on the observer LMI (one cone of side 87:
-65 s against 102 s, loaded machine); with the default static regularization (1e-8) the
-common-gain tracking LMI of the four corners and the conventional observer LMI of two or more
-rules end 'optimal_inaccurate' after 13-14 iterations, with 1e-6 both end 'optimal'
-(measured). The tolerances are Clarabel's defaults (``qsec.ts`` tightens them to 1e-9), those
-the stored gains were solved with."""
+"""Clarabel settings (ours) over :func:`qsec.ts.solve_lmi`'s: 'faer' factorization (faster),
+static regularization 1e-6 (1e-8 ends 'optimal_inaccurate'), Clarabel's default tolerances (those
+the stored gains were solved with; ``qsec.ts`` tightens them to 1e-9). Measurements: notes."""
 
 SYNTHESIS_DELAYS = ("not in the synthesis LMIs (delay-free controller and observer LMIs); "
                     "in the certificate")
-"""Where the Bernoulli delays of both links enter a design of this module (the record's
-``delays``): the controller and observer LMIs are delay-free, so a delay probability of 0.2
-gives the gains of 0.05; the certificate carries the delays in mean square."""
+"""The record's ``delays``: both LMIs are delay-free (a delay probability of 0.2 gives the gains
+of 0.05); the certificate carries the delays in mean square."""
 
 LmiSolve = LmiInfo
 """The solve record (:class:`qsec.ts.LmiInfo`; its re-check margin is ``margin``)."""
@@ -117,23 +99,17 @@ class LmiSolveError(LmiError):
 
 
 def gain_premises(setup=None) -> tuple:
-    """Premises the gains are scheduled on: :data:`GAIN_PREMISES`, and the yaw with the yaw
-    premise of ``setup`` (``FuzzyParams.yaw_points``: psi moves the local models by 90 degrees
-    of tilt direction, far more than roll and pitch)."""
+    """Premises the gains are scheduled on: :data:`GAIN_PREMISES`, and psi with the yaw premise
+    of ``setup`` (``FuzzyParams.yaw_points``: psi turns the tilt direction by 90 degrees)."""
     names = fuzzy.premise_names(setup)
     return GAIN_PREMISES + tuple(p for p in names if p == fuzzy.YAW_PREMISE[0])
 
 
-def gain_rule_mask(setup=None) -> int:
-    """Bits of a rule index of ``setup`` that pick its gains (:data:`GAIN_RULE_MASK` for the
-    paper's five premises; with the yaw premise 0b010101: phi, theta, psi)."""
-    names = fuzzy.premise_names(setup)
-    return sum(1 << (len(names) - 1 - names.index(p)) for p in gain_premises(setup))
-
-
 def gain_rule(rule: int, setup=None) -> int:
-    """The design rule whose gains rule ``rule`` of ``setup`` uses (:func:`gain_rule_mask`)."""
-    return int(rule) & gain_rule_mask(setup)
+    """The design rule whose gains rule ``rule`` of ``setup`` uses: its bits of the gain premises
+    (z2 most significant, :func:`qsec.model.fuzzy.rule_table`), the others cleared."""
+    names = fuzzy.premise_names(setup)
+    return int(rule) & sum(1 << (len(names) - 1 - names.index(p)) for p in gain_premises(setup))
 
 
 def design_rules(setup=None) -> list:
@@ -167,6 +143,19 @@ def _checked_rules(rules, setup=None):
     return rules
 
 
+def _scaled_lqr_weights(models: DesignModels, state_weights, input_weights):
+    """(Q, R, P0): the checked LQR weights scaled to O(1), and the hover Riccati solution."""
+    Q = np.diag(np.asarray(state_weights, dtype=float))
+    R = np.diag(np.asarray(input_weights, dtype=float))
+    if Q.shape != (12, 12) or R.shape != (4, 4) or min(np.diag(Q)) < 0 or min(np.diag(R)) <= 0:
+        raise ValueError("state_weights, input_weights: 12 values >= 0 and 4 values > 0")
+    # a common factor of (Q, R) leaves K unchanged: scale both to O(1)
+    c = float(np.sqrt(np.diag(Q).max() * np.diag(R).max()))
+    Q, R = Q / c, R / c
+    hov = models.hover_conventional
+    return Q, R, np.asarray(control.dlqr(hov.A[0], hov.B[0], Q, R)[1])
+
+
 def _tracking_pair_matrix(H, X, Y, Qh, Rh, h):
     """The pair LMI of the module docstring at (H, Y); numpy or cvxpy blocks."""
     n, m = X.shape[0], Y.shape[0]
@@ -183,22 +172,20 @@ def pdc_tracking_gains(models: DesignModels, state_weights, input_weights, rules
     Parameters
     ----------
     models : DesignModels
-        Their plant models (the augmented models without attack states: (A_i, B_i) of (23)
-        discretized, 12 states) are used at ``rules``.
+        Their 12-state plant models ((A_i, B_i) of (23) discretized) are used at ``rules``.
     state_weights, input_weights : sequence of float
-        Diagonals of the LQR weights Q (12) and R (4) (e.g.
-        :func:`qsec.design.weights.tracking_weights`).
+        Diagonals of the LQR weights Q (12) and R (4)
+        (:func:`qsec.design.weights.tracking_weights`).
     rules : sequence of int, optional
         Design rules (default :func:`design_rules`).
     common : bool
         One gain for all rules (Y_j = Y: the robust state feedback of the polytope, one LMI
-        per rule since the blended loop is then affine in h) instead of one per rule.
+        per rule since the blended loop is then affine in h).
 
     Returns
     -------
     (dict, LmiSolve)
-        ``{rule: K}`` with u - U0 = K (x-hat - X_r), K of shape (4, 12), and the solve record
-        (with ``common`` every rule maps to the same K).
+        ``{rule: K}`` with u - U0 = K (x-hat - X_r), K of shape (4, 12), and the solve record.
 
     Raises
     ------
@@ -207,18 +194,10 @@ def pdc_tracking_gains(models: DesignModels, state_weights, input_weights, rules
     """
     import cvxpy as cp
     rules = _checked_rules(rules, models.setup)
-    Q = np.diag(np.asarray(state_weights, dtype=float))
-    R = np.diag(np.asarray(input_weights, dtype=float))
-    if Q.shape != (12, 12) or R.shape != (4, 4) or min(np.diag(Q)) < 0 or min(np.diag(R)) <= 0:
-        raise ValueError("state_weights, input_weights: 12 values >= 0 and 4 values > 0")
+    Q, R, P0 = _scaled_lqr_weights(models, state_weights, input_weights)
     h = models.setup.h
     m = models.conventional
-    hov = models.hover_conventional
-    # a common factor of (Q, R) leaves K unchanged: scale both to O(1)
-    c = float(np.sqrt(np.diag(Q).max() * np.diag(R).max()))
-    Q, R = Q / c, R / c
-    _, P0, _ = control.dlqr(hov.A[0], hov.B[0], Q, R)
-    T = _sym_sqrt(np.linalg.inv(np.asarray(P0)))[0]       # x = T x~: the hover P becomes I
+    T = _sym_sqrt(np.linalg.inv(P0))[0]       # x = T x~: the hover P becomes I
     Ti = np.linalg.inv(T)
     F = {i: Ti @ ((m.A[i] - np.eye(12)) / h) @ T for i in rules}
     G = {i: Ti @ (m.B[i] / h) for i in rules}
@@ -260,16 +239,14 @@ def pdc_observer_gains(models: DesignModels, attack_states: bool, process_std, m
     ----------
     models : DesignModels
     attack_states : bool
-        Augmented models (25) with the smoothed attack states (the security observer) or the
-        12-state plant (the conventional observer).
+        Augmented models (25) with the smoothed attack states (security) or the 12-state plant.
     process_std : sequence of float
-        Std per sample of the process inputs of G-bar: v (12) then, with attack states,
-        delta_a (4) and delta_s (1).
+        Std per sample of v (12) then, with attack states, delta_a (4) and delta_s (1).
     measurement_std : sequence of 6 float
         Std of the measurement noise assumed on x, y, z, phi, theta, psi.
     rules : sequence of int or 'hover', optional
-        Design rules (default :func:`design_rules`), or ``'hover'``: the one hover model
-        (premises zero), which gives a common gain (the key ``'hover'`` of the result).
+        Design rules (default :func:`design_rules`), or ``'hover'``: one common gain from the
+        hover model (the key ``'hover'`` of the result).
 
     Returns
     -------

@@ -8,8 +8,8 @@
   (P, rho) alongside, bound to the gains it proves (:func:`qsec.gains.save_certificate`); a
   failure is stored as 'uncertified', or as a ``.failed.json`` record.
 
-Also the assembly of the common gains of form (33)-(34) from K and L (``_assemble``), the
-judgement of a certificate into a result (``_result``) and the JSON conversion of reports.
+Also the assembly of gains of form (33)-(34) from K and L (``_assemble``), the judgement of a
+certificate into a result (``_judged``) and the JSON conversion of reports.
 """
 
 from __future__ import annotations
@@ -69,17 +69,17 @@ def _progress(progress, msg):
         progress(msg)
 
 
-def _assemble(setup: Setup, attack_states: bool, K, L, name, label, status="uncertified",
-              info=None) -> ObserverBasedDesign:
-    """Common gains of form (33)-(34): K1 = [0, -C_fa, 0] with attack states, K2 = [K, 0, 0]."""
-    n = L.shape[0]
-    K1 = np.zeros((4, n))
-    K2 = np.zeros((4, n))
-    K2[:, :12] = K
+def _assemble(setup: Setup, attack_states: bool, K, L, name, label) -> ObserverBasedDesign:
+    """Uncertified gains of form (33)-(34) from K (4, 12) and L (n, 6), common or stacked per
+    rule (M, ...): K1 = [0, -C_fa, 0] with attack states (else 0), K2 = [K, 0, 0]."""
+    K, L = np.asarray(K), np.asarray(L)
+    K2 = np.zeros(K.shape[:-1] + (L.shape[-2],))
+    K2[..., :12] = K
+    K1 = np.zeros_like(K2)
     if attack_states:
-        K1[:, 12:16] = -np.eye(4)          # cancel f-hat_a(k) = C_fa F-hat_a(k), form (33)
+        K1[..., 12:16] = -np.eye(4)        # cancel f-hat_a(k) = C_fa F-hat_a(k), form (33)
     return ObserverBasedDesign(name=name, K1=K1, K2=K2, L=L, attack_states=attack_states,
-                               lag=setup.lag, status=status, label=label, info=info or {})
+                               lag=setup.lag, label=label)
 
 
 def _certificate_report(cert: dict, t0: float) -> dict:
@@ -95,17 +95,22 @@ def _certificate_report(cert: dict, t0: float) -> dict:
     return _jsonable(rep)
 
 
-def _result(setup, name, label, attack_states, K, L, cert, extra_info, t0):
-    """The certificate ``cert`` judged: a :class:`DesignResult` or a :class:`DesignFailure`."""
-    info = dict(extra_info)
-    info.update(certificate=_certificate_report(cert, t0))
+def _judged(setup, name, label, gains: ObserverBasedDesign, info: dict, cert, t0,
+            checked: str = "certificate"):
+    """Uncertified ``gains`` judged by ``cert``: a :class:`DesignResult`, or a failure with them.
+
+    ``info`` (the synthesis record ...) gets the certificate's report; ``checked`` names the
+    check in the label of failed gains."""
+    info = dict(info, certificate=_certificate_report(cert, t0))
+    kw = dict(name=name, K1=gains.K1, K2=gains.K2, L=gains.L, attack_states=gains.attack_states,
+              lag=setup.lag, info=info)
     if not cert.get("ok", False):
-        unc = _assemble(setup, attack_states, K, L, name, label + " [common-P certificate FAILED: "
-                        "uncertified]", status="uncertified", info=info)
+        unc = ObserverBasedDesign(status="uncertified",
+                                  label=f"{label} [{checked} FAILED: uncertified]", **kw)
         return DesignFailure(name=name, stage="certificate", reason=cert.get("reason", "failed"),
-                             gains={"K": K, "L": L, "design": unc}, report=info)
-    design = _assemble(setup, attack_states, K, L, name, label, status="certified", info=info)
-    return DesignResult(design=design, P=cert["P"], rho=float(cert["rho"]), report=info)
+                             gains={"design": unc}, report=info)
+    return DesignResult(design=ObserverBasedDesign(status="certified", label=label, **kw),
+                        P=cert["P"], rho=float(cert["rho"]), report=info)
 
 
 def _jsonable(obj):
@@ -132,41 +137,35 @@ def save_result(result, setup: Setup, out_dir="data/gains") -> Path:
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    if not result.ok:
-        design = result.gains.get("design")
-        if design is None:
-            path = out_dir / f"{result.name}.failed.json"
-            path.write_text(json.dumps(_jsonable({"name": result.name, "status": "failed",
-                                                  "stage": result.stage, "reason": result.reason,
-                                                  "setup_hash": setup.hash(),
-                                                  "report": result.report}), indent=2) + "\n")
-            return path
-        # (save_design removes a certificate of earlier gains: it does not certify these)
-        cert = result.report.get("certificate", {})
-        extra = {"solver": solver_text(design.info), "rho": None, "certificate_status": "failed",
-                 "failure": {"stage": result.stage, "reason": result.reason},
-                 "vertexwise_rho_max": cert.get("vertexwise", {}).get("rho_max"),
-                 "lower_bound": cert.get("lower_bound"),
-                 "timings": {"total_seconds": cert.get("total_seconds"),
-                             "analysis_seconds": cert.get("seconds")}}
-        return save_design(design, out_dir / design.name, setup, manifest_extra=_jsonable(extra))
-    d = result.design
-    cert = d.info["certificate"]
-    extra = {"solver": solver_text(d.info), "certificate_status": "passed",
-             "rho": result.rho, "lower_bound": cert.get("lower_bound"),
-             "max_eigenvalue": cert.get("max_eigenvalue"), "margin": cert.get("margin"),
+    d = result.design if result.ok else result.gains.get("design")
+    if d is None:
+        path = out_dir / f"{result.name}.failed.json"
+        path.write_text(json.dumps(_jsonable({"name": result.name, "status": "failed",
+                                              "stage": result.stage, "reason": result.reason,
+                                              "setup_hash": setup.hash(),
+                                              "report": result.report}), indent=2) + "\n")
+        return path
+    cert = d.info["certificate"] if result.ok else result.report.get("certificate", {})
+    extra = {"solver": solver_text(d.info), "lower_bound": cert.get("lower_bound"),
              "timings": {"total_seconds": cert.get("total_seconds"),
                          "analysis_seconds": cert.get("seconds")}}
+    if not result.ok:
+        # (save_design removes a certificate of earlier gains: it does not certify these)
+        extra.update(rho=None, certificate_status="failed",
+                     failure={"stage": result.stage, "reason": result.reason},
+                     vertexwise_rho_max=cert.get("vertexwise", {}).get("rho_max"))
+        return save_design(d, out_dir / d.name, setup, manifest_extra=_jsonable(extra))
+    extra.update(certificate_status="passed", rho=result.rho,
+                 max_eigenvalue=cert.get("max_eigenvalue"), margin=cert.get("margin"))
     syn = d.info.get("synthesis", {})
     if syn.get("method") == "lmi":
-        # issue 14: how the gains were made and what the certificate covers, at a glance
+        # how the gains were made and what the certificate covers, at a glance
         extra["synthesis"] = {k: syn[k] for k in ("method", "solver", "status", "seconds")}
         mm = cert.get("mismatch") or {}
         extra["certificate"] = {"mismatch_covered": bool(cert.get("mismatch_covered", False)),
                                 "mismatch_delta": mm.get("delta")}
     return save_design(d, out_dir / d.name, setup, manifest_extra=_jsonable(extra),
                        certificate=(result.P, np.array(result.rho)))
-
 
 _CERTIFICATE_TOOLS = ("mean-square Riccati policy iteration (vertex optima); L-BFGS (scipy) on an "
                       "eigenvalue hinge (common P); numpy.linalg.eigvalsh/cholesky re-check")

@@ -5,25 +5,20 @@ states, controller (33)-(34) cancelling the estimated actuator attack, common ga
 with our gains, certified by :func:`qsec.design.certificate.certify_design`:
 
 * ``observer='kalman'`` (default, stored as ``ours_security``): the steady-state Kalman gain
-  (``control.dlqe``) of the hover augmented model with
-  :data:`~qsec.design.weights.SECURITY_OBSERVER_WEIGHTS`
+  of the hover augmented model with :data:`~qsec.design.weights.SECURITY_OBSERVER_WEIGHTS`
   (:func:`~qsec.design.synthesis.kalman_security_gains`) x the LQR gain of
-  :data:`~qsec.design.weights.TRACKING_WEIGHTS`; both weight sets chosen by a screen on the
-  *nonlinear* plant (``benchmarks/design_screen.py``): the gains must fly the paper's scenario.
-* ``observer='hinf'`` (stored as ``ours_security_hinf``): the central discrete H-infinity filter
-  (:func:`~qsec.design.filters.hinf_filter_gain`) of the centre model for
-  sum |Q1^{1/2} e|^2 <= rho_o sum |v-bar|^2, v-bar = [v, n, delta_a, delta_s], computed exactly
-  through its game Riccati equation and bisection on rho_o, at rho_d = factor * rho_o*,
-  regularized by fictitious channels along the model spread (kappa); theta = (kappa, factor,
-  input_scale) minimizes max_{i in corners} ||T_i^mean(theta)||^2 of the lifted delay-mean
-  loop (:func:`~qsec.design.synthesis.synthesize`). Its level is far lower than the Kalman
-  design's, but its gains diverge on the nonlinear plant in the paper's scenario: at the
-  thrust-attack step its sensor-attack state absorbs the z innovation (REPRODUCTION.md,
-  'Design').
+  :data:`~qsec.design.weights.TRACKING_WEIGHTS`, weights chosen by a screen on the *nonlinear*
+  plant (``benchmarks/design_screen.py``): the gains must fly the paper's scenario.
+* ``observer='hinf'`` (stored as ``ours_security_hinf``): the central H-infinity filter of the
+  centre model for sum |Q1^{1/2} e|^2 <= rho_o sum |v-bar|^2, v-bar = [v, n, delta_a, delta_s],
+  at rho_d = factor * rho_o*, regularized along the model spread (kappa), with theta = (kappa,
+  factor, input_scale) minimizing the lifted delay-mean bound at the corners
+  (:func:`~qsec.design.synthesis.synthesize`). Its level is far lower, but its gains diverge on
+  the nonlinear plant: at the thrust-attack step its sensor-attack state absorbs the z
+  innovation (REPRODUCTION.md, 'Design').
 
 A failed step gives a :class:`~qsec.design.results.DesignFailure` (gains kept as 'uncertified'
-for diagnosis), never a design marked certified. The models of the setup
-(:class:`~qsec.model.models.DesignModels`) are built once and passed to every step.
+for diagnosis), never a design marked certified.
 """
 
 from __future__ import annotations
@@ -33,7 +28,7 @@ import time
 import numpy as np
 
 from qsec.design.certificate import certify_design
-from qsec.design.results import DesignFailure, _assemble, _jsonable, _progress, _result
+from qsec.design.results import DesignFailure, _assemble, _jsonable, _judged, _progress
 from qsec.design.synthesis import (design_vertices, kalman_security_gains, model_spread,
                                    synthesis_objective, synthesize)
 from qsec.design.weights import CHECKED_GRADE_MISMATCH, SECURITY_TARGET_FACTOR, TRACKING_WEIGHTS
@@ -63,13 +58,7 @@ def security_design(setup: Setup | None = None, vertices=None, grid=None, max_ev
         Evaluation budget of each first-order common-P search.
     progress : callable(str), optional
     observer : {'kalman', 'hinf'}
-        'kalman' (default): the steady-state Kalman gain (``control.dlqe``) of the hover
-        augmented model with :data:`SECURITY_OBSERVER_WEIGHTS`, with the LQR gain of
-        :data:`TRACKING_WEIGHTS`: the gains that fly the nonlinear plant;
-        stored as 'ours_security'. 'hinf': the grid synthesis of
-        :func:`~qsec.design.synthesis.synthesize` (central H-infinity filter x LQR, lowest
-        mean-system bound), stored as 'ours_security_hinf'; its gains diverge on the
-        nonlinear plant in the paper's scenario.
+        The observer synthesis (module docstring).
     kalman_weights : dict, optional
         Overrides of :data:`SECURITY_OBSERVER_WEIGHTS` (e.g. :data:`PREVIOUS_OBSERVER_WEIGHTS`).
     lqr_weights : dict or 'standin', optional
@@ -80,13 +69,11 @@ def security_design(setup: Setup | None = None, vertices=None, grid=None, max_ev
         Keyword arguments of :func:`~qsec.design.certificate.certify_design` (e.g.
         ``target_factor``, ``vertex_bisection``).
     models : DesignModels, optional
-        The models of ``setup`` (:func:`qsec.model.models.design_models`); default built here,
-        once, and passed to every step.
+        The models of ``setup`` (default built here, once).
 
     Returns
     -------
     DesignResult or DesignFailure
-        Either way the same certification (step 3) judged by the eigenvalue re-check.
     """
     t0 = time.perf_counter()
     setup = paper_setup() if setup is None else setup
@@ -107,8 +94,8 @@ def security_design(setup: Setup | None = None, vertices=None, grid=None, max_ev
     name = name or ("ours_security" if observer == "kalman" else "ours_security_hinf")
     opts = {"target_factor": SECURITY_TARGET_FACTOR, "mismatch": CHECKED_GRADE_MISMATCH,
             **(certify_options or {})}
-    cert = certify_design(setup, _assemble(setup, True, K, L, "tmp", "tmp"),
-                          vertices=vertices, max_eval=max_eval, progress=progress,
+    gains = _assemble(setup, True, K, L, "tmp", "tmp")
+    cert = certify_design(setup, gains, vertices=vertices, max_eval=max_eval, progress=progress,
                           models=models, **opts)
     info = {"synthesis": {"theta": _jsonable(syn["theta"]), "objective": syn["objective"],
                           "table": _jsonable(syn["table"]), "design_vertices": dv,
@@ -117,7 +104,7 @@ def security_design(setup: Setup | None = None, vertices=None, grid=None, max_ev
             "certified_signals": "w = [v, n, delta_a, delta_s, r]; z = [Q1^1/2 (Xbar - Xhat), "
                                  "Q2^1/2 (X - X_r)]; mean-square, zero initial state, Bernoulli "
                                  "delays on both channels, Wiener term, every listed rule"}
-    return _result(setup, name, label, True, K, L, cert, info, t0)
+    return _judged(setup, name, label, gains, info, cert, t0, "common-P certificate")
 
 
 def _kalman_synthesis(setup, dv, kalman_weights, lqr_weights, progress, models):

@@ -1,21 +1,16 @@
 """Stand-in designs (ours, not the paper's): discrete LQR and Kalman gains at hover.
 
-These exercise the simulator before any LMI design exists, and stay as a named
-baseline. Both use common gains (M = 1) computed on the hover model (premises zero,
-psi = local_model_yaw) with python-control's ``dlqr`` and ``dlqe``.
+A named baseline: common gains (M = 1) by ``control.dlqr`` and ``control.dlqe`` on the hover
+model (premises zero, psi = local_model_yaw), with weights of our choice.
 
-* :func:`standin_security_design`: the paper's architecture. Observer (32) on the
-  augmented model with attack states; controller in the form (33) that cancels the
-  estimated actuator attack: U = U0 - f-hat_a(k) - K_lqr (X-hat - X_r), i.e.
-  K1 = [0, -C_fa, 0] and K2 = [-K_lqr, 0, 0].
-* :func:`standin_conventional_design`: same LQR, observer without attack states
-  (attacks act as unmodelled disturbances), no cancellation: K1 = 0, K2 = -K_lqr.
+* :func:`standin_security_design`: the paper's architecture, observer (32) on the augmented
+  model, controller (33) cancelling the estimated actuator attack:
+  U = U0 - f-hat_a(k) - K_lqr (X-hat - X_r), i.e. K1 = [0, -C_fa, 0], K2 = [-K_lqr, 0, 0];
+* :func:`standin_conventional_design`: the same LQR, observer without attack states (attacks
+  as disturbances), no cancellation: K1 = 0, K2 = -K_lqr.
 
-The weights are named arguments; their defaults are our choice, printed nowhere in
-the paper. Every function takes the setup's models as ``models``
-(:class:`~qsec.model.models.DesignModels`, their hover models); without them the hover
-models are built here (one linearization at hover, none at the 32 operating points).
-This module is the floor of :mod:`qsec.design`: it imports no other design module.
+Without ``models`` the hover models are built here (one linearization, none at the 32 operating
+points). The floor of :mod:`qsec.design`: it imports no other design module.
 """
 
 from __future__ import annotations
@@ -66,7 +61,8 @@ def _measurement_std(setup: Setup, measurement_std):
         measurement_std = setup.noise.measurement_noise_std
     mstd = np.broadcast_to(np.asarray(measurement_std, dtype=float), (6,)).copy()
     if not np.all(np.isfinite(mstd)) or mstd.min() < 0:
-        raise ValueError(f"measurement_std: must be finite and >= 0 (one value or 6), got {measurement_std}")
+        raise ValueError("measurement_std: must be finite and >= 0 (one value or 6), got "
+                         f"{measurement_std}")
     return np.maximum(mstd, 1e-3)
 
 
@@ -90,9 +86,8 @@ def standin_security_design(setup: Setup, state_weights=DEFAULT_STATE_WEIGHTS,
     sensor_increment_std : float
         Kalman std of delta_s.
     measurement_std : float or sequence of 6 floats, optional
-        Kalman measurement-noise std (one for all outputs, or per output x, y, z, phi,
-        theta, psi); default the setup's ``measurement_noise_std`` (floored at 1e-3 so the
-        Riccati equation stays well posed).
+        Kalman measurement-noise std (one, or per output x, y, z, phi, theta, psi); default
+        the setup's ``measurement_noise_std``, floored at 1e-3 (a well-posed Riccati equation).
     models : DesignModels, optional
         The models of ``setup`` (their hover models are used); default built here.
 

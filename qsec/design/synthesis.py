@@ -1,25 +1,18 @@
 """Synthesis of the common gains (steps 1-2): tracking controller K and observer gain L.
 
-Architecture (paper, eqs. (25), (32)-(34)): augmented state X-bar = [X; F_a; F_s] with the
-smoothed attack models (7)-(10); observer (32) with a common gain L (M = 1); controller (33)-(34)
+Architecture (eqs. (25), (32)-(34)): augmented state X-bar = [X; F_a; F_s] with the smoothed
+attack models (7)-(10); observer (32) with a common gain L; controller (33)-(34)
 U = U0 + K1 X-hat + K2 (X-hat - X-bar_r) with K1 = [0, -C_fa, 0] (cancels the estimated actuator
-attack) and K2 = [K, 0, 0]. Common gains (M = 1); the spread of the 32 local models, which
-grows with the widened operating-point box (D18), is given by :func:`model_spread`.
+attack) and K2 = [K, 0, 0]. Common gains (M = 1): :func:`model_spread` measures the spread of
+the 32 local models, which grows with the widened operating-point box (D18).
 
-1. Controller: LQR gain of the hover model with :data:`~qsec.design.weights.TRACKING_WEIGHTS`
-   (both designs).
-2. Observer, ``observer='kalman'`` (default): the steady-state Kalman gain (``control.dlqe``)
-   of the hover augmented model with
+1. Controller: LQR gain of the hover model with :data:`~qsec.design.weights.TRACKING_WEIGHTS`.
+2. Observer, Kalman: the steady-state Kalman gain of the hover augmented model with
    :data:`~qsec.design.weights.SECURITY_OBSERVER_WEIGHTS` (:func:`kalman_security_gains`).
-3. Observer, ``observer='hinf'``: the central discrete H-infinity filter
-   (:func:`qsec.design.filters.hinf_filter_gain`) of the centre model at
-   rho_d = factor * rho_o*, regularized by fictitious channels along the model spread (kappa);
-   theta = (kappa, factor, input_scale) minimizes max_{i in corners} ||T_i^mean(theta)||^2 of
-   the lifted delay-mean loop (:func:`synthesize`, grids :data:`DEFAULT_GRID`,
-   :data:`QUICK_GRID`).
-
-Every function takes the models of the setup as ``models``
-(:class:`~qsec.model.models.DesignModels`, built when not given).
+3. Observer, H-infinity: the central filter (:func:`qsec.design.filters.hinf_filter_gain`) of
+   the centre model at rho_d = factor * rho_o*, regularized by fictitious channels along the
+   model spread (kappa); theta = (kappa, factor, input_scale) minimizes
+   max_{i in corners} ||T_i^mean(theta)||^2 of the lifted delay-mean loop (:func:`synthesize`).
 """
 
 from __future__ import annotations
@@ -55,26 +48,24 @@ def model_spread(setup: Setup, *, models: DesignModels | None = None) -> dict:
         clusters), 'relative_dA' (max |dA| / ||hA||_max).
     """
     models = design_models(setup) if models is None else models.check_setup(setup)
-    m = models.conventional
-    A, B = m.A, m.B
-    dA = np.abs(A[:, None] - A[None]).max()
-    dB = np.abs(B[:, None] - B[None]).max()
+    A, B = models.conventional.A, models.conventional.B
+
+    def spread(X):
+        return float(np.abs(X[:, None] - X[None]).max())
+
     tab = fuzzy.rule_table()
-    wa, wb = 0.0, 0.0
-    for s1 in (0, 1):
-        for s2 in (0, 1):
-            idx = np.flatnonzero((tab[:, 1] == s1) & (tab[:, 3] == s2))
-            wa = max(wa, np.abs(A[idx][:, None] - A[idx][None]).max())
-            wb = max(wb, np.abs(B[idx][:, None] - B[idx][None]).max())
-    hA = np.abs(A - np.eye(12)).max()
-    return {"max_dA": float(dA), "max_dB": float(dB), "within_cluster_dA": float(wa),
-            "within_cluster_dB": float(wb), "relative_dA": float(dA / hA)}
+    clusters = [np.flatnonzero((tab[:, 1] == s1) & (tab[:, 3] == s2))
+                for s1 in (0, 1) for s2 in (0, 1)]
+    return {"max_dA": spread(A), "max_dB": spread(B),
+            "within_cluster_dA": max(spread(A[idx]) for idx in clusters),
+            "within_cluster_dB": max(spread(B[idx]) for idx in clusters),
+            "relative_dA": float(spread(A) / np.abs(A - np.eye(12)).max())}
 
 
 def design_vertices(setup: Setup) -> list:
     """The four design vertices: rules with (phi_1, theta_1) at their corners, others low."""
     tab = fuzzy.rule_table()
-    return [int(i) for i in range(len(tab)) if tab[i, 0] == 0 and tab[i, 2] == 0 and tab[i, 4] == 0]
+    return [int(i) for i in np.flatnonzero((tab[:, 0] == 0) & (tab[:, 2] == 0) & (tab[:, 4] == 0))]
 
 
 def observer_gain(setup: Setup, attack_states: bool, level_factor: float,

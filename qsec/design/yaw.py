@@ -1,8 +1,8 @@
 """Gains scheduled on the yaw premise (ours; issue 14, item 2).
 
 With ``FuzzyParams.yaw_points = (psi^1, psi^2)`` the T-S model has a sixth premise, the yaw, and
-describes the flight from psi(0) = 0 (the paper's start) to psi_d = pi/2, where the paper's
-model is frozen at one yaw. Its local models at the two yaw points are exact rotated copies:
+describes the flight from psi(0) = 0 to psi_d = pi/2 (the paper's model is frozen at one yaw).
+Its local models at the two yaw points are exact rotated copies:
 
     A_i(psi^1) = T A_i(psi^2) T^-1,   B_i(psi^1) = T B_i(psi^2),
 
@@ -10,23 +10,19 @@ T the rotation of the horizontal plane by psi^1 - psi^2 acting on (x, y) and (x'
 (:func:`yaw_rotation`; exact because the thrust tilts the body in a frame rotated by psi and
 the drag is the same along x and y, checked to rounding on every rule pair). So:
 
-* the tracking gains are synthesized per yaw point, each the robust (common-gain) LMI of
-  :func:`qsec.design.pdc.pdc_tracking_gains` over that yaw point's roll/pitch corners, and
-  rule i takes the gain of its yaw point (PDC on psi); by the symmetry K(psi^1) = K(psi^2) T^-1
-  up to the solver's accuracy (:func:`yaw_scheduled_gains` records the residual);
+* the tracking gain of each yaw point is the robust (common-gain) LMI of
+  :func:`qsec.design.pdc.pdc_tracking_gains` over its roll/pitch corners, and rule i takes the
+  gain of its yaw point (PDC on psi); by the symmetry K(psi^1) = K(psi^2) T^-1 up to the
+  solver's accuracy (recorded);
 * the observer gain is the hover H2 LMI gain at ``local_model_yaw`` (``observer='hover'``), or
-  one per yaw point (``observer='yaw'``: the hover models at psi^1 and psi^2). The sensor attack
-  direction D = [5 5 5 .5 .5 .5] is not rotation-invariant, so the observer gains are not
-  rotated copies.
+  one per yaw point (``observer='yaw'``); they are not rotated copies, since the sensor attack
+  direction D = [5 5 5 .5 .5 .5] is not rotation-invariant.
 
-What this buys and what it cannot (measured, REPRODUCTION.md 'Yaw premise'): flown from
-psi(0) = 0 the yaw-scheduled design loses no run where the frozen-yaw design loses some at the
-start. With the hover observer no certificate over psi in [psi^1, psi^2] exists: the delay-mean
-loop is unstable at every psi^1 vertex. With ``observer='yaw'`` the frozen vertices are stable
-but the cross pairs (plant at one yaw point, controller at the other: a 90-degree error in the
-tilt direction) are not, so the pairwise vertex form of
-:func:`~qsec.design.certificate.certify_design` cannot hold; the averages of the cross pairs
-(the Tanaka-Wang relaxation) are stable (:func:`yaw_vertex_bounds`).
+Measured (REPRODUCTION.md 'Yaw premise'): flown from psi(0) = 0 the design loses no run where
+the frozen-yaw design loses some at the start, but no certificate over psi exists with the hover
+observer (the delay-mean loop is unstable at every psi^1 vertex); with ``observer='yaw'`` the
+cross pairs (plant at one yaw point, controller at the other) are unstable, their averages (the
+Tanaka-Wang relaxation, :func:`relaxed_yaw_loop`) are not (:func:`yaw_vertex_bounds`).
 """
 
 from __future__ import annotations
@@ -41,8 +37,7 @@ from qsec.design.certificate import _common_P_search
 from qsec.design.lmi_designs import observer_noise
 from qsec.design.pdc import (LmiSolveError, design_rules, pdc_observer_gains,
                              pdc_tracking_gains)
-from qsec.design.results import (DesignFailure, DesignResult, _certificate_report, _jsonable,
-                                 _progress)
+from qsec.design.results import DesignFailure, _assemble, _jsonable, _judged, _progress
 from qsec.design.weights import LMI_RICCATI_TOL, SECURITY_TARGET_FACTOR, tracking_weights
 from qsec.gains import ObserverBasedDesign
 from qsec.model import fuzzy
@@ -95,8 +90,7 @@ def yaw_rotation(setup: Setup) -> np.ndarray:
 
 
 def yaw_symmetry_residual(setup: Setup, *, models: DesignModels | None = None) -> float:
-    """max over rule pairs (psi bit 0, psi bit 1) of the relative mismatch of the symmetry
-    A_i(psi^1) = T A_i(psi^2) T^-1, B_i(psi^1) = T B_i(psi^2) (module docstring).
+    """Largest mismatch of A_i(psi^1) = T A_i(psi^2) T^-1, B_i(psi^1) = T B_i(psi^2) over the rules.
 
     Returns
     -------
@@ -132,10 +126,8 @@ def yaw_scheduled_gains(setup: Setup, attack_states: bool = True, *,
     setup : Setup
         With ``FuzzyParams.yaw_points`` (64 rules).
     attack_states : bool
-        Security architecture (attack states, estimated actuator attack cancelled) or the
-        conventional one.
+        Security architecture (attack states, cancellation) or the conventional one.
     models : DesignModels, optional
-        The models of ``setup``.
     observer : {'hover', 'yaw'}
         One hover H2 observer gain at ``local_model_yaw``, or one per yaw point.
     lqr_weights, observer_weights : dict, optional
@@ -191,19 +183,11 @@ def yaw_scheduled_gains(setup: Setup, attack_states: bool = True, *,
         _progress(progress, f"synthesis: {rec.problem} at psi = "
                             f"{setup.fuzzy.local_model_yaw if yaw is None else yaw:.4g}: "
                             f"{rec.status}")
-    M = fuzzy.n_rules(setup)
-    n = models.augmented(attack_states).n_states
-    K1, K2, Ls = np.zeros((M, 4, n)), np.zeros((M, 4, n)), np.zeros((M, n, 6))
-    for i in range(M):
-        K2[i, :, :12] = K[i & 1]
-        Ls[i] = L[i & 1] if observer == "yaw" else L[1]
-        if attack_states:
-            K1[i, :, 12:16] = -np.eye(4)        # cancel f-hat_a(k), form (33)
-    design = ObserverBasedDesign(name="yaw_scheduled", K1=K1, K2=K2, L=Ls,
-                                 attack_states=attack_states, lag=setup.lag,
-                                 status="uncertified",
-                                 label="ours (not the paper's): gains scheduled on the yaw "
-                                       "premise from LMIs, uncertified")
+    every = range(fuzzy.n_rules(setup))
+    design = _assemble(setup, attack_states, [K[i & 1] for i in every],
+                       [L[i & 1 if observer == "yaw" else 1] for i in every], "yaw_scheduled",
+                       "ours (not the paper's): gains scheduled on the yaw premise from LMIs, "
+                       "uncertified")
     record = {"method": "lmi", "solver": "CLARABEL", "solves": solves,
               "seconds": time.perf_counter() - t0, "yaw_points": list(points),
               "controller_schedule": "yaw", "observer_schedule": observer,
@@ -217,8 +201,7 @@ def yaw_vertex_bounds(setup: Setup, design: ObserverBasedDesign, plant_rules, co
                       *, models: DesignModels | None = None, n_freq: int = 120) -> np.ndarray:
     """Rigorous lower bounds (delay-mean H-infinity^2) at (plant rule, controller rule) pairs.
 
-    ``inf`` where the delay-mean loop is unstable: no common P can certify a set of vertices
-    that contains one (:func:`qsec.certify.mean_system_hinf`).
+    ``inf`` where the delay-mean loop is unstable (no common P can certify such a vertex).
 
     Parameters
     ----------
@@ -297,10 +280,15 @@ def certify_yaw_design(setup: Setup, design: ObserverBasedDesign, *,
     """One common P over the vertices of :func:`relaxed_yaw_loop`, proven, or a failed record.
 
     The steps of :func:`qsec.design.certificate.certify_design` on that loop: rigorous
-    delay-mean lower bounds at every vertex (``inf`` ends it), the first-order common-P search
-    at rho = ``target_factor`` x the largest bound (started, like the other LMI designs, from the
-    averaged Riccati stopped at :data:`~qsec.design.weights.LMI_RICCATI_TOL`), and the judge, a floating-point proof in
-    extended precision at every vertex (:func:`qsec.certify.verify_certificate`).
+    delay-mean lower bounds at every vertex (``inf`` ends it), the common-P search at rho =
+    ``target_factor`` x the largest bound (Riccati start stopped at
+    :data:`~qsec.design.weights.LMI_RICCATI_TOL`), and the proof in extended precision at every
+    vertex (:func:`qsec.certify.verify_certificate`).
+
+    Parameters
+    ----------
+    setup, design, target_factor, max_eval, models, progress
+        As :func:`yaw_security_design`; ``design`` from :func:`yaw_scheduled_gains`.
 
     Returns
     -------
@@ -336,15 +324,12 @@ def certify_yaw_design(setup: Setup, design: ObserverBasedDesign, *,
 def yaw_security_design(setup: Setup | None = None, *, observer: str = "hover",
                         models: DesignModels | None = None, target_factor: float | None = None,
                         max_eval: int = 3000, progress=None):
-    """Our security design scheduled on the yaw premise (stored as ``ours_yaw``; with
-    ``observer='yaw'`` named ``ours_yaw_observer``), judged.
+    """Our security design scheduled on the yaw premise (``ours_yaw`` / ``ours_yaw_observer``).
 
-    :func:`yaw_scheduled_gains` on ``setup`` (default the paper's setup with
-    ``fuzzy.yaw_points`` = :data:`YAW_POINTS`), then :func:`certify_yaw_design`. With the hover
-    observer (default: it flies best) the certificate fails by construction (the loop is
-    unstable at the psi^1 vertices: no P exists), so the result is a
-    :class:`~qsec.design.results.DesignFailure` that carries the uncertified gains; the
-    measured reason is in its report.
+    :func:`yaw_scheduled_gains` (default setup: the paper's with ``fuzzy.yaw_points`` =
+    :data:`YAW_POINTS`), then :func:`certify_yaw_design`. With the hover observer (default: it
+    flies best) no P exists (module docstring): the result is a
+    :class:`~qsec.design.results.DesignFailure` carrying the uncertified gains.
 
     Parameters
     ----------
@@ -364,8 +349,6 @@ def yaw_security_design(setup: Setup | None = None, *, observer: str = "hover",
     t0 = time.perf_counter()
     setup = paper_setup().with_changes(fuzzy__yaw_points=YAW_POINTS) if setup is None else setup
     models = design_models(setup) if models is None else models
-    if observer not in ("hover", "yaw"):
-        raise ValueError(f"observer: must be 'hover' or 'yaw', got {observer!r}")
     name = "ours_yaw" if observer == "hover" else "ours_yaw_observer"
     label = ("ours (not the paper's): gains scheduled on the yaw premise from LMIs (Clarabel): "
              "the robust tracking LMI per yaw point, the H2 observer LMI "
@@ -381,13 +364,4 @@ def yaw_security_design(setup: Setup | None = None, *, observer: str = "hover",
     cert = certify_yaw_design(setup, gains, target_factor=factor, max_eval=max_eval,
                               models=models, progress=progress)
     cert["method"] = "relaxed double sum over the yaw premise (relaxed_yaw_loop)"
-    info = {"synthesis": syn, "certificate": _certificate_report(cert, t0)}
-    kw = dict(name=name, K1=gains.K1, K2=gains.K2, L=gains.L, attack_states=True,
-              lag=setup.lag, info=info)
-    if not cert["ok"]:
-        unc = ObserverBasedDesign(status="uncertified",
-                                  label=label + " [certificate FAILED: uncertified]", **kw)
-        return DesignFailure(name=name, stage="certificate", reason=cert["reason"],
-                             gains={"design": unc}, report=info)
-    return DesignResult(design=ObserverBasedDesign(status="certified", label=label, **kw),
-                        P=cert["P"], rho=float(cert["rho"]), report=info)
+    return _judged(setup, name, label, gains, {"synthesis": syn}, cert, t0)
