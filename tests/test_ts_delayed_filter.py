@@ -38,7 +38,7 @@ def test_delay_free_gain_fails_where_the_delay_aware_one_holds():
     L, gamma, P, info = pdc_delayed_filter(m, K, **law)
     assert ms_radius(m, K, L, law) < 1
     cert = networked_certificate(networked_loop(m, K, L, **law))
-    assert cert.proven and cert.rho <= gamma ** 2 * (1 + 1e-3)
+    assert cert.proven and cert.rho_lmi == pytest.approx(gamma ** 2, rel=1e-4)
     assert all(i.ok for i in info) and "uplink (0.5, 1, 2)" in info[-1].problem
 
 
@@ -82,7 +82,7 @@ def test_two_rules_pdc_gains_and_certificate():
     L, gamma, P, info = pdc_delayed_filter(m, K, **law)
     assert L.shape == (2, 2, 1)
     cert = networked_certificate(networked_loop(m, K, L, **law))
-    assert cert.proven and cert.rho <= gamma ** 2 * (1 + 1e-3)
+    assert cert.proven and cert.rho_lmi == pytest.approx(gamma ** 2, rel=1e-4)
     Lc, gc, _, _ = pdc_delayed_filter(m, K, common=True, **law)
     assert Lc.shape == (1, 2, 1) and gamma <= gc * (1 + 1e-3)
 

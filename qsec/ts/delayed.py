@@ -286,8 +286,23 @@ def _level_and_gradient(loop, IW, labels, common, r, name):
     d <Lambda, M^T P M> = -2 <E_e^T P M Lambda IW^T, d L-bar>.
     """
     import cvxpy as cp
+    from dataclasses import replace
     from .certificate import _P_of, _phi, _sym_basis
+    from .lyapunov import stochastic_lyapunov
     N, nw = loop.n_states, loop.n_inputs
+    # coordinates xi = T xi~ with T = P0^-1/2, P0 the stochastic Lyapunov solution of the
+    # vertex-mean loop (rho is invariant; a badly scaled loop breaks the solver, measured on
+    # the quadrotor), identity where the mean loop is not mean-square stable
+    Ws = [np.sqrt(loop.h) * loop.W] if np.any(loop.W) else []
+    P0 = stochastic_lyapunov(loop.A.mean(axis=0), loop.probabilities,
+                             np.eye(N) + loop.Cz.T @ loop.Cz, Ws)
+    T, Ti = np.eye(N), np.eye(N)
+    if P0 is not None:
+        ev, V = np.linalg.eigh(0.5 * (P0 + P0.T))
+        if ev[0] > 0:
+            T, Ti = (V / np.sqrt(ev)) @ V.T, (V * np.sqrt(ev)) @ V.T
+    full = loop
+    loop = replace(full, A=Ti @ full.A @ T, B=Ti @ full.B, W=Ti @ full.W @ T, Cz=full.Cz @ T)
     D = _sym_basis(N)
     x, rho = cp.Variable(D.shape[1]), cp.Variable()
     P = cp.reshape(D @ x, (N, N), order="F")
@@ -301,11 +316,14 @@ def _level_and_gradient(loop, IW, labels, common, r, name):
 
     info = solve_lmi(prob, name, recheck, cone_sides=(N + nw,) * loop.n_vertices + (N,),
                      variables=D.shape[1] + 1)
-    Pv = _P_of(x.value, N, D)
+    Pv = Ti.T @ _P_of(x.value, N, D) @ Ti                # P = T^-T P~ T^-1
+    Dc = np.eye(N + nw)                  # Phi~ = Dc^T Phi Dc, so Lambda = Dc Lambda~ Dc^T
+    Dc[:N, :N] = T
+    loop = full
     e = loop.slices["e"]
     grad = np.zeros((1 if common else r,) + (e.stop - e.start, IW[0].shape[0]))
     for v, (i, j) in enumerate(labels):
-        Lam = 0.5 * (cons[v].dual_value + cons[v].dual_value.T)
+        Lam = Dc @ (0.5 * (cons[v].dual_value + cons[v].dual_value.T)) @ Dc.T
         g = np.zeros(grad.shape[1:])
         for k, q in enumerate(loop.probabilities):
             M = np.hstack([loop.A[v, k], loop.B[v, k]])
