@@ -105,3 +105,32 @@ def test_rule_dependent_output_matrix_is_refused():
     m = TSModel([control.ss([[0.9]], [[1.0]], [[c]], [[0.0]], 1.0) for c in (1.0, 2.0)])
     with pytest.raises(ValueError, match="one output matrix C"):
         pdc_delayed_filter(m, [[[0.5]]], **net((0.5, 1, 2)))
+
+
+# ----------------------------------------------------------------------------- networked_design
+
+def test_networked_design_carries_both_laws_and_certifies():
+    from qsec.ts import networked_design
+    m, _, _ = scalar(1.2)
+    law = net((0.5, 1, 2), downlink=(0.2, 1, 1))
+    d = networked_design(m, [[1.0]], [[1.0]], **law)
+    assert d.delays == {"controller": "delay-aware", "observer": "delay-aware"} and d.proven
+    again = networked_certificate(networked_loop(m, d.K, d.L, **law))     # the same loop
+    assert again.rho == pytest.approx(d.certificate.rho, rel=1e-6)
+    assert ms_radius(m, d.K, d.L, law) < 1
+
+
+def test_networked_design_names_the_delay_free_fallbacks():
+    from qsec.ts import networked_design
+    # no observer gain stabilizes this uplink law (test above): the delay-free filter is
+    # named, and the loop has no certificate (its level LMI is infeasible), with the reason
+    m, _, _ = scalar(1.5)
+    d = networked_design(m, [[1.0]], [[1.0]], **net((0.5, 1, 3)))
+    assert d.delays["controller"] == "delay-aware"
+    assert d.delays["observer"].startswith("delay-free (delay-aware observer LMI")
+    assert not d.proven and d.certificate is None and "infeasible" in d.reason
+    # x+ = 3 x + u with 90 % of the inputs 1-2 samples late: the delay-aware LMI is infeasible
+    m3 = TSModel([control.ss([[3.0]], [[1.0]], [[1.0]], [[0.0]], 1.0)])
+    d3 = networked_design(m3, [[1.0]], [[1.0]], **net((0.0, 0, 0), downlink=(0.9, 1, 2)))
+    assert d3.delays["controller"].startswith("delay-free (")
+    assert "delay-aware guaranteed-cost LMI" in d3.delays["controller"]
