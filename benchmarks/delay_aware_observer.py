@@ -18,6 +18,12 @@ Per gain and law: the common-P MS-BRL level rho (the certificate's LMI, ``networ
 ``rho_lmi``; inf when the loop is not mean-square stable), the worst vertex mean-square spectral
 radius, and the design's wall time and number of level SDPs. Prints JSON (progress on stderr);
 writes nothing. Results: docs/reproduction/details/delay_aware.md.
+
+``--plant seeded``: instead, the 5-state, 4-rule system of notebook 13
+(``qsec.ts.examples.seeded_five_state``, K = ``pdc_dlqr(Q = I, R = I)``, the same w and z = x) at
+notebook 13's laws ((0.1, 1, 1) on both links) and at uplink (0.2, 1, 2): the levels of the
+``pdc_dlqe`` gain (G = I, QN = 0.1 I, RN = 0.01 I), the ``pdc_hinf_filter`` gain, the gain that
+``pdc_delayed_filter`` finds for the loop without delays, and the delay-aware gain.
 """
 
 from __future__ import annotations
@@ -51,12 +57,45 @@ def _assess(model, K, L, law):
     return rho, radius
 
 
+def seeded():
+    """The table of the 5-state system (module docstring)."""
+    from qsec.ts import pdc_dlqe, pdc_dlqr
+    from qsec.ts.examples import seeded_five_state
+    plant = seeded_five_state()
+    K = pdc_dlqr(plant, np.eye(5), np.eye(2))[0]
+    w = dict(Bw=np.hstack([0.3 * np.eye(5), np.zeros((5, 2))]),
+             Dw=np.hstack([np.zeros((2, 5)), 0.1 * np.eye(2)]), Cz=np.eye(5))
+    gains = {"pdc_dlqe": pdc_dlqe(plant, np.eye(5), 0.1 * np.eye(5), 0.01 * np.eye(2))[0],
+             "pdc_hinf_filter": pdc_hinf_filter(plant, w["Bw"], w["Dw"], np.eye(5))[0]}
+    L, gamma, _, _ = pdc_delayed_filter(plant, K, **w)
+    gains["loop-optimal at zero delay"] = L
+    out = {"zero-delay level": gamma ** 2, "laws": {}}
+    for key, down, up in (("(0.1, 1, 1) both", (0.1, 1, 1), (0.1, 1, 1)),
+                          ("downlink (0.1, 1, 1), uplink (0.2, 1, 2)", (0.1, 1, 1), (0.2, 1, 2))):
+        law = dict(w, downlink=down, uplink=up)
+        row = {k: _assess(plant, K, g, law)[0] for k, g in gains.items()}
+        t0 = time.perf_counter()
+        try:
+            _, gamma, _, info = pdc_delayed_filter(plant, K, **law)
+            row["delay-aware"] = dict(rho=gamma ** 2, seconds=time.perf_counter() - t0,
+                                      sdps=len(info))
+        except LmiError as exc:
+            row["delay-aware"] = {"error": str(exc)}
+        out["laws"][key] = row
+        print(key, json.dumps(row, default=float), file=sys.stderr)
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--uplink", default="0.2,0.5",
                     help="uplink delay probabilities besides the paper's (comma list)")
     ap.add_argument("--max-steps", type=int, default=20, help="descent steps per law")
+    ap.add_argument("--plant", default="quadrotor", choices=("quadrotor", "seeded"))
     args = ap.parse_args(argv)
+    if args.plant == "seeded":
+        print(json.dumps(seeded(), indent=1, default=float))
+        return
     setup = qsec.paper_setup()
     net = setup.network
     conv = design_models(setup).conventional
