@@ -134,3 +134,21 @@ def test_networked_design_names_the_delay_free_fallbacks():
     d3 = networked_design(m3, [[1.0]], [[1.0]], **net((0.0, 0, 0), downlink=(0.9, 1, 2)))
     assert d3.delays["controller"].startswith("delay-free (")
     assert "delay-aware guaranteed-cost LMI" in d3.delays["controller"]
+
+
+def test_gradient_of_the_level_matches_finite_differences():
+    # d rho*/dL from the SDP's duals against a central difference of rho*(L) itself
+    from qsec.ts.delayed import _innovations, _level_and_gradient
+    m, K, _ = scalar(1.2)
+    law = net((0.5, 1, 2))
+    labels, IW = _innovations(networked_loop(m, K, [[[0.0]]], **law), m.C[0],
+                              np.array([[0.0, 0.1]]))
+
+    def level(g):
+        return _level_and_gradient(networked_loop(m, K, [[[g]]], **law), IW, labels, True, 1,
+                                   "test")
+
+    for g in (0.6, 1.0):
+        grad = level(g)[2][0, 0, 0]
+        fd = (level(g + 1e-3)[0] - level(g - 1e-3)[0]) / 2e-3
+        assert grad == pytest.approx(fd, rel=2e-3)

@@ -291,8 +291,8 @@ def _level_and_gradient(loop, IW, labels, common, r, name):
     from .lyapunov import stochastic_lyapunov
     N, nw = loop.n_states, loop.n_inputs
     # coordinates xi = T xi~ with T = P0^-1/2, P0 the stochastic Lyapunov solution of the
-    # vertex-mean loop (rho is invariant; a badly scaled loop breaks the solver, measured on
-    # the quadrotor), identity where the mean loop is not mean-square stable
+    # vertex-mean loop (rho is invariant; in the given coordinates a loop whose states span
+    # decades ends in a Clarabel error), identity where the mean loop is not mean-square stable
     Ws = [np.sqrt(loop.h) * loop.W] if np.any(loop.W) else []
     P0 = stochastic_lyapunov(loop.A.mean(axis=0), loop.probabilities,
                              np.eye(N) + loop.Cz.T @ loop.Cz, Ws)
