@@ -9,7 +9,7 @@ problem, Clarabel status, iterations, seconds, PSD cone sides, scalar variables)
 certificate (vertices, certified rho, rigorous lower bound); at the end the total wall time and
 the peak resident memory of the process (issue 14 target: both designs <= 10 min and <= 4 GiB),
 with the CPU time of the process beside every wall time. ``--threads`` sets
-:func:`qsec.certify.parallel.set_threads` (the certificate's independent loops on that many
+:func:`qsec.ts.parallel.set_threads` (the certificate's independent loops on that many
 threads, the numbers unchanged; default 1, the ledger's setting with one BLAS thread).
 Stores nothing unless ``--out`` is given (then through ``qsec.design.save_result``); an
 ``--out`` inside the stored data, or one that already holds either design, is refused before
@@ -22,10 +22,10 @@ import sys
 import time
 
 from qsec import design
-from qsec.certify import parallel
 from qsec.cli.paths import PathError, checked_output_dir
 from qsec.design import lmi_designs
 from qsec.model.params import paper_setup
+from qsec.ts import parallel
 
 
 NAMES = ("ours_lmi", "conventional_pdc")

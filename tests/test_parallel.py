@@ -1,6 +1,6 @@
 """The threaded loops of the certificate give bitwise the numbers of the serial loops.
 
-qsec.certify.parallel runs independent pieces (modes of the second-moment operator, vertices
+qsec.ts.parallel runs independent pieces (modes of the second-moment operator, vertices
 and modes of the common-P search, vertices of the proof) on threads and combines them in the
 serial order. Each test compares against the serial loop as it was written before the
 threads (copied here) with ``np.array_equal``, at one and at two threads.
@@ -9,10 +9,11 @@ threads (copied here) with ``np.array_equal``, at one and at two threads.
 import numpy as np
 import pytest
 
-from qsec.certify import parallel, verify_certificate
 from qsec.certify.lifted import LiftedLoop
-from qsec.certify.lyapunov import SecondMomentOperator
 from qsec.certify.search import _ScaledFamily, _eigh, _hinge_weights, first_order_common_P
+from qsec.ts import parallel
+from qsec.ts.lyapunov import SecondMomentOperator
+from qsec.ts.proof import verify_certificate
 
 
 def _loop(seed=0, V=6, T=9, N=40, nw=10, nz=8):

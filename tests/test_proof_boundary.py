@@ -2,7 +2,7 @@
 
 Every other test hands the prover certificates that hold by a wide margin, so a prover that
 accepts too much passes them. Here the matrices sit next to the boundary and their spectra are
-known exactly, so that each of these mutations of :mod:`qsec.certify.proof` fails a test:
+known exactly, so that each of these mutations of :mod:`qsec.ts.proof` fails a test:
 
 * Rump's Cholesky shift of ``verified_positive_definite`` halved (the rounding part, or all of
   it with the radius): ``test_shift_is_not_smaller_than_rumps``, ``test_radius_is_honoured``;
@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from qsec.certify import LiftedLoop
-from qsec.certify.proof import verified_positive_definite, verify_certificate
+from qsec.ts.proof import verified_positive_definite, verify_certificate
 
 U = 2.0 ** -53                  # unit roundoff of IEEE double
 

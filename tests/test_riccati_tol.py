@@ -23,7 +23,7 @@ def test_riccati_tol_reaches_the_averaged_riccati(monkeypatch, tol):
     data = (None, None, None, (), None)
     extra = () if tol is None else (tol,)
     best, history = certificate._common_P_search(None, types.SimpleNamespace(n_inputs=2), data,
-                                                 1.0, 0.5, 1, 10, 1e-9, 1e-10, None, *extra)
+                                                 1.0, 10, 1e-9, 1e-10, None, *extra)
     assert best is None and history[0]["result"] == "averaged Riccati infeasible"
     assert seen["tol"] == (1e-11 if tol is None else tol)
 

@@ -10,30 +10,31 @@ for all vertices, :mod:`~qsec.certify.continuation` lowers a proven level,
 :mod:`~qsec.certify.blends` covers the membership mismatch and :mod:`~qsec.certify.channels`
 the level of each channel; the floating-point proof judges every P.
 
-The generic machinery (:class:`LiftedLoop`, :func:`vertex_matrix`, the proof, the rounding
-constants, the threads, the second-moment Lyapunov solver, the eigenvalue re-check) lives in
-:mod:`qsec.ts`; ``lifted``, ``proof``, ``rounding``, ``parallel``, ``lyapunov`` and ``check``
-here re-export it, so every import path keeps working. The layers (pyproject.toml, contract
-"certify layers"): continuation > search > blends > check | proof | bounds | trajectories >
-lifted | lyapunov | rounding (> parallel). No cvxpy or SDP solver is imported here.
+The generic machinery lives in :mod:`qsec.ts`: :class:`LiftedLoop` and :func:`vertex_matrix`
+(:mod:`qsec.ts.lifted`), the proof (:mod:`qsec.ts.proof`), the rounding constants
+(``qsec.ts._rounding``), the threads (:mod:`qsec.ts.parallel`), the second-moment Lyapunov
+solver (:mod:`qsec.ts.lyapunov`) and the eigenvalue re-check (:mod:`qsec.ts.check`); this
+package re-exports their public names, so ``qsec.certify.verify_certificate`` and the like
+keep working. The layers (pyproject.toml, contract "certify layers"): continuation > search >
+blends | channels > bounds | trajectories > lifted. No cvxpy or SDP solver is imported here.
 """
 
 from qsec.certify.blends import (BlendedLoops, mismatch_grade_vertices, relevant_premises,
                                  verify_blends)
 from qsec.certify.bounds import mean_system_hinf, riccati_policy_iteration, vertex_optimum
-from qsec.certify.check import (CertificateCheck, check_certificate, distinct_rules,
-                                perturbation_radius, relative_perturbation_radius)
 from qsec.certify.lifted import (INPUT_NAMES_CONVENTIONAL, INPUT_NAMES_SECURITY, LiftedLoop,
                                  certificate_vertices, lifted_loop, vertex_matrix)
-from qsec.certify.lyapunov import SecondMomentOperator, stochastic_lyapunov
-from qsec.certify.proof import (VerifiedCheck, assembly_error_bound, equilibrator, inverse_sqrt,
-                                verified_positive_definite, verify_certificate)
 from qsec.certify.channels import (channel_groups, channel_level, channel_levels,
                                    restricted_loop)
 from qsec.certify.search import active_set_common_P, first_order_common_P, select_vertices
 from qsec.certify.continuation import continuation_common_P
 from qsec.certify.trajectories import simulate_direct, simulate_lifted
 from qsec.model.network import delay_modes
+from qsec.ts.check import (CertificateCheck, check_certificate, distinct_rules,
+                           perturbation_radius, relative_perturbation_radius)
+from qsec.ts.lyapunov import SecondMomentOperator, stochastic_lyapunov
+from qsec.ts.proof import (VerifiedCheck, assembly_error_bound, equilibrator, inverse_sqrt,
+                           verified_positive_definite, verify_certificate)
 
 # private helpers that qsec.design, qsec.report and notebook 03 reach through this face
 # (``certify._weights``, ``certify._vertex_data``): here, but not in __all__

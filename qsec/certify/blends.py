@@ -17,13 +17,13 @@ import itertools
 import numpy as np
 
 from qsec.certify.lifted import lifted_loop
-from qsec.certify.parallel import run_chunks
-from qsec.certify.proof import VerifiedCheck, verify_certificate
-from qsec.certify.rounding import _LD, _gamma, _gamma_ld
 from qsec.gains import ObserverBasedDesign
 from qsec.model.augmented import AugmentedModels, augmented_models
 from qsec.model.fuzzy import FuzzyBases, rule_table
 from qsec.model.params import Setup
+from qsec.ts._rounding import _LD, _gamma, _gamma_ld
+from qsec.ts.parallel import run_chunks
+from qsec.ts.proof import VerifiedCheck, verify_certificate
 
 __all__ = ["relevant_premises", "mismatch_grade_vertices", "BlendedLoops", "verify_blends"]
 
@@ -154,7 +154,7 @@ def verify_blends(blend: "BlendedLoops", plant_grades, observer_grades, P, rho: 
     """:func:`verify_certificate` at blended vertices (coordinates P^{-1/2}), in chunks.
 
     'extended' ``precision`` computes the blends, their bounds and the vertex matrices in
-    longdouble; the chunks run side by side on :func:`qsec.certify.parallel.threads` threads,
+    longdouble; the chunks run side by side on :func:`qsec.ts.parallel.threads` threads,
     each chunk's numbers independent of the others.
     """
     g = np.asarray(plant_grades, dtype=float)

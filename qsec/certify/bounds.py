@@ -3,7 +3,7 @@ mean-system lower bound.
 
 :func:`riccati_policy_iteration` solves the mean-square H-infinity Riccati equation of the
 lifted loop (:mod:`qsec.certify.lifted`) at a level rho by policy iteration (each step one
-stochastic Lyapunov equation, :func:`qsec.certify.lyapunov.stochastic_lyapunov`); its
+stochastic Lyapunov equation, :func:`qsec.ts.lyapunov.stochastic_lyapunov`); its
 stabilizing solution exists iff (MS-BRL) is feasible at that vertex and rho (up to the
 iteration's accuracy). :func:`vertex_optimum` bisects on that for the smallest rho of one
 vertex; :func:`mean_system_hinf` is a rigorous lower bound on any mean-square rho of a
@@ -18,7 +18,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from qsec.certify.lifted import CHANNELS, LiftedLoop
-from qsec.certify.lyapunov import stochastic_lyapunov
+from qsec.ts.lyapunov import stochastic_lyapunov
 
 __all__ = ["RiccatiResult", "riccati_policy_iteration", "mean_system_hinf", "vertex_optimum"]
 

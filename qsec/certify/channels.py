@@ -22,7 +22,7 @@ import numpy as np
 
 from qsec.certify.bounds import mean_system_hinf
 from qsec.certify.lifted import LiftedLoop
-from qsec.certify.proof import verify_certificate
+from qsec.ts.proof import verify_certificate
 
 __all__ = ["channel_groups", "restricted_loop", "channel_level", "channel_levels",
            "CHANNEL_SLACK"]
@@ -95,7 +95,7 @@ def channel_levels(loop: LiftedLoop, P, n_freq: int = 120, relative_margin: floa
     n_freq : int
         Frequency grid of the lower bound.
     relative_margin, precision
-        Of :func:`~qsec.certify.proof.verify_certificate`.
+        Of :func:`~qsec.ts.proof.verify_certificate`.
     design : str
         Name put in every row.
 

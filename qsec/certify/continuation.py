@@ -4,7 +4,7 @@
 geometric steps on rho / lower_bound (a fraction ``shrink`` of log(rho_best / lower_bound),
 halved after a level that is not proven). Each level warm-starts the first-order search
 (:func:`qsec.certify.search.first_order_common_P`) from the previous P, and its candidate is
-judged by the floating-point proof :func:`qsec.certify.proof.verify_certificate` (extended
+judged by the floating-point proof :func:`qsec.ts.proof.verify_certificate` (extended
 precision, congruence P^{-1/2}) at its own level (:func:`qsec.certify.channels.channel_level`)
 times 1 + slack, or at the level tried: the search's own status never decides. The result
 is a bracket: the lowest proven rho (with its P) and the levels tried and not proven below it.
@@ -19,8 +19,8 @@ import numpy as np
 
 from qsec.certify.channels import channel_level
 from qsec.certify.lifted import LiftedLoop
-from qsec.certify.proof import verify_certificate
 from qsec.certify.search import first_order_common_P
+from qsec.ts.proof import verify_certificate
 
 __all__ = ["continuation_common_P"]
 
@@ -104,7 +104,7 @@ def continuation_common_P(loop: LiftedLoop, P0, rho0: float, lower_bound: float,
         Of the whole continuation: no level starts after it is spent, and a level's
         evaluations are capped by what is left (L-BFGS may take one more).
     relative_margin, target : float
-        Of :func:`qsec.certify.proof.verify_certificate`, resp.
+        Of :func:`qsec.ts.proof.verify_certificate`, resp.
         :func:`qsec.certify.search.first_order_common_P`.
     slack : float
         Relative slack above a candidate's own level at which it is proven.

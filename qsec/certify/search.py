@@ -6,7 +6,7 @@ the eigenvalues of the vertex matrices of (MS-BRL), in scaled coordinates around
 :func:`qsec.certify.bounds.riccati_policy_iteration`); :func:`active_set_common_P` adds an
 active set of the membership-mismatch vertices of :mod:`qsec.certify.blends`;
 :func:`select_vertices` picks vertices of one or two loops. The search only proposes a P; the
-judge is :func:`qsec.certify.proof.verify_certificate`.
+judge is :func:`qsec.ts.proof.verify_certificate`.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from scipy.optimize import minimize
 from qsec._progress import Progress
 from qsec.certify.blends import BlendedLoops, verify_blends
 from qsec.certify.lifted import LiftedLoop
-from qsec.certify.parallel import run_chunks
+from qsec.ts.parallel import run_chunks
 
 __all__ = ["first_order_common_P", "select_vertices", "active_set_common_P"]
 

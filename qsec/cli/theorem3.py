@@ -10,10 +10,9 @@ from dataclasses import asdict
 from qsec.cli.args import OneLineParser
 from qsec.cli.paths import PathError, checked_output_file
 from qsec.cli.setups import with_lag
-from qsec.model.params import paper_setup
+from qsec.model.params import _jsonable, paper_setup
 from qsec.theorem3 import (Theorem3Constants, build_theorem3_lmis, infeasibility_test,
                            paper_constants, solve_with_scs, synthetic_data, theorem3_data)
-from qsec.theorem3.solve import _jsonable
 
 __all__ = ["main"]
 
@@ -76,7 +75,7 @@ def main(argv=None) -> int:
                 "omp_num_threads": os.environ.get("OMP_NUM_THREADS")})
     if out is not None:
         with open(out, "w") as fh:
-            json.dump(_jsonable(rec), fh, indent=1, allow_nan=False)
+            json.dump(_jsonable(rec, nonfinite="null"), fh, indent=1, allow_nan=False)
     print(json.dumps({k: rec[k] for k in ("instance", "status", "iterations", "solve_time_s",
                                           "peak_rss_bytes")}))
     return 0

@@ -36,12 +36,12 @@ import time
 import numpy as np
 
 from qsec import certify
-from qsec.design.results import _jsonable, _progress
+from qsec.design.results import _progress
 from qsec.design.standin import standin_security_design
 from qsec.gains import ObserverBasedDesign
 from qsec.model import fuzzy
 from qsec.model.models import DesignModels, design_models
-from qsec.model.params import Setup, paper_setup
+from qsec.model.params import Setup, _jsonable, paper_setup
 
 __all__ = ["certify_design", "standin_certificate", "RICCATI_TOL"]
 
@@ -52,7 +52,7 @@ Kalman designs (the LMI designs pass :data:`~qsec.design.weights.LMI_RICCATI_TOL
 
 def certify_design(setup: Setup, design: ObserverBasedDesign, vertices=None,
                    target_factor: float = 1.25, max_eval: int = 3000, margin: float = 1e-9,
-                   relative_margin: float = 1e-10, steps: int = 1, pairs: bool = True,
+                   relative_margin: float = 1e-10, pairs: bool = True,
                    n_freq: int = 120, vertex_bisection: bool = False, mismatch=None,
                    mismatch_rounds: int = 1, mismatch_max_eval: int = 600, progress=None, *,
                    models: DesignModels | None = None, riccati_tol: float = RICCATI_TOL) -> dict:
@@ -118,8 +118,8 @@ def certify_design(setup: Setup, design: ObserverBasedDesign, vertices=None,
     blend = g = gh = None
     if mismatch is not None:
         blend, g, gh = _mismatch_vertices(setup, design, am, mismatch, progress)
-    best, history = _common_P_search(full, loop, data, rho, float(lbs.max()), steps, max_eval,
-                                     margin, relative_margin, progress, riccati_tol)
+    best, history = _common_P_search(full, loop, data, rho, max_eval, margin, relative_margin,
+                                     progress, riccati_tol)
     out["common"] = {"history": _jsonable(history), "seconds": time.perf_counter() - t2,
                      "method": "L-BFGS on squared-hinge eigenvalue penalty, scaled by the "
                                "vertex-averaged Riccati P"}
@@ -128,8 +128,7 @@ def certify_design(setup: Setup, design: ObserverBasedDesign, vertices=None,
         out["common"]["riccati_tol"] = float(riccati_tol)
     if best is None:
         out.update(ok=False, reason="no common P over all rules passed the verified re-check "
-                                    f"(tried rho = {history[0]['rho']:.5g})" if history else
-                   "the averaged Riccati equation has no solution",
+                                    f"(tried rho = {history[0]['rho']:.5g})",
                    seconds=time.perf_counter() - t0)
         return out
     if mismatch is not None:
@@ -194,40 +193,31 @@ def _mismatch_vertices(setup, design, am, mismatch, progress):
     return blend, g, gh
 
 
-def _common_P_search(full, loop, data, rho, lower_bound, steps, max_eval, margin,
-                     relative_margin, progress, riccati_tol=RICCATI_TOL):
-    """Step 4 over the rules: (best, history); best = (rho, P, check, verified, S, P0) or None."""
+def _common_P_search(full, loop, data, rho, max_eval, margin, relative_margin, progress,
+                     riccati_tol=RICCATI_TOL):
+    """Step 4 over the rules at ``rho``: (best, history); best = (rho, P, check, verified, S, P0)
+    or None, history the one record of the search (a list, as the manifests store it)."""
     A, B, Q, Ws, pr = data
+    r = certify.riccati_policy_iteration(A, B, pr, Q, rho * np.eye(loop.n_inputs), Ws,
+                                         tol=riccati_tol)
+    if not r.feasible:
+        return None, [{"rho": rho, "result": "averaged Riccati infeasible"}]
+    res = certify.first_order_common_P(loop, rho, r.P, max_eval=max_eval, progress=progress)
+    entry = {"rho": rho, "evaluations": res["evaluations"],
+             "max_scaled_eigenvalue": res["max_scaled_eigenvalue"]}
     best = None
-    history = []
-    for step in range(steps):
-        r = certify.riccati_policy_iteration(A, B, pr, Q, rho * np.eye(loop.n_inputs), Ws,
-                                             tol=riccati_tol)
-        if not r.feasible:
-            history.append({"rho": rho, "result": "averaged Riccati infeasible"})
-            break
-        res = certify.first_order_common_P(loop, rho, r.P, max_eval=max_eval, progress=progress)
-        entry = {"rho": rho, "evaluations": res["evaluations"],
-                 "max_scaled_eigenvalue": res["max_scaled_eigenvalue"]}
-        if res["P"] is not None:
-            # the judge: a floating-point proof at every rule (certify.verify_certificate);
-            # the eigenvalues in the original coordinates are reported beside it
-            vchk = certify.verify_certificate(full, res["P"], rho, relative_margin,
-                                              congruence="P", precision="extended")
-            chk = certify.check_certificate(full, res["P"], rho, margin)
-            entry.update(check_max_eigenvalue=float(chk.max_eigenvalues.max()),
-                         verified=bool(vchk.passed),
-                         worst_equilibrated_relative=vchk.worst_relative())
-            if vchk.passed:
-                best = (rho, res["P"], chk, vchk, res["S"], r.P)
-        history.append(entry)
-        if best is None or best[0] != rho:
-            break
-        nxt = 0.5 * (rho + lower_bound)
-        if rho - nxt < 0.01 * rho:
-            break
-        rho = nxt
-    return best, history
+    if res["P"] is not None:
+        # the judge: a floating-point proof at every rule (certify.verify_certificate);
+        # the eigenvalues in the original coordinates are reported beside it
+        vchk = certify.verify_certificate(full, res["P"], rho, relative_margin,
+                                          congruence="P", precision="extended")
+        chk = certify.check_certificate(full, res["P"], rho, margin)
+        entry.update(check_max_eigenvalue=float(chk.max_eigenvalues.max()),
+                     verified=bool(vchk.passed),
+                     worst_equilibrated_relative=vchk.worst_relative())
+        if vchk.passed:
+            best = (rho, res["P"], chk, vchk, res["S"], r.P)
+    return best, [entry]
 
 
 def _extend_to_mismatch(full, loop, blend, g, gh, best, mismatch, margin, relative_margin,

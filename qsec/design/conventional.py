@@ -11,11 +11,11 @@ import time
 
 from qsec.design import standin
 from qsec.design.certificate import certify_design
-from qsec.design.results import DesignFailure, _assemble, _jsonable, _judged, _progress
+from qsec.design.results import DesignFailure, _assemble, _judged, _progress
 from qsec.design.synthesis import observer_gain, tracking_gain
 from qsec.design.weights import CONVENTIONAL_TARGET_FACTOR, tracking_weights
 from qsec.model.models import DesignModels, design_models
-from qsec.model.params import Setup, paper_setup
+from qsec.model.params import Setup, _jsonable, paper_setup
 
 __all__ = ["conventional_design"]
 

@@ -36,13 +36,13 @@ from qsec.design.certificate import certify_design
 from qsec.design.pdc import (SYNTHESIS_DELAYS, LmiSolveError, _checked_rules,
                              _scaled_lqr_weights, design_rules, gain_premises, gain_rule,
                              pdc_observer_gains, pdc_tracking_gains)
-from qsec.design.results import DesignFailure, _assemble, _jsonable, _judged, _progress
+from qsec.design.results import DesignFailure, _assemble, _judged, _progress
 from qsec.design.weights import (CONVENTIONAL_TARGET_FACTOR, LMI_GRADE_MISMATCH,
                                  LMI_RICCATI_TOL, SECURITY_OBSERVER_WEIGHTS,
                                  SECURITY_TARGET_FACTOR, _checked_weights, tracking_weights)
 from qsec.model import fuzzy
 from qsec.model.models import DesignModels, design_models
-from qsec.model.params import Setup, paper_setup
+from qsec.model.params import Setup, _jsonable, paper_setup
 from qsec.ts import LmiError, TSModel, pdc_delayed_dlqr
 
 __all__ = ["pdc_security_design", "pdc_conventional_design", "lmi_security_design", "pdc_gains",

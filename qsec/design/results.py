@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from qsec.gains import ObserverBasedDesign, save_design
-from qsec.model.params import Setup
+from qsec.model.params import Setup, _jsonable
 
 __all__ = ["DesignResult", "DesignFailure", "save_result"]
 
@@ -111,21 +111,6 @@ def _judged(setup, name, label, gains: ObserverBasedDesign, info: dict, cert, t0
                              gains={"design": unc}, report=info)
     return DesignResult(design=ObserverBasedDesign(status="certified", label=label, **kw),
                         P=cert["P"], rho=float(cert["rho"]), report=info)
-
-
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, (np.floating, float)):
-        f = float(obj)
-        return f if np.isfinite(f) else str(f)
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    return obj
 
 
 def save_result(result, setup: Setup, out_dir="data/gains") -> Path:

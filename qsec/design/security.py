@@ -28,12 +28,12 @@ import time
 import numpy as np
 
 from qsec.design.certificate import certify_design
-from qsec.design.results import DesignFailure, _assemble, _jsonable, _judged, _progress
+from qsec.design.results import DesignFailure, _assemble, _judged, _progress
 from qsec.design.synthesis import (design_vertices, kalman_security_gains, model_spread,
                                    synthesis_objective, synthesize)
 from qsec.design.weights import CHECKED_GRADE_MISMATCH, SECURITY_TARGET_FACTOR, TRACKING_WEIGHTS
 from qsec.model.models import DesignModels, design_models
-from qsec.model.params import Setup, paper_setup
+from qsec.model.params import Setup, _jsonable, paper_setup
 
 __all__ = ["security_design"]
 

@@ -37,12 +37,12 @@ from qsec.design.certificate import _common_P_search
 from qsec.design.lmi_designs import observer_noise
 from qsec.design.pdc import (LmiSolveError, design_rules, pdc_observer_gains,
                              pdc_tracking_gains)
-from qsec.design.results import DesignFailure, _assemble, _jsonable, _judged, _progress
+from qsec.design.results import DesignFailure, _assemble, _judged, _progress
 from qsec.design.weights import LMI_RICCATI_TOL, SECURITY_TARGET_FACTOR, tracking_weights
 from qsec.gains import ObserverBasedDesign
 from qsec.model import fuzzy
 from qsec.model.models import DesignModels, design_models
-from qsec.model.params import Setup, paper_setup
+from qsec.model.params import Setup, _jsonable, paper_setup
 
 __all__ = ["yaw_rotation", "yaw_symmetry_residual", "yaw_scheduled_gains", "yaw_vertex_bounds",
            "relaxed_yaw_loop", "certify_yaw_design", "yaw_security_design",
@@ -309,8 +309,8 @@ def certify_yaw_design(setup: Setup, design: ObserverBasedDesign, *,
         return out
     data = certify._vertex_data(loop, None, 1e-6)
     rho = target_factor * float(lbs.max())
-    best, history = _common_P_search(loop, loop, data, rho, float(lbs.max()), 1, max_eval,
-                                     1e-9, 1e-10, progress, LMI_RICCATI_TOL)
+    best, history = _common_P_search(loop, loop, data, rho, max_eval, 1e-9, 1e-10, progress,
+                                     LMI_RICCATI_TOL)
     out["history"] = _jsonable(history)
     if best is None:
         out.update(reason=f"no common P passed the proof at rho = {rho:.5g}",

@@ -499,18 +499,37 @@ def _extended(plant_weights, attack_weight, n: int) -> np.ndarray:
     return q
 
 
-def _jsonable(obj, hashing: bool = False):
+def _jsonable(obj, hashing: bool = False, nonfinite: str = "str"):
+    """``obj`` in plain JSON values: the one converter of setups, design manifests and Theorem 3
+    records (the stored bytes and setup hashes depend on it).
+
+    A dataclass becomes the dict of its fields, less a field whose value is its metadata's
+    ``omit_when`` (and, with ``hashing``, a ``hash_neutral_default`` field at its default);
+    dict keys become str, tuples and arrays lists, numpy scalars the Python bool, int or float
+    they equal, a complex number [real, imag]. A non-finite float becomes its str ('inf',
+    'nan'), or None with ``nonfinite='null'`` (strict JSON). Anything else is returned as is.
+
+    Examples
+    --------
+    >>> _jsonable({1: (np.float64(0.5), np.inf)}), _jsonable([np.nan], nonfinite="null")
+    ({'1': [0.5, 'inf']}, [None])
+    """
+    if nonfinite not in ("str", "null"):
+        raise ValueError(f"nonfinite: 'str' or 'null', got {nonfinite!r}")
     if dataclasses.is_dataclass(obj):
         # fields added after data was stored stay out at their "off" value (hash unchanged)
-        return {f.name: _jsonable(getattr(obj, f.name), hashing) for f in fields(obj)
+        return {f.name: _jsonable(getattr(obj, f.name), hashing, nonfinite) for f in fields(obj)
                 if not (("omit_when" in f.metadata
                          and getattr(obj, f.name) == f.metadata["omit_when"])
                         or (hashing and f.metadata.get("hash_neutral_default")
                             and getattr(obj, f.name) == f.default))}
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v, hashing, nonfinite) for k, v in obj.items()}
     if isinstance(obj, np.ndarray):
-        return [_jsonable(v, hashing) for v in obj.tolist()]
+        return _jsonable(obj.tolist(), hashing, nonfinite)
     if isinstance(obj, (list, tuple)):
-        return [_jsonable(v, hashing) for v in obj]
+        return [_jsonable(v, hashing, nonfinite) for v in obj]
+    # bool before int: bool is an int
     if isinstance(obj, (bool, np.bool_)):
         return bool(obj)
     if isinstance(obj, (int, np.integer)):
@@ -518,7 +537,11 @@ def _jsonable(obj, hashing: bool = False):
     if isinstance(obj, (float, np.floating)):
         # numpy scalars (a sweep's np.linspace values) as the Python float they equal
         value = float(obj)
-        return float(repr(value)) if math.isfinite(value) else str(value)
+        if math.isfinite(value):
+            return value
+        return str(value) if nonfinite == "str" else None
+    if isinstance(obj, complex):
+        return [_jsonable(obj.real, hashing, nonfinite), _jsonable(obj.imag, hashing, nonfinite)]
     return obj
 
 

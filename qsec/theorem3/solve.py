@@ -8,7 +8,6 @@ the solver-free argument of :mod:`qsec.theorem3.obstruction`.
 
 from __future__ import annotations
 
-import math
 import platform
 import resource
 import time
@@ -115,20 +114,3 @@ def _certificate_summary(y, cone, names=None, top: int = 6) -> dict:
     rows.sort(key=lambda r: -r["share_of_norm2"])
     return {"n_cones": len(rows), "largest_shares": rows[:top],
             "linear_part_norm2_share": float(y[:lin] @ y[:lin]) / total if total > 0 else 0.0}
-
-
-def _jsonable(obj):
-    """Strict JSON: non-finite floats become None, numpy scalars plain Python."""
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, (np.floating, float)):
-        return float(obj) if math.isfinite(obj) else None
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (np.bool_,)):
-        return bool(obj)
-    if isinstance(obj, complex):
-        return [obj.real, obj.imag]
-    return obj
