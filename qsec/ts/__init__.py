@@ -17,9 +17,13 @@ from .proof import VerifiedCheck, verified_positive_definite, verify_certificate
 from .check import CertificateCheck, check_certificate
 from .lyapunov import SecondMomentOperator, stochastic_lyapunov
 from .networked import NetworkedDesign, networked_design
+from .augment import augment_with_attacks
+from .secure import cancelling_gain, secure_tracking_loop, smoothed_attack
 
 __all__ = ["TSModel", "pdc_dlqr", "pdc_lqr", "pdc_delayed_dlqr", "pdc_delayed_filter",
            "delayed_feedback_modes", "networked_design", "NetworkedDesign",
+           "augment_with_attacks", "smoothed_attack", "cancelling_gain",
+           "secure_tracking_loop",
            "pdc_hinf_statefbk", "pdc_stabilizing_gains", "pdc_dlqe",
            "pdc_hinf_filter", "pdc_mixed_filter", "LiftedLoop", "bernoulli_delay_modes",
            "networked_loop", "vertex_matrix", "NetworkedCertificate", "lower_bound",
