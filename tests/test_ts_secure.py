@@ -206,3 +206,71 @@ def test_cancelling_gain_is_the_form_33():
     np.testing.assert_array_equal(K[0, :, :3], Kt[0])
     np.testing.assert_array_equal(K[0, :, 3:5], np.eye(2))
     np.testing.assert_array_equal(K[0, :, 5:], 0.0)
+
+
+# A plant small enough for the descent: x1 decays into x2, both measured; the input attack
+# and a bias on y1 are observable (x1 decays, the bias does not).
+SMALL = dict(smoothing=((1.5, -0.5), (1.5, -0.5)), sensor_matrix=[[1.0], [0.0]],
+             reference_matrix=0.5 * np.eye(2), process_gain=0.1 * np.eye(2), Ce=np.eye(6),
+             Ct=np.eye(2), uplink=(0.5, 1, 1))
+
+
+def _small():
+    return TSModel([control.ss([[0.9, 0.1], [0.0, 1.05]], [[0.0], [0.1]], np.eye(2),
+                               np.zeros((2, 1)), 0.1)])
+
+
+def test_secure_level_gradient_matches_finite_differences():
+    """d rho*/dL of the secure loop from the level SDP's duals, against a central difference
+    of rho*(L) along a seeded direction (the observer's innovation of secure_tracking_loop)."""
+    from qsec.ts.delayed import _level_and_gradient
+    from qsec.ts.networked import _hinf_start, _secure_innovations, _secure_setup
+    plant = _small()
+    lp, obs, Gbar = _secure_setup(plant, SMALL["smoothing"], SMALL["sensor_matrix"],
+                                  SMALL["process_gain"], (0.0, 0, 0), SMALL["uplink"])
+    L0 = _hinf_start(lp, obs, Gbar, True)
+    Kt = np.array([[[0.0, 4.0]]])
+    K = cancelling_gain(Kt, 1)
+
+    def level(L):
+        loop = secure_tracking_loop(plant, K, Kt, L, **SMALL)
+        labels, IW = _secure_innovations(lp, plant.C[0], obs.C[0], loop)
+        return _level_and_gradient(loop, IW, labels, True, 1, "test")
+
+    direction = np.random.default_rng(0).standard_normal(L0.shape)
+    direction /= np.linalg.norm(direction)
+    grad = level(L0)[2]
+    eps = 1e-3
+    fd = (level(L0 + eps * direction)[0] - level(L0 - eps * direction)[0]) / (2 * eps)
+    assert float(np.sum(grad * direction)) == pytest.approx(fd, rel=5e-3)
+
+
+def test_secure_tracking_design_is_delay_aware_and_certified():
+    """Controller from the delay-aware guaranteed-cost LMI, observer from the descent on the
+    secure loop's level, cancellation, certificate; the descent lowers the proven level below
+    that of its delay-free start (measured 184 -> 145 at 20 steps)."""
+    from qsec.ts import secure_tracking_design
+    from qsec.ts.networked import _hinf_start, _secure_setup
+    plant = _small()
+    d = secure_tracking_design(plant, np.eye(2), [[1.0]], max_steps=3, **SMALL)
+    assert d.delays == {"controller": "delay-aware", "observer": "delay-aware"}
+    assert d.proven, d.reason
+    lp, obs, Gbar = _secure_setup(plant, SMALL["smoothing"], SMALL["sensor_matrix"],
+                                  SMALL["process_gain"], (0.0, 0, 0), SMALL["uplink"])
+    start = networked_certificate(secure_tracking_loop(
+        plant, d.K, d.K[:, :, :2], _hinf_start(lp, obs, Gbar, False), **SMALL))
+    assert start.proven and d.certificate.rho < 0.95 * start.rho
+    # K is (33): K_t on x-hat, I on f-hat_a(k), nothing on the rest
+    np.testing.assert_array_equal(d.K[0, :, 2:3], np.eye(1))
+    np.testing.assert_array_equal(d.K[0, :, 3:], 0.0)
+
+
+@pytest.mark.parametrize("change, message", [
+    (dict(max_steps=0), "max_steps"), (dict(rtol=-1.0), "rtol"),
+    (dict(L0=np.zeros((1, 5, 2))), "L0: must have shape"),
+    (dict(process_gain=np.eye(3)), "process_gain"), (dict(uplink=(2.0, 1, 1)), "uplink")])
+def test_secure_delayed_filter_names_the_bad_argument(change, message):
+    from qsec.ts import secure_delayed_filter
+    Kt = np.array([[[0.0, 4.0]]])
+    with pytest.raises(ValueError, match=message):
+        secure_delayed_filter(_small(), cancelling_gain(Kt, 1), Kt, **dict(SMALL, **change))

@@ -2,8 +2,11 @@
 
 Takes every size from the models it is given and imports no other ``qsec`` module (numpy,
 scipy, control, cvxpy only). :class:`TSModel` holds local ``control.StateSpace`` models,
-premises, grades and the rule table; every LMI is solved by Clarabel through :func:`solve_lmi`, re-checked on the
-assembled matrices, and a failed solve raises :class:`LmiError` naming the LMI.
+premises, grades and the rule table; every LMI is solved by Clarabel through
+:func:`solve_lmi`, re-checked on the assembled matrices, and a failed solve raises
+:class:`LmiError` naming the LMI. The paper's secure observer-based tracking loop (smoothed
+attack models, cancellation, Bernoulli delays on both links) is :func:`secure_tracking_loop`,
+its design :func:`secure_tracking_design`, on any T-S plant.
 """
 
 from ._lmi import LmiError, LmiInfo, as_matrix, as_square_psd, solve_lmi, sym_block
@@ -19,11 +22,12 @@ from .lyapunov import SecondMomentOperator, stochastic_lyapunov
 from .networked import NetworkedDesign, networked_design
 from .augment import augment_with_attacks
 from .secure import cancelling_gain, secure_tracking_loop, smoothed_attack
+from .networked import secure_delayed_filter, secure_tracking_design
 
 __all__ = ["TSModel", "pdc_dlqr", "pdc_lqr", "pdc_delayed_dlqr", "pdc_delayed_filter",
            "delayed_feedback_modes", "networked_design", "NetworkedDesign",
            "augment_with_attacks", "smoothed_attack", "cancelling_gain",
-           "secure_tracking_loop",
+           "secure_tracking_loop", "secure_delayed_filter", "secure_tracking_design",
            "pdc_hinf_statefbk", "pdc_stabilizing_gains", "pdc_dlqe",
            "pdc_hinf_filter", "pdc_mixed_filter", "LiftedLoop", "bernoulli_delay_modes",
            "networked_loop", "vertex_matrix", "NetworkedCertificate", "lower_bound",

@@ -338,6 +338,68 @@ def _scaled(law, s):
     return (s * p, lo, hi)
 
 
+def _descend_observer(loop_at, innovations, L, name, common, r, downlink, uplink, max_steps,
+                     rtol):
+    """Gradient descent of the common-P level in the observer gains, with continuation.
+
+    The engine of :func:`pdc_delayed_filter` on any lifting whose error rows get
+    ``-L-bar_v (Ix_theta xi + Yw_theta w)``: ``loop_at(L, downlink, uplink)`` lifts the loop,
+    ``innovations(loop)`` returns the vertex labels (i, j) (L-bar_v the mean of L_i and L_j)
+    and [Ix_theta, Yw_theta] per delay mode. Returns (L, gamma, P, infos) as
+    :func:`pdc_delayed_filter`.
+    """
+    infos = []
+
+    def descend(L, s, steps):
+        """Gradient descent on rho*(L) at the laws scaled by s: (L, rho, P) of the best."""
+        down, up = _scaled(downlink, s), _scaled(uplink, s)
+        labels, IW = innovations(loop_at(L, down, up))
+        label = f"{name}, s = {s:g}"
+
+        def level(Lt, k):
+            out = _level_and_gradient(loop_at(Lt, down, up), IW, labels, common, r,
+                                      f"{label}, step {k}")
+            infos.append(out[3])
+            return out
+
+        rho, P, g, _ = level(L, 0)               # raises when L does not stabilize at s
+        step = 0.1 * max(np.linalg.norm(L), 1.0) / max(np.linalg.norm(g), 1e-300)
+        for k in range(1, steps + 1):
+            for _ in range(12):                  # backtracking (Armijo) along -g
+                Lt = L - step * g
+                try:
+                    rt, Pt, gt, _ = level(Lt, k)
+                except LmiError:
+                    rt = np.inf
+                if rt <= rho - 1e-4 * step * float(np.sum(g * g)):
+                    break
+                step *= 0.5
+            else:
+                break
+            done = rt >= rho * (1 - rtol)
+            L, rho, P, g, step = Lt, rt, Pt, gt, 2 * step
+            if done:
+                break
+        return L, rho, P
+
+    s_ok, s = 0.0, 1.0
+    while True:
+        try:
+            best = descend(L, s, max_steps if s == 1.0 else 3)
+        except LmiError as exc:             # not mean-square stable at s: a smaller step
+            if s - s_ok < 1.0 / 256:
+                raise LmiError(f"{name}: continuation stalled at s = {s_ok:g} (no gain that "
+                               f"keeps the loop mean-square stable beyond it)", exc.info)
+            s = 0.5 * (s_ok + s)
+            continue
+        L = best[0]
+        if s == 1.0:
+            break
+        s_ok, s = s, 1.0
+    L, rho, P = best
+    return L, float(np.sqrt(rho)), P, tuple(infos)
+
+
 def pdc_delayed_filter(model: TSModel, K, *, Bw, Dw, Cz, downlink=(0.0, 0, 0),
                        uplink=(0.0, 0, 0), noise=None, h=None, common: bool = False, L0=None,
                        max_steps: int = 20, rtol: float = 1e-4):
@@ -456,53 +518,9 @@ def pdc_delayed_filter(model: TSModel, K, *, Bw, Dw, Cz, downlink=(0.0, 0, 0),
         L = pdc_hinf_filter(model, Bw, Dw, np.eye(n), common=common)[0]
     else:
         L = np.array(_stack(L0, "L0", 1 if common else r, n, p))
-    infos = []
 
-    def descend(L, s, steps):
-        """Gradient descent on rho*(L) at the laws scaled by s: (L, rho, P) of the best."""
-        law = dict(net, downlink=_scaled(downlink, s), uplink=_scaled(uplink, s))
-        labels, IW = _innovations(networked_loop(model, K, L, **law), C, Dw)
-        label = f"{name}, s = {s:g}"
+    def loop_at(Lt, down, up):
+        return networked_loop(model, K, Lt, **dict(net, downlink=down, uplink=up))
 
-        def level(Lt, k):
-            out = _level_and_gradient(networked_loop(model, K, Lt, **law), IW, labels,
-                                      common, r, f"{label}, step {k}")
-            infos.append(out[3])
-            return out
-
-        rho, P, g, _ = level(L, 0)               # raises when L does not stabilize at s
-        step = 0.1 * max(np.linalg.norm(L), 1.0) / max(np.linalg.norm(g), 1e-300)
-        for k in range(1, steps + 1):
-            for _ in range(12):                  # backtracking (Armijo) along -g
-                Lt = L - step * g
-                try:
-                    rt, Pt, gt, _ = level(Lt, k)
-                except LmiError:
-                    rt = np.inf
-                if rt <= rho - 1e-4 * step * float(np.sum(g * g)):
-                    break
-                step *= 0.5
-            else:
-                break
-            done = rt >= rho * (1 - rtol)
-            L, rho, P, g, step = Lt, rt, Pt, gt, 2 * step
-            if done:
-                break
-        return L, rho, P
-
-    s_ok, s = 0.0, 1.0
-    while True:
-        try:
-            best = descend(L, s, max_steps if s == 1.0 else 3)
-        except LmiError as exc:             # not mean-square stable at s: a smaller step
-            if s - s_ok < 1.0 / 256:
-                raise LmiError(f"{name}: continuation stalled at s = {s_ok:g} (no gain that "
-                               f"keeps the loop mean-square stable beyond it)", exc.info)
-            s = 0.5 * (s_ok + s)
-            continue
-        L = best[0]
-        if s == 1.0:
-            break
-        s_ok, s = s, 1.0
-    L, rho, P = best
-    return L, float(np.sqrt(rho)), P, tuple(infos)
+    return _descend_observer(loop_at, lambda lp: _innovations(lp, C, Dw), L, name, common, r,
+                             downlink, uplink, max_steps, rtol)

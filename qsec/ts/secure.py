@@ -217,6 +217,39 @@ class _Loop:
             M[:, _block(self.sl, name, j, width)] += np.eye(width)
         return M
 
+    def observer_model(self, plant, Gv):
+        """The observer's model (25) as a TSModel (inputs u, delta_a, delta_s; the plant itself
+        without smoothed models) and G-bar, the map of w into it (v, delta_a, delta_s columns)."""
+        n, m, w = self.n, self.m, self.w
+        Gbar = np.zeros((self.nb, self.nw))
+        Gbar[:n, w["v"]] = Gv
+        if not self.sec:
+            return plant, Gbar
+        obs = augment_with_attacks(plant, smoothed_attack(self.cA, m, plant.dt),
+                                   smoothed_attack(self.cS, self.q, plant.dt), self.Es)
+        Gbar[:, w["a"]] = obs.B[0][:, m:m + m]
+        Gbar[:, w["s"]] = obs.B[0][:, m + m:]
+        return obs, Gbar
+
+    def innovation(self, C, Cbar, t2):
+        """The observer's innovation y_p - C-bar X-hat = I_x xi + I_w w in uplink mode t2."""
+        sl, w, p, q, N, sec = self.sl, self.w, self.p, self.q, self.N, self.sec
+        # y_p - C-bar X-hat = y~(k-t2) - y~(k) + E_s (f_s(k-t2) - f_s(k)) + C-bar e + n
+        I_x, I_w = np.zeros((p, N)), np.zeros((p, self.nw))
+        if t2 > 0:
+            I_x[:, _block(sl, "by", t2 - 1, p)] = np.eye(p)
+            I_x[:, sl["x"]] -= C
+            I_w[:, w["n"]] -= np.eye(p)
+            if not sec:
+                I_w[:, w["s"]] -= self.Es
+        I_x[:, sl["e"]] += Cbar
+        I_w[:, w["n"]] += np.eye(p)
+        if sec:
+            I_x -= self.Es @ self.increment_sum("Ds", t2, q)
+        else:       # conventional: f_s is an input, the innovation gets E_s f_s(k)
+            I_w[:, w["s"]] += self.Es
+        return I_x, I_w
+
     def mode_terms(self, Ku, C, Cbar, Ar, t1, t2):
         """Of one delay mode: plant input S = u_p + f_a, input mismatch D = u_p - u, innovation
         I = y_p - C-bar X-hat (xi and w parts), and the vertex-free rows of B_theta."""
@@ -236,20 +269,7 @@ class _Loop:
             D_x += self.increment_sum("Da", t1, m)
         else:
             S_w[:, w["a"]] = np.eye(m)
-        # innovation y_p - C-bar X-hat = y~(k-t2) - y~(k) + E_s (f_s(k-t2) - f_s(k)) + C-bar e + n
-        I_x, I_w = np.zeros((p, N)), np.zeros((p, self.nw))
-        if t2 > 0:
-            I_x[:, _block(sl, "by", t2 - 1, p)] = np.eye(p)
-            I_x[:, sl["x"]] -= C
-            I_w[:, w["n"]] -= np.eye(p)
-            if not sec:
-                I_w[:, w["s"]] -= self.Es
-        I_x[:, sl["e"]] += Cbar
-        I_w[:, w["n"]] += np.eye(p)
-        if sec:
-            I_x -= self.Es @ self.increment_sum("Ds", t2, q)
-        else:       # conventional: f_s is an input, the innovation gets E_s f_s(k)
-            I_w[:, w["s"]] += self.Es
+        I_x, I_w = self.innovation(C, Cbar, t2)
         B[sl["xr"], w["r"]] = np.eye(self.n) - Ar
         if sec:     # attack increments
             B[_block(sl, "Da", 0, m), w["a"]] = np.eye(m)
@@ -411,19 +431,8 @@ def secure_tracking_loop(plant: TSModel, K, Kr, L, *, sensor_matrix, reference_m
         raise ValueError(f"vertices: rule indices must lie in [0, {r})")
     orules = _rules(observer_rules, vertices, r, "observer_rules")
     crules = _rules(controller_rules, orules, r, "controller_rules")
-    # the observer's model (25) and its disturbance input G-bar (v, delta_a, delta_s columns)
-    Gbar = np.zeros((nb, lp.nw))
-    Gbar[:n, lp.w["v"]] = Gv
-    if lp.sec:
-        obs = augment_with_attacks(plant, smoothed_attack(lp.cA, m, plant.dt),
-                                   smoothed_attack(lp.cS, lp.q, plant.dt), lp.Es)
-        Bfull = obs.B
-        Gbar[:, lp.w["a"]] = Bfull[0][:, m:m + m]
-        Gbar[:, lp.w["s"]] = Bfull[0][:, m + m:]
-        obs_AB = (obs.A, np.ascontiguousarray(Bfull[:, :, :m]))
-        Cbar = obs.C[0]
-    else:
-        obs_AB, Cbar = (plant.A, plant.B), Cs[0]
+    obs, Gbar = lp.observer_model(plant, Gv)
+    obs_AB, Cbar = (obs.A, np.ascontiguousarray(obs.B[:, :, :m])), obs.C[0]
     C = Cs[0]
     plant_AB = (plant.A, plant.B)
     # one controller output map per distinct controller rule (common gains: the same map)
