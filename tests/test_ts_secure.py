@@ -274,3 +274,18 @@ def test_secure_delayed_filter_names_the_bad_argument(change, message):
     Kt = np.array([[[0.0, 4.0]]])
     with pytest.raises(ValueError, match=message):
         secure_delayed_filter(_small(), cancelling_gain(Kt, 1), Kt, **dict(SMALL, **change))
+
+
+def test_secure_tracking_design_names_the_delay_free_fallbacks():
+    """x2+ = 3 x2 + u with 90 % of the inputs 1-2 samples late: the delay-aware controller LMI
+    does not hold, no observer gain keeps the loop mean-square stable, and the loop has no
+    certificate; each fallback and the reason are named, no certificate is returned."""
+    from qsec.ts import secure_tracking_design
+    plant = TSModel([control.ss([[0.9, 0.1], [0.0, 3.0]], [[0.0], [1.0]], np.eye(2),
+                                np.zeros((2, 1)), 1.0)])
+    d = secure_tracking_design(plant, np.eye(2), [[1.0]], max_steps=2,
+                               **dict(SMALL, downlink=(0.9, 1, 2)))
+    assert d.delays["controller"].startswith("delay-free (")
+    assert "delay-aware guaranteed-cost LMI" in d.delays["controller"]
+    assert d.delays["observer"].startswith("delay-free (delay-aware secure observer LMI")
+    assert not d.proven and d.certificate is None and "infeasible" in d.reason
