@@ -10,13 +10,15 @@ for all vertices, :mod:`~qsec.certify.continuation` lowers a proven level,
 :mod:`~qsec.certify.blends` covers the membership mismatch and :mod:`~qsec.certify.channels`
 the level of each channel; the floating-point proof judges every P.
 
-The generic machinery lives in :mod:`qsec.ts`: :class:`LiftedLoop` and :func:`vertex_matrix`
-(:mod:`qsec.ts.lifted`), the proof (:mod:`qsec.ts.proof`), the rounding constants
-(``qsec.ts._rounding``), the threads (:mod:`qsec.ts.parallel`), the second-moment Lyapunov
-solver (:mod:`qsec.ts.lyapunov`) and the eigenvalue re-check (:mod:`qsec.ts.check`); this
-package re-exports their public names, so ``qsec.certify.verify_certificate`` and the like
-keep working. The layers (pyproject.toml, contract "certify layers"): continuation > search >
-blends | channels > bounds | trajectories > lifted. No cvxpy or SDP solver is imported here.
+The generic machinery lives in :mod:`qsec.ts`: the lifting itself
+(:func:`qsec.ts.secure.secure_tracking_loop`, which :func:`lifted_loop` calls with the
+quadrotor's matrices), :class:`LiftedLoop` and :func:`vertex_matrix` (:mod:`qsec.ts.lifted`),
+the proof (:mod:`qsec.ts.proof`), the rounding constants (``qsec.ts._rounding``), the
+threads (:mod:`qsec.ts.parallel`), the second-moment Lyapunov solver (:mod:`qsec.ts.lyapunov`)
+and the eigenvalue re-check (:mod:`qsec.ts.check`); this package re-exports their public
+names, so ``qsec.certify.verify_certificate`` and the like keep working. The layers
+(pyproject.toml, contract "certify layers"): continuation > search > blends | channels >
+bounds | trajectories > lifted. No cvxpy or SDP solver is imported here.
 """
 
 from qsec.certify.blends import (BlendedLoops, mismatch_grade_vertices, relevant_premises,
