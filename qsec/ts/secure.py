@@ -358,7 +358,7 @@ def secure_tracking_loop(plant: TSModel, K, Kr, L, *, sensor_matrix, reference_m
     K : array_like (r, m, n-bar) or (1, m, n-bar)
         Gain on the observer state X-hat (n-bar = n + (m + q)(d + 1) with smoothed models,
         else n); u = -K_j X-hat + K_r,j X_r. For tracking with cancellation
-        K = [K_t, I, 0, ..., 0] (I on f_a's current lag).
+        K = [K_t, I, 0, ..., 0] (I on f_a's current lag; :func:`cancelling_gain`).
     Kr : array_like (r, m, n) or (1, m, n)
         Gain on the reference state (K_t for u = -K_t (x-hat - X_r) - f-hat_a).
     L : array_like (r, n-bar, p) or (1, n-bar, p)
