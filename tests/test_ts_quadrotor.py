@@ -176,6 +176,26 @@ def test_stored_lmi_gains_bit_for_bit(models):
     assert _same_bits(L["hover"], conv.L[0])
 
 
+def test_paper_tracking_lmi_is_pdc_dlqr_with_the_inverse_trace_objective(models):
+    """The stored common tracking gain of ``ours_lmi`` (qsec.design.pdc's own LMI: maximize
+    trace(X~) in the hover-Riccati coordinates) is qsec.ts.pdc_dlqr's with
+    objective='inverse-trace' and scaling = that Riccati P, to 2.4e-5 relative (measured; the
+    two solve to different tolerances, and the gains are flat at the optimum); with the default
+    'trace' objective the gain is 39 % away: the objective, not the solver, picks the gain."""
+    from qsec.ts import pdc_dlqr
+    ours = load_design("data/gains/ours_lmi", models.setup)
+    Kq = ours.K2[0, :, :12]                       # u - U0 = K (x - X_r): qsec.ts's -K
+    Q, R, P0 = pdc._scaled_lqr_weights(models, *tracking_weights(None))
+    m = models.conventional
+    plant = TSModel([control.ss(m.A[i], m.B[i], np.eye(12), np.zeros((12, 4)), models.setup.h)
+                     for i in pdc.design_rules(models.setup)])
+    gap = {obj: np.linalg.norm(-pdc_dlqr(plant, Q, R, common=True, scaling=P0,
+                                         objective=obj)[0][0] - Kq) / np.linalg.norm(Kq)
+           for obj in ("inverse-trace", "trace")}
+    assert gap["inverse-trace"] < 1e-4
+    assert gap["trace"] > 0.3
+
+
 def _quick_gains(setup, **kw):
     # the cheapest LMI design: conventional, common tracking gain, hover observer
     return lmi_designs.pdc_gains(setup, False, controller_schedule="common", **kw)

@@ -37,13 +37,14 @@ def _random_weights(rng, model, count):
 
 # ---- pdc_dlqr ------------------------------------------------------------------------------
 
+@pytest.mark.parametrize("objective", ["trace", "inverse-trace"])
 @pytest.mark.parametrize("seed, n, m, dt", [(1, 2, 1, 1.0), (2, 4, 2, 0.1), (3, 6, 3, 0.01)])
-def test_one_rule_equals_dlqr(seed, n, m, dt):
+def test_one_rule_equals_dlqr(seed, n, m, dt, objective):
     rng = np.random.default_rng(seed)
     model = _random_discrete(rng, n, m, dt)
     Q = np.diag(rng.uniform(0.5, 2.0, n))
     R = np.diag(rng.uniform(0.5, 2.0, m))
-    K, P, info = pdc_dlqr(model, Q, R)
+    K, P, info = pdc_dlqr(model, Q, R, objective=objective)
     Kd, Pd, _ = control.dlqr(model.A[0], model.B[0], Q, R)          # reference: control.dlqr
     assert K.shape == (1, m, n) and info.ok
     assert np.linalg.norm(K[0] - Kd) <= 1e-6 * np.linalg.norm(Kd)
@@ -56,13 +57,14 @@ def four_rules():
     return _random_discrete(rng, 4, 2, 0.1, r=4, spread=0.1)
 
 
-@pytest.mark.parametrize("relaxation", ["tanaka-wang", "tuan"])
-def test_blended_loop_decreases_cost_bound(four_rules, relaxation):
+@pytest.mark.parametrize("relaxation, objective", [("tanaka-wang", "trace"), ("tuan", "trace"),
+                                                    ("tanaka-wang", "inverse-trace")])
+def test_blended_loop_decreases_cost_bound(four_rules, relaxation, objective):
     # at seeded random grades, A_cl^T P A_cl - P + Q + K^T R K <= 0 on the blended loop
     # u = -sum_j h_j K_j x (x+ = sum_ij h_i h_j (A_i - B_i K_j) x), checked with numpy
     m = four_rules
     Q, R = np.eye(4), np.eye(2)
-    K, P, info = pdc_dlqr(m, Q, R, relaxation=relaxation)
+    K, P, info = pdc_dlqr(m, Q, R, relaxation=relaxation, objective=objective)
     assert K.shape == (4, 2, 4)
     rng = np.random.default_rng(11)
     for h in _random_weights(rng, m, 300):
@@ -107,7 +109,7 @@ def test_unstabilizable_pair_raises_lmi_error():
     (dict(Q=[[np.inf, 0], [0, 1]]), "Q: must be finite"),
     (dict(R=[[0.0]]), "R: must be positive definite"),
     (dict(relaxation="sos"), "relaxation: one of"),
-    (dict(objective="det"), "objective: only 'trace'"),
+    (dict(objective="det"), "objective: 'trace' or 'inverse-trace'"),
     (dict(scaling=-np.eye(2)), "scaling: must be positive definite"),
 ])
 def test_pdc_dlqr_bad_input(kwargs, match):

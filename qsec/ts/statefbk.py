@@ -102,9 +102,11 @@ def pdc_dlqr(model: TSModel, Q, R, *, common: bool = False, relaxation: str = "t
     Finds a common P with A_cl^T P A_cl - P + Q + K^T R K <= 0 for every blend of the rules
     (pair conditions of ``relaxation``), so that x0^T P x0 bounds sum_k x^T Q x + u^T R u. The
     LMI in X = P^{-1}, Y_j = K_j X is posed in delta form (an exact congruence, h = dt) in
-    coordinates x = Ps^{-1/2} x~, u = R^{-1/2} u~, and minimizes trace(Ps^{-1} P) plus
-    :data:`DLQR_REGULARIZATION` times the gain spread. At one rule the optimum is the dlqr
-    solution; the gains are flat at the optimum, so it is solved to ``TIGHT_OPTIONS``.
+    coordinates x = Ps^{-1/2} x~, u = R^{-1/2} u~, and minimizes trace(P~) (P~ = Ps^{-1/2} P
+    Ps^{-1/2}; ``objective='trace'``) or maximizes trace(P~^{-1}) (``'inverse-trace'``), plus
+    :data:`DLQR_REGULARIZATION` times the gain spread. At one rule both optima are the dlqr
+    solution; over several rules they differ (the gains are not the same); the gains are flat
+    at the optimum, so it is solved to ``TIGHT_OPTIONS``.
 
     Parameters
     ----------
@@ -118,7 +120,9 @@ def pdc_dlqr(model: TSModel, Q, R, *, common: bool = False, relaxation: str = "t
         One gain for all rules (K of shape (1, m, n)).
     relaxation : {'tanaka-wang', 'tuan', 'none'}
         Pair conditions (module docstring).
-    objective : {'trace'}
+    objective : {'trace', 'inverse-trace'}
+        Minimize trace(P~) (the cost bound averaged over x~0 on the unit sphere) or maximize
+        trace(P~^{-1}) (the form of the quadrotor's tracking LMI, ``qsec.design.pdc``).
     scaling : array_like (n, n), optional
         Positive definite Ps (default: ``control.dlqr``'s P of the mean rule).
 
@@ -201,8 +205,9 @@ def _guaranteed_cost(model, Q, R, common, relaxation, objective, scaling, disc):
     n, m, r = model.n_states, model.n_inputs, model.n_rules
     Q = as_square_psd(Q, "Q", n)
     R = as_square_psd(R, "R", m, definite=True)
-    if objective != "trace":
-        raise ValueError(f"objective: only 'trace' is implemented, got {objective!r}")
+    if objective not in ("trace", "inverse-trace"):
+        raise ValueError(f"objective: 'trace' or 'inverse-trace', got {objective!r}")
+    inverse = objective == "inverse-trace"
     conds = _conditions(r, relaxation, common)
     A, B, h = model.A, model.B, (model.dt if disc else 1.0)
     riccati = control.dlqr if disc else control.lqr
@@ -232,20 +237,25 @@ def _guaranteed_cost(model, Q, R, common, relaxation, objective, scaling, disc):
         return sym_block({(0, 0): Wv, (0, 1): np.eye(n), (1, 1): Xv}, [n, n])
 
     pair = pair_at(X, Y)
-    cons = [_combine(pair, c) >> 0 for c in conds] + [bound(W, X) >> 0]
+    cons = [_combine(pair, c) >> 0 for c in conds]
     Ybar = sum(Yfree) / len(Yfree)
     reg = DLQR_REGULARIZATION * len(Yfree) * sum(cp.sum_squares(y - Ybar) for y in Yfree)
-    prob = cp.Problem(cp.Minimize(cp.trace(W) + reg), cons)
+    if inverse:         # maximize trace(X~) = trace(P~^-1): no bound W needed
+        prob = cp.Problem(cp.Minimize(-cp.trace(X) + reg), cons)
+    else:
+        cons.append(bound(W, X) >> 0)
+        prob = cp.Problem(cp.Minimize(cp.trace(W) + reg), cons)
 
     def recheck():
         pv = pair_at(X.value, [y.value for y in Y])
-        return [_combine(pv, c) for c in conds] + [bound(W.value, X.value)]
+        return [_combine(pv, c) for c in conds] + ([] if inverse else [bound(W.value, X.value)])
 
     kind = "common-gain" if common else f"PDC ({relaxation})"
     kind += "" if disc else " continuous-time"
     info = solve_lmi(prob, f"{kind} guaranteed-cost LMI ({r} rules, {len(conds)} conditions)",
-                     recheck, cone_sides=[(2 + disc) * n + m] * len(conds) + [2 * n],
-                     variables=n * (n + 1) + m * n * len(Yfree),
+                     recheck, cone_sides=[(2 + disc) * n + m] * len(conds)
+                     + ([] if inverse else [2 * n]),
+                     variables=n * (n + 1) // (2 if inverse else 1) + m * n * len(Yfree),
                      options=TIGHT_OPTIONS if disc else LQR_OPTIONS)
     Xv = X.value
     K = np.stack([Rsi @ np.linalg.solve(Xv.T, y.value.T).T @ Ti for y in Yfree])
