@@ -196,6 +196,24 @@ def test_paper_tracking_lmi_is_pdc_dlqr_with_the_inverse_trace_objective(models)
     assert gap["trace"] > 0.3
 
 
+@pytest.mark.slow
+def test_paper_observer_lmi_is_pdc_dlqe_on_the_hover_model(models):
+    """ours_lmi's stored observer gain (qsec.design.pdc's H2 LMI on the hover augmented model)
+    is qsec.ts.pdc_dlqe's common gain on that model with the same G, QN, RN, to 1e-6 relative
+    (measured 4.8e-7; control.dlqe 4.6e-7): one rule, so both are the Kalman predictor gain.
+    Slow: 107 s here (32 states, Clarabel 'optimal_inaccurate', accepted by the re-check)."""
+    from qsec.ts import pdc_dlqe
+    ours = load_design("data/gains/ours_lmi", models.setup)
+    hov = models.augmented(True, rules="hover")
+    qstd, rstd, _ = lmi_designs.observer_noise(models.setup, True)
+    G = hov.G[:, np.r_[0:12, 18:23]] * np.asarray(qstd)
+    n = hov.n_states
+    model = TSModel([control.ss(hov.A[0], np.zeros((n, 1)), hov.C[0], np.zeros((6, 1)),
+                                models.setup.h)])
+    L = pdc_dlqe(model, G, np.eye(17), np.diag(np.asarray(rstd) ** 2), common=True)[0]
+    assert np.linalg.norm(L[0] - ours.L[0]) <= 1e-6 * np.linalg.norm(ours.L[0])
+
+
 def _quick_gains(setup, **kw):
     # the cheapest LMI design: conventional, common tracking gain, hover observer
     return lmi_designs.pdc_gains(setup, False, controller_schedule="common", **kw)
