@@ -109,12 +109,7 @@ def networked_design(model: TSModel, Q, R, *, Bw, Dw, Cz, downlink=(0.0, 0, 0),
     ({'controller': 'delay-aware', 'observer': 'delay-aware'}, True)
     """
     delays = {}
-    try:
-        K = pdc_delayed_dlqr(model, Q, R, downlink, common=common)[0]
-        delays["controller"] = "delay-aware"
-    except LmiError as exc:
-        K = pdc_dlqr(model, Q, R, common=common)[0]
-        delays["controller"] = f"delay-free ({exc})"
+    K = _controller(model, Q, R, downlink, common, delays)
     net = dict(Bw=Bw, Dw=Dw, Cz=Cz, downlink=downlink, uplink=uplink)
     try:
         L = pdc_delayed_filter(model, K, common=common, **net)[0]
@@ -122,8 +117,25 @@ def networked_design(model: TSModel, Q, R, *, Bw, Dw, Cz, downlink=(0.0, 0, 0),
     except LmiError as exc:
         L = pdc_hinf_filter(model, Bw, Dw, np.eye(model.n_states), common=common)[0]
         delays["observer"] = f"delay-free ({exc})"
+    return _certified(lambda: networked_loop(model, K, L, **net), K, L, delays)
+
+
+def _controller(model, Q, R, downlink, common, delays):
+    """Step 1 of both designs: the delay-aware guaranteed-cost gain, else the delay-free one
+    (``delays['controller']`` names which)."""
     try:
-        cert = networked_certificate(networked_loop(model, K, L, **net))
+        K = pdc_delayed_dlqr(model, Q, R, downlink, common=common)[0]
+        delays["controller"] = "delay-aware"
+    except LmiError as exc:
+        K = pdc_dlqr(model, Q, R, common=common)[0]
+        delays["controller"] = f"delay-free ({exc})"
+    return K
+
+
+def _certified(lift, K, L, delays):
+    """The last step of both designs: the certificate of the lifted loop, or why there is none."""
+    try:
+        cert = networked_certificate(lift())
     except LmiError as exc:
         return NetworkedDesign(K, L, None, delays, reason=str(exc))
     return NetworkedDesign(K, L, cert, delays,
@@ -305,12 +317,7 @@ def secure_tracking_design(plant: TSModel, Q, R, *, smoothing, sensor_matrix, re
     lp, obs, Gbar = _secure_setup(plant, smoothing, sensor_matrix, process_gain, downlink,
                                   uplink)
     delays = {}
-    try:
-        Kt = pdc_delayed_dlqr(plant, Q, R, downlink, common=common)[0]
-        delays["controller"] = "delay-aware"
-    except LmiError as exc:
-        Kt = pdc_dlqr(plant, Q, R, common=common)[0]
-        delays["controller"] = f"delay-free ({exc})"
+    Kt = _controller(plant, Q, R, downlink, common, delays)
     K = cancelling_gain(Kt, lp.q, lp.d + 1)
     net = dict(smoothing=smoothing, sensor_matrix=sensor_matrix,
                reference_matrix=reference_matrix, process_gain=process_gain, Ce=Ce, Ct=Ct,
@@ -321,9 +328,4 @@ def secure_tracking_design(plant: TSModel, Q, R, *, smoothing, sensor_matrix, re
     except LmiError as exc:
         L = _hinf_start(lp, obs, Gbar, common)
         delays["observer"] = f"delay-free ({exc})"
-    try:
-        cert = networked_certificate(secure_tracking_loop(plant, K, Kt, L, **net))
-    except LmiError as exc:
-        return NetworkedDesign(K, L, None, delays, reason=str(exc))
-    return NetworkedDesign(K, L, cert, delays,
-                           reason="" if cert.proven else cert.reason or "not proven")
+    return _certified(lambda: secure_tracking_loop(plant, K, Kt, L, **net), K, L, delays)
