@@ -156,7 +156,7 @@ def test_designed_with_qsec_ts_and_certified():
     assert K.shape == (1, m, nb)
     cert = networked_certificate(secure_tracking_loop(plant, K, Kt, L, **kw))
     assert cert.proven, cert.reason
-    assert 300 < cert.rho < 400                # 335.3 measured (Clarabel; a level, not a pin)
+    assert cert.rho == pytest.approx(335.28, rel=1e-3)     # measured 335.281 (this machine)
     # the loop without cancellation is not certified: the attack level stays in x
     K_no = K.copy()
     K_no[:, :, n:n + m] = 0.0
@@ -274,6 +274,22 @@ def test_secure_delayed_filter_names_the_bad_argument(change, message):
     Kt = np.array([[[0.0, 4.0]]])
     with pytest.raises(ValueError, match=message):
         secure_delayed_filter(_small(), cancelling_gain(Kt, 1), Kt, **dict(SMALL, **change))
+    with pytest.raises(ValueError, match="plant: must be a discrete-time"):
+        secure_delayed_filter("not a model", cancelling_gain(Kt, 1), Kt, **SMALL)
+
+
+@pytest.mark.slow
+def test_secure_tracking_design_where_kalman_observers_fail():
+    """The plant of test_designed_with_qsec_ts_and_certified, delays (0.1, 1, 1) on both links:
+    the delay-aware design proves rho 314.6 (measured, 130 s), below the 335.3 of the slow
+    Kalman observer, where those of RN 0.1 and 1 have no certificate (notebook 13 (f))."""
+    from qsec.ts import secure_tracking_design
+    plant, rng = _plant(seed=7, m=1, r=2)
+    kw = _kwargs(plant, rng)
+    kw.update(downlink=(0.1, 1, 1), uplink=(0.1, 1, 1), noise=None)
+    d = secure_tracking_design(plant, np.eye(3), np.eye(1), common=True, **kw)
+    assert d.delays == {"controller": "delay-aware", "observer": "delay-aware"} and d.proven
+    assert d.certificate.rho == pytest.approx(314.56, rel=1e-3)
 
 
 def test_secure_tracking_design_names_the_delay_free_fallbacks():

@@ -23,8 +23,9 @@ __all__ = ["LmiError", "LmiInfo", "solve_lmi", "sym_block", "as_square_psd", "as
 
 CLARABEL_OPTIONS = {"direct_solve_method": "faer", "static_regularization_constant": 1e-6,
                     "tol_gap_abs": 1e-9, "tol_gap_rel": 1e-9, "tol_feas": 1e-9}
-"""Clarabel settings: ``qsec.design.pdc``'s factorization and regularization, gap and
-feasibility tolerances 10x tighter than the defaults (reasons: ``docs/notes/ts.md``)."""
+"""Clarabel settings: the 'faer' factorization, static regularization 1e-6 (the default 1e-8
+ended multi-rule LMIs 'optimal_inaccurate'), gap and feasibility tolerances 10x tighter than
+the defaults (measurements: ``docs/notes/ts.md``)."""
 
 TIGHT_OPTIONS = {"tol_gap_abs": 1e-12, "tol_gap_rel": 1e-12, "tol_feas": 1e-12}
 """Tolerances for LMIs whose gains are flat at the optimum (gain errors are the square root of

@@ -3,7 +3,7 @@
 u = 2^-53 for IEEE double, 2^-64 for numpy's longdouble on x86 (80-bit extended);
 gamma_k = k u / (1 - k u) bounds the relative error of a sum or dot product of k terms
 (Higham, 'Accuracy and Stability of Numerical Algorithms', Sec. 3.1). Used by
-:mod:`qsec.ts.check`, :mod:`qsec.ts.proof` and ``qsec.certify.blends``.
+:mod:`qsec.ts.check` and :mod:`qsec.ts.proof`.
 """
 
 from __future__ import annotations

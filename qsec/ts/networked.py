@@ -22,7 +22,7 @@ from ._validate import as_matrix
 from .delayed import _descend_observer, pdc_delayed_dlqr, pdc_delayed_filter
 from .lifted import _stack, networked_loop
 from .model import TSModel
-from .secure import _Loop, cancelling_gain, secure_tracking_loop
+from .secure import _Loop, _checked_plant, cancelling_gain, secure_tracking_loop
 from .statefbk import pdc_dlqr
 from .stochsys import pdc_hinf_filter
 
@@ -144,6 +144,7 @@ def _certified(lift, K, L, delays):
 
 def _secure_setup(plant, smoothing, sensor_matrix, process_gain, downlink, uplink):
     """The checked layout of the secure loop, its observer's model and G-bar."""
+    _checked_plant(plant)
     lp = _Loop(plant, smoothing, sensor_matrix, downlink, uplink)
     obs, Gbar = lp.observer_model(plant, as_matrix(process_gain, "process_gain",
                                                    (lp.n, lp.n)))
@@ -322,10 +323,12 @@ def secure_tracking_design(plant: TSModel, Q, R, *, smoothing, sensor_matrix, re
     net = dict(smoothing=smoothing, sensor_matrix=sensor_matrix,
                reference_matrix=reference_matrix, process_gain=process_gain, Ce=Ce, Ct=Ct,
                noise=noise, downlink=downlink, uplink=uplink)
+    L0 = _hinf_start(lp, obs, Gbar, common)        # the descent's start and the fallback
     try:
-        L = secure_delayed_filter(plant, K, Kt, common=common, max_steps=max_steps, **net)[0]
+        L = secure_delayed_filter(plant, K, Kt, common=common, L0=L0, max_steps=max_steps,
+                                  **net)[0]
         delays["observer"] = "delay-aware"
     except LmiError as exc:
-        L = _hinf_start(lp, obs, Gbar, common)
+        L = L0
         delays["observer"] = f"delay-free ({exc})"
     return _certified(lambda: secure_tracking_loop(plant, K, Kt, L, **net), K, L, delays)

@@ -1,8 +1,8 @@
 """Threads for the independent pieces of the certificate's loops, with no number changes.
 
 The expensive loops of the certificate (the second-moment operator of :mod:`qsec.ts.lyapunov`,
-the common-P search of ``qsec.certify.search``, the vertices of
-:func:`qsec.ts.proof.verify_certificate`) are independent BLAS/LAPACK calls on small matrices.
+the vertices of :func:`qsec.ts.proof.verify_certificate`, and any caller's per-vertex work)
+are independent BLAS/LAPACK calls on small matrices.
 :func:`run_chunks` computes them on a few threads (numpy releases the GIL) and the caller
 combines them in the serial order, so every number is bitwise the serial one
 (``tests/test_parallel.py``). The thread count is :func:`set_threads`, else ``QSEC_THREADS``,

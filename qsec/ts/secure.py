@@ -126,6 +126,14 @@ def cancelling_gain(K_t, sensor_attacks: int, lags: int = 2) -> np.ndarray:
     return K
 
 
+def _checked_plant(plant):
+    """The plant of the secure loop: a discrete TSModel, D = 0, one C for all rules."""
+    if not isinstance(plant, TSModel) or not plant.isdtime():
+        raise ValueError("plant: must be a discrete-time qsec.ts.TSModel")
+    if np.any(plant.D != 0) or np.any(plant.C != plant.C[:1]):
+        raise ValueError("plant: D must be zero and C the same for every rule")
+
+
 def _block(sl, name, j, width):
     s = sl[name]
     return slice(s.start + j * width, s.start + (j + 1) * width)
@@ -411,11 +419,8 @@ def secure_tracking_loop(plant: TSModel, K, Kr, L, *, sensor_matrix, reference_m
     >>> loop.size()["states"], loop.input_names
     (10, ('v0', 'n0', 'delta_a1', 'delta_s', 'r0'))
     """
-    if not isinstance(plant, TSModel) or not plant.isdtime():
-        raise ValueError("plant: must be a discrete-time qsec.ts.TSModel")
-    Cs, Ds = plant.C, plant.D
-    if np.any(Ds != 0) or np.any(Cs != Cs[:1]):
-        raise ValueError("plant: D must be zero and C the same for every rule")
+    _checked_plant(plant)
+    Cs = plant.C
     lp = _Loop(plant, smoothing, sensor_matrix, downlink, uplink)
     n, m, p, r, nb, h = lp.n, lp.m, lp.p, plant.n_rules, lp.nb, float(plant.dt)
     K = _stack(K, "K", r, m, nb)

@@ -122,7 +122,7 @@ def pdc_dlqr(model: TSModel, Q, R, *, common: bool = False, relaxation: str = "t
         Pair conditions (module docstring).
     objective : {'trace', 'inverse-trace'}
         Minimize trace(P~) (the cost bound averaged over x~0 on the unit sphere) or maximize
-        trace(P~^{-1}) (the form of the quadrotor's tracking LMI, ``qsec.design.pdc``).
+        trace(P~^{-1}) = trace(X~) (the largest ellipsoid of cost bound 1, by trace).
     scaling : array_like (n, n), optional
         Positive definite Ps (default: ``control.dlqr``'s P of the mean rule).
 
@@ -219,7 +219,6 @@ def _guaranteed_cost(model, Q, R, common, relaxation, objective, scaling, disc):
     Qh = _sqrtm_psd(T @ Q @ T)
     s = np.sqrt(h)
     X = cp.Variable((n, n), symmetric=True)
-    W = cp.Variable((n, n), symmetric=True)
     Y, Yfree = _gain_vars(cp, r, m, n, common)
 
     def pair_at(Xv, Yv):
@@ -243,6 +242,7 @@ def _guaranteed_cost(model, Q, R, common, relaxation, objective, scaling, disc):
     if inverse:         # maximize trace(X~) = trace(P~^-1): no bound W needed
         prob = cp.Problem(cp.Minimize(-cp.trace(X) + reg), cons)
     else:
+        W = cp.Variable((n, n), symmetric=True)
         cons.append(bound(W, X) >> 0)
         prob = cp.Problem(cp.Minimize(cp.trace(W) + reg), cons)
 
